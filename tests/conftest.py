@@ -1,0 +1,44 @@
+"""Shared fixtures.  The compiled-function cache goes to a fresh folder per test session,
+so every run exercises code generation and compilation from scratch."""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pytest
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _fresh_cache(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("timescale-cache")
+    old = os.environ.get("TIMESCALE_CACHE_DIR")
+    os.environ["TIMESCALE_CACHE_DIR"] = str(folder)
+    yield folder
+    if old is None:
+        os.environ.pop("TIMESCALE_CACHE_DIR", None)
+    else:
+        os.environ["TIMESCALE_CACHE_DIR"] = old
+
+
+@pytest.fixture
+def rng():
+    return np.random.default_rng(20261213)
+
+
+def random_states(robot, rng, count):
+    """Random (q, v, a, tau), each (count, n).
+
+    Scaling: q uniform within the position limits ([-pi, pi] where a joint has
+    none), v uniform in +-velocity limit (+-pi where none), a uniform in
+    +-10 (rad/s^2 or m/s^2), tau uniform in +-torque limit.
+    """
+    lo = np.where(np.isfinite(robot.limits.lower), robot.limits.lower, -np.pi)
+    hi = np.where(np.isfinite(robot.limits.upper), robot.limits.upper, np.pi)
+    vmax = np.where(np.isfinite(robot.limits.velocity), robot.limits.velocity, np.pi)
+    n = robot.n
+    q = rng.uniform(lo, hi, (count, n))
+    v = rng.uniform(-vmax, vmax, (count, n))
+    a = rng.uniform(-10, 10, (count, n))
+    tau = rng.uniform(-robot.torque_limits, robot.torque_limits, (count, n))
+    return q, v, a, tau

@@ -1,0 +1,85 @@
+"""Our symbolic RNEA / CRBA / ABA against Pinocchio's numeric ones, at random states.
+
+Tolerance: max abs error <= 1e-9 in N m (torques), kg m^2 (mass matrix) and
+rad/s^2 (accelerations), with the states scaled as in ``conftest.random_states``
+(torques up to a few hundred N m, so 1e-9 is ~1e-11 relative: round-off only).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from conftest import random_states
+
+from timescale import load_robot
+
+ARMS = ["ur5", "panda", "kinova", "talos_arm", "xarm7"]
+N_STATES = 50
+TOL = 1e-9
+
+
+@pytest.fixture(scope="module", params=ARMS)
+def arm(request):
+    return load_robot(request.param)
+
+
+def _pinocchio(robot, q, v, a, tau):
+    model = robot.pinocchio_model
+    data = model.createData()
+    qp = robot.to_pinocchio_configuration(q)
+    D = robot.damping
+    rnea, crba, aba, nle, grav = [], [], [], [], []
+    for k in range(q.shape[0]):
+        rnea.append(pin.rnea(model, data, qp[k], v[k], a[k]).copy())
+        M = pin.crba(model, data, qp[k])
+        crba.append(np.triu(M) + np.triu(M, 1).T)
+        # Pinocchio's aba has no viscous friction: subtract it from the torque.
+        aba.append(pin.aba(model, data, qp[k], v[k], tau[k] - D * v[k]).copy())
+        nle.append(pin.nonLinearEffects(model, data, qp[k], v[k]).copy())
+        grav.append(pin.computeGeneralizedGravity(model, data, qp[k]).copy())
+    return [np.array(x) for x in (rnea, crba, aba, nle, grav)]
+
+
+def test_continuous_joints_are_angles():
+    kinova = load_robot("kinova")
+    model = kinova.pinocchio_model
+    assert model.nq == 9 and model.nv == 6 and kinova.n == 6
+
+
+def test_locked_fingers():
+    panda = load_robot("panda")
+    assert panda.n == 7 and not any("finger" in j for j in panda.joint_names)
+    assert load_robot("panda", locked={}).n == 9
+
+
+@pytest.mark.parametrize("path_kind", ["compiled batch", "symbolic function"])
+def test_against_pinocchio(arm, rng, path_kind):
+    q, v, a, tau = random_states(arm, rng, N_STATES)
+    rnea, crba, aba, nle, grav = _pinocchio(arm, q, v, a, tau)
+    if path_kind == "compiled batch":
+        ours = (arm.inverse_dynamics(q, v, a), arm.mass_matrix(q),
+                arm.forward_dynamics(q, v, tau), arm.bias(q, v), arm.gravity(q))
+    else:  # the SX functions, one point at a time through CasADi's VM
+        f = arm.functions
+        ours = tuple(np.array([np.array(fn(*args)).squeeze() for args in zip(*ins)])
+                     for fn, ins in [(f["inverse_dynamics"], (q, v, a)), (f["mass_matrix"], (q,)),
+                                     (f["forward_dynamics"], (q, v, tau)), (f["bias"], (q, v)),
+                                     (f["gravity"], (q,))])
+    for name, mine, ref in zip(["rnea", "crba", "aba", "bias", "gravity"], ours,
+                               (rnea, crba, aba, nle, grav)):
+        err = np.abs(mine - ref).max()
+        assert err <= TOL, f"{arm.name} {name}: max abs error {err:.3g}"
+
+
+def test_friction_is_viscous_and_separate(arm, rng):
+    q, v, a, _ = random_states(arm, rng, 5)
+    np.testing.assert_allclose(arm.friction(q, v), arm.damping * v, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(arm.bias(q, v), arm.inverse_dynamics(q, v, 0 * a), atol=1e-12)
+
+
+def test_forward_inverts_inverse(arm, rng):
+    """forward_dynamics(q, v, ID(q, v, a) + D v) == a: a closed loop of our own two algorithms."""
+    q, v, a, _ = random_states(arm, rng, 20)
+    tau = arm.inverse_dynamics(q, v, a) + arm.friction(q, v)
+    np.testing.assert_allclose(arm.forward_dynamics(q, v, tau), a, rtol=0, atol=1e-8)

@@ -1,0 +1,40 @@
+"""timescale: torque-limited path following by on-line trajectory time scaling.
+
+The public API is re-exported here lazily, so that ``import timescale`` (and the
+CLI's ``--help``) does not import CasADi or Pinocchio until they are needed.
+"""
+
+from __future__ import annotations
+
+from importlib import import_module
+from typing import Any
+
+__version__ = "0.1.0"
+
+_EXPORTS = {
+    "load_robot": "timescale.robots",
+    "robot_names": "timescale.robots",
+    "Robot": "timescale.robot",
+    "JointLimits": "timescale.robot",
+    "Path": "timescale.paths",
+    "load_path": "timescale.paths",
+    "spline_path": "timescale.paths",
+    "path_names": "timescale.paths",
+    "project": "timescale.projection",
+    "ProjectedDynamics": "timescale.projection",
+    "compile_function": "timescale.compile",
+    "compile_functions": "timescale.compile",
+    "TimescaleError": "timescale.errors",
+    "RobotModelError": "timescale.errors",
+    "PathError": "timescale.errors",
+    "CompilationError": "timescale.errors",
+}
+
+__all__ = sorted(_EXPORTS) + ["__version__"]
+
+
+def __getattr__(name: str) -> Any:
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module 'timescale' has no attribute {name!r}")
+    return getattr(import_module(module), name)

@@ -1,0 +1,253 @@
+"""CasADi functions to generated C, compiled, cached on disk, loaded back.
+
+:func:`compile_functions` writes C for one or more ``casadi.Function`` objects
+(``Function.generate`` through a ``CodeGenerator``), builds a shared library
+with the system C compiler and loads each function with ``casadi.external``.
+
+The library is cached under :func:`cache_dir`, keyed by a SHA-256 of the
+serialised functions, the CasADi version, the compiler and its flags, so a
+second run (or a second process) loads it without compiling.  Concurrent
+compilations of the same key are serialised by a file lock, and the library
+is written under a temporary name and renamed into place, so a reader never
+sees a half-written file.
+
+Without a C compiler the functions are returned as they are (CasADi's virtual
+machine) with one warning.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import fcntl
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+import warnings
+from collections.abc import Sequence
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from .errors import CompilationError
+
+#: Compiler flags; override with the environment variable TIMESCALE_CFLAGS.
+DEFAULT_CFLAGS = ("-O3", "-fPIC", "-shared")
+
+#: Counts of what this process did, for tests and reports.
+stats = {"compiled": 0, "loaded_from_cache": 0, "virtual_machine": 0}
+
+_warned_no_compiler = False
+
+
+def cache_dir() -> Path:
+    """The cache folder: ``$TIMESCALE_CACHE_DIR``, else ``$XDG_CACHE_HOME/timescale``,
+    else ``~/.cache/timescale``."""
+    env = os.environ.get("TIMESCALE_CACHE_DIR")
+    if env:
+        return Path(env)
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "timescale"
+
+
+def c_compiler() -> str | None:
+    """The C compiler: ``$CC`` if set, else the first of cc, gcc, clang on PATH."""
+    env = os.environ.get("CC")
+    if env:
+        return shutil.which(env)
+    for name in ("cc", "gcc", "clang"):
+        found = shutil.which(name)
+        if found:
+            return found
+    return None
+
+
+def _cflags() -> list[str]:
+    env = os.environ.get("TIMESCALE_CFLAGS")
+    flags = env.split() if env else list(DEFAULT_CFLAGS)
+    for required in ("-fPIC", "-shared"):
+        if required not in flags:
+            flags.append(required)
+    return flags
+
+
+def library_key(functions: Sequence[ca.Function], compiler: str, flags: Sequence[str]) -> str:
+    """SHA-256 of the functions' serialisation, CasADi's version, compiler and flags."""
+    h = hashlib.sha256()
+    h.update(ca.__version__.encode())
+    h.update(compiler.encode())
+    h.update(" ".join(flags).encode())
+    for fn in functions:
+        h.update(fn.name().encode())
+        h.update(fn.serialize().encode())
+    return h.hexdigest()
+
+
+#: C source added to every library: one loop that evaluates a generated function
+#: on N points of contiguous buffers, so a batch costs one call from Python
+#: and no per-element conversion between numpy and CasADi matrices.
+_BATCH_C = r"""
+#include <stdlib.h>
+typedef long long int ts_int;
+typedef int (*ts_eval)(const double**, double**, ts_int*, double*, int);
+typedef int (*ts_work)(ts_int*, ts_int*, ts_int*, ts_int*);
+int timescale_batch(ts_eval f, ts_work work, ts_int n_points,
+                    ts_int n_in, const double* const* in, const ts_int* in_stride,
+                    ts_int n_out, double* const* out, const ts_int* out_stride) {
+  ts_int sz_arg, sz_res, sz_iw, sz_w, p, i;
+  int flag = 0;
+  if (work(&sz_arg, &sz_res, &sz_iw, &sz_w)) return -1;
+  if (sz_arg < n_in) sz_arg = n_in;
+  if (sz_res < n_out) sz_res = n_out;
+  const double** arg = (const double**)calloc((size_t)sz_arg, sizeof(double*));
+  double** res = (double**)calloc((size_t)sz_res, sizeof(double*));
+  ts_int* iw = (ts_int*)malloc(sizeof(ts_int) * (size_t)(sz_iw > 0 ? sz_iw : 1));
+  double* w = (double*)malloc(sizeof(double) * (size_t)(sz_w > 0 ? sz_w : 1));
+  if (!arg || !res || !iw || !w) flag = -2;
+  for (p = 0; p < n_points && !flag; ++p) {
+    for (i = 0; i < n_in; ++i) arg[i] = in[i] + p * in_stride[i];
+    for (i = 0; i < n_out; ++i) res[i] = out[i] + p * out_stride[i];
+    flag = f(arg, res, iw, w, 0);
+  }
+  free(arg); free(res); free(iw); free(w);
+  return flag;
+}
+"""
+
+
+class NativeBatch:
+    """Evaluates a compiled function on N points in one C call (see :data:`_BATCH_C`).
+
+    Inputs and outputs are dense; a point's values lie contiguous in CasADi's
+    column-major order.  Built by :func:`compile_functions`.
+    """
+
+    def __init__(self, lib_path: Path, fn: ca.Function) -> None:
+        self.lib = ctypes.CDLL(str(lib_path))
+        name = fn.name()
+        self._eval = ctypes.cast(getattr(self.lib, name), ctypes.c_void_p)
+        self._work = ctypes.cast(getattr(self.lib, f"{name}_work"), ctypes.c_void_p)
+        self._batch = self.lib.timescale_batch
+        self._batch.restype = ctypes.c_int
+        self.n_in, self.n_out = fn.n_in(), fn.n_out()
+        self.in_sizes = [fn.nnz_in(i) for i in range(self.n_in)]
+        self.out_sizes = [fn.nnz_out(j) for j in range(self.n_out)]
+        self.name = name
+
+    def __call__(self, inputs: Sequence, n_points: int) -> list:
+        """Evaluate on ``n_points`` points.
+
+        Args:
+            inputs: per input, a C-contiguous float64 array of shape
+                (n_points, size) - or (size,) to use the same value at every point.
+        Returns:
+            per output, an array (n_points, size).
+        """
+        Int = ctypes.c_longlong
+        outs = [np.empty((n_points, k)) for k in self.out_sizes]
+        in_ptr = (ctypes.c_void_p * self.n_in)(*[a.ctypes.data for a in inputs])
+        in_stride = (Int * self.n_in)(*[0 if a.ndim == 1 else a.shape[1] for a in inputs])
+        out_ptr = (ctypes.c_void_p * self.n_out)(*[o.ctypes.data for o in outs])
+        out_stride = (Int * self.n_out)(*self.out_sizes)
+        flag = self._batch(self._eval, self._work, Int(n_points), Int(self.n_in), in_ptr,
+                           in_stride, Int(self.n_out), out_ptr, out_stride)
+        if flag:
+            raise CompilationError(f"compiled function {self.name} returned error {flag}")
+        return outs
+
+
+def compile_functions(
+    functions: Sequence[ca.Function],
+    name: str = "timescale",
+    *,
+    directory: str | Path | None = None,
+) -> list[ca.Function]:
+    """Compile ``functions`` into one shared library and load them back.
+
+    Args:
+        functions: CasADi functions (SX or MX), with distinct names.
+        name: stem of the library file (letters, digits, ``_``).
+        directory: cache folder (default :func:`cache_dir`).
+
+    Returns:
+        The loaded functions, in order; without a C compiler, the inputs themselves.
+    """
+    global _warned_no_compiler
+    functions = list(functions)
+    names = [f.name() for f in functions]
+    if len(set(names)) != len(names):
+        raise CompilationError(f"functions to compile must have distinct names, got {names}")
+    compiler = c_compiler()
+    if compiler is None:
+        if not _warned_no_compiler:
+            warnings.warn(
+                "no C compiler found (set CC or install gcc): timescale runs its CasADi "
+                "functions in CasADi's virtual machine, which is several times slower",
+                RuntimeWarning, stacklevel=2)
+            _warned_no_compiler = True
+        stats["virtual_machine"] += len(functions)
+        return functions
+    flags = _cflags()
+    key = library_key(functions, compiler, flags)
+    folder = Path(directory) if directory is not None else cache_dir()
+    folder.mkdir(parents=True, exist_ok=True)
+    lib = folder / f"{name}_{key[:20]}.so"
+    if not lib.exists():
+        with open(folder / f"{lib.name}.lock", "w") as lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)
+            if not lib.exists():
+                _build(functions, lib, compiler, flags, key)
+                stats["compiled"] += 1
+            else:
+                stats["loaded_from_cache"] += 1
+    else:
+        stats["loaded_from_cache"] += 1
+    loaded = [ca.external(n, str(lib)) for n in names]
+    for ext in loaded:
+        _native[id(ext)] = (lib, ext)
+    return loaded
+
+
+#: compiled externals -> library, so that :func:`native_batch` can find the C loop.
+_native: dict[int, tuple[Path, ca.Function]] = {}
+
+
+def native_batch(fn: ca.Function) -> NativeBatch | None:
+    """The one-call C batch evaluator of a function returned by :func:`compile_functions`,
+    or None for a function that was not compiled here (or has sparse inputs/outputs)."""
+    entry = _native.get(id(fn))
+    if entry is None or entry[1] is not fn:
+        return None
+    dense = all(fn.sparsity_in(i).is_dense() for i in range(fn.n_in())) and all(
+        fn.sparsity_out(j).is_dense() for j in range(fn.n_out()))
+    return NativeBatch(entry[0], fn) if dense else None
+
+
+def compile_function(fn: ca.Function, *, directory: str | Path | None = None) -> ca.Function:
+    """Compile one function (see :func:`compile_functions`)."""
+    return compile_functions([fn], fn.name(), directory=directory)[0]
+
+
+def _build(functions: list[ca.Function], lib: Path, compiler: str, flags: list[str],
+           key: str) -> None:
+    with tempfile.TemporaryDirectory(prefix="timescale_cg_") as tmp:
+        cname = f"ts_{key[:20]}.c"
+        gen = ca.CodeGenerator(cname, {"with_header": False})
+        for fn in functions:
+            gen.add(fn)
+        gen.generate(tmp + os.sep)
+        batch_c = os.path.join(tmp, "timescale_batch.c")
+        with open(batch_c, "w") as fh:
+            fh.write(_BATCH_C)
+        partial = lib.with_name(f".{lib.name}.{os.getpid()}.tmp")
+        cmd = [compiler, *flags, os.path.join(tmp, cname), batch_c, "-o", str(partial), "-lm"]
+        result = subprocess.run(cmd, capture_output=True, text=True)
+        if result.returncode != 0:
+            partial.unlink(missing_ok=True)
+            tail = "\n".join(result.stderr.strip().splitlines()[-5:])
+            raise CompilationError(
+                f"compiling {', '.join(f.name() for f in functions)} with {compiler} failed "
+                f"(exit {result.returncode}): {tail}")
+        os.replace(partial, lib)

@@ -1,0 +1,297 @@
+"""Geometric paths ``q = f(s)``, ``s0 <= s <= sf``, as symbolic CasADi expressions.
+
+A :class:`Path` holds ``f`` as an SX expression of the scalar path parameter
+``s``; its first and second derivatives ``f'(s)``, ``f''(s)`` are exact
+(CasADi differentiates the expression).  Two kinds ship:
+
+* analytic paths by name, e.g. ``paper-ellipse`` (the paper's section 6:
+  ``f1 = 0.4 (1 - cos s)``, ``f2 = 0.8 sin s``, ``s in [0, 2 pi]``);
+* C2 cubic splines through joint-space waypoints (:func:`spline_path`),
+  from an array or a CSV file (one row a waypoint, one column a joint),
+  parameterised on ``[0, 1]``.
+"""
+
+from __future__ import annotations
+
+import csv
+from collections.abc import Callable, Sequence
+from functools import cached_property
+from pathlib import Path as FilePath
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from .batch import BatchFunction, dense_function
+from .data import models_dir
+from .errors import PathError
+from .spline import cubic_coefficients
+from .tolerances import DUPLICATE_WAYPOINT_DISTANCE, PATH_LIMIT_CHECK_POINTS, POSITION_LIMIT_SLACK
+
+Expression = Callable[[ca.SX], ca.SX]
+
+
+class Path:
+    """A joint-space path ``q = f(s)`` with exact derivatives.
+
+    Args:
+        name: a label (used in reports and generated-code names).
+        expression: maps the SX scalar ``s`` to the SX column ``f(s)`` (n,).
+        s0, sf: the parameter interval, ``s0 < sf``.
+        breakpoints: interior values of ``s`` where a derivative of ``f`` may
+            jump (spline knots); planners treat them as candidate switch points.
+        waypoints: the waypoints the path was made from (K, n), if any.
+    """
+
+    def __init__(
+        self,
+        name: str,
+        expression: Expression,
+        s0: float,
+        sf: float,
+        breakpoints: Sequence[float] = (),
+        waypoints: np.ndarray | None = None,
+        description: str = "",
+    ) -> None:
+        if not (np.isfinite(s0) and np.isfinite(sf) and s0 < sf):
+            raise PathError(f"path {name!r}: interval [{s0}, {sf}] is not finite with s0 < sf")
+        self.name = name
+        self.s0, self.sf = float(s0), float(sf)
+        self.breakpoints = np.asarray(sorted(b for b in breakpoints if s0 < b < sf), float)
+        self.waypoints = None if waypoints is None else np.asarray(waypoints, float)
+        self.description = description
+        s = ca.SX.sym("s")
+        f = ca.vec(ca.SX(expression(s)))
+        self.dim = f.shape[0]
+        fd = ca.jacobian(f, s)
+        fdd = ca.jacobian(fd, s)
+        self._symbols = (s, f, fd, fdd)
+        self.function = dense_function("path", [s], [f, fd, fdd], ["s"], ["q", "dq_ds", "d2q_ds2"])
+        self._batch = BatchFunction(self.function)
+        self._check_finite_and_moving()
+
+    def __repr__(self) -> str:
+        return f"Path({self.name!r}, dim={self.dim}, s in [{self.s0:g}, {self.sf:g}])"
+
+    def symbolic(self, s: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:
+        """``f(s), f'(s), f''(s)`` as SX expressions of the given symbol ``s``."""
+        s_own, f, fd, fdd = self._symbols
+        return tuple(ca.substitute([f, fd, fdd], [s_own], [s]))
+
+    def __call__(self, s: float | np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``f, f', f''`` at ``s``: each (n,) for a scalar ``s``, (N, n) for N values."""
+        s = np.asarray(s, dtype=float)
+        if s.ndim == 0:
+            return self._batch(s.reshape(1))
+        return self._batch(s.reshape(-1, 1))
+
+    def grid(self, n_points: int) -> np.ndarray:
+        """``n_points`` evenly spaced values of ``s`` from ``s0`` to ``sf``."""
+        return np.linspace(self.s0, self.sf, n_points)
+
+    @cached_property
+    def length(self) -> float:
+        """Joint-space arc length ``integral |f'(s)| ds`` (rad or m), by the trapezoidal rule."""
+        s = self.grid(PATH_LIMIT_CHECK_POINTS)
+        speed = np.linalg.norm(self(s)[1], axis=1)
+        return float(np.sum(0.5 * (speed[1:] + speed[:-1]) * np.diff(s)))
+
+    def _check_finite_and_moving(self) -> None:
+        s = self.grid(PATH_LIMIT_CHECK_POINTS)
+        values = self(s)
+        for what, arr in zip(("f", "f'", "f''"), values):
+            bad = ~np.isfinite(arr)
+            if bad.any():
+                k, j = np.argwhere(bad)[0]
+                raise PathError(
+                    f"path {self.name!r}: {what}(s) is {arr[k, j]} at s = {s[k]:.6g} "
+                    f"(coordinate {j + 1}); expected finite values")
+        if self.length <= DUPLICATE_WAYPOINT_DISTANCE:
+            raise PathError(f"path {self.name!r} has zero length: f(s) does not move on "
+                            f"[{self.s0:g}, {self.sf:g}]")
+
+    def check_fits(self, robot: Any) -> None:
+        """Raise :class:`PathError` unless the path fits the robot.
+
+        Checks the dimension, the waypoints against the joint position limits,
+        and the whole path on a fine grid (a spline can overshoot between waypoints).
+        """
+        if self.dim != robot.n:
+            raise PathError(
+                f"path {self.name!r} has {self.dim} coordinates but robot {robot.name!r} has "
+                f"{robot.n} joints ({', '.join(robot.joint_names)})")
+        lo = robot.limits.lower - POSITION_LIMIT_SLACK
+        hi = robot.limits.upper + POSITION_LIMIT_SLACK
+        if self.waypoints is not None:
+            _check_rows_in_limits(self.waypoints, lo, hi, robot, f"path {self.name!r} waypoint")
+        s = self.grid(PATH_LIMIT_CHECK_POINTS)
+        q = self(s)[0]
+        bad = (q < lo) | (q > hi)
+        if bad.any():
+            k, j = np.argwhere(bad)[0]
+            raise PathError(
+                f"path {self.name!r} leaves the position limits of joint "
+                f"{robot.joint_names[j]!r} at s = {s[k]:.6g}: q = {q[k, j]:.6g}, limits "
+                f"[{robot.limits.lower[j]:.6g}, {robot.limits.upper[j]:.6g}]")
+
+
+def _check_rows_in_limits(rows, lo, hi, robot, what) -> None:
+    bad = (rows < lo) | (rows > hi)
+    if bad.any():
+        k, j = np.argwhere(bad)[0]
+        raise PathError(
+            f"{what} {k + 1} has joint {robot.joint_names[j]!r} = {rows[k, j]:.6g}, outside "
+            f"its limits [{robot.limits.lower[j]:.6g}, {robot.limits.upper[j]:.6g}]")
+
+
+# -- analytic paths -------------------------------------------------------------
+def paper_ellipse() -> Path:
+    """The paper's path: ``f1 = 0.4 (1 - cos s)``, ``f2 = 0.8 sin s``, ``s in [0, 2 pi]``."""
+    return Path(
+        "paper-ellipse",
+        lambda s: ca.vertcat(0.4 * (1 - ca.cos(s)), 0.8 * ca.sin(s)),
+        0.0, 2 * np.pi,
+        description="Dahl & Nielsen sec. 6: f1 = 0.4 (1 - cos s), f2 = 0.8 sin s",
+    )
+
+
+ANALYTIC_PATHS: dict[str, Callable[[], Path]] = {"paper-ellipse": paper_ellipse}
+
+
+# -- splines -------------------------------------------------------------------
+def spline_path(
+    waypoints: np.ndarray | Sequence[Sequence[float]],
+    *,
+    name: str = "spline",
+    parameterization: str = "chord",
+    end_condition: str = "clamped",
+    start_derivative: np.ndarray | None = None,
+    end_derivative: np.ndarray | None = None,
+) -> Path:
+    """A C2 cubic spline through joint-space waypoints, parameterised on ``s in [0, 1]``.
+
+    Args:
+        waypoints: (K, n) array, one row a waypoint, K >= 2.
+        parameterization: knot placement: ``"chord"`` (proportional to the
+            joint-space distance between waypoints) or ``"uniform"``.
+        end_condition: ``"clamped"`` (``f'`` given at the ends, default zero:
+            the path starts and stops at rest) or ``"natural"`` (``f'' = 0``).
+        start_derivative, end_derivative: ``df/ds`` (n,) at the ends, for clamped.
+
+    Raises:
+        PathError: fewer than 2 waypoints, NaN/inf, consecutive duplicates, bad option.
+    """
+    wp = _checked_waypoints(waypoints, name)
+    K, n = wp.shape
+    step = np.linalg.norm(np.diff(wp, axis=0), axis=1)
+    if parameterization == "chord":
+        knots = np.concatenate([[0.0], np.cumsum(step)]) / step.sum()
+    elif parameterization == "uniform":
+        knots = np.linspace(0.0, 1.0, K)
+    else:
+        raise PathError(f"parameterization {parameterization!r}: expected 'chord' or 'uniform'")
+    if end_condition not in ("clamped", "natural"):
+        raise PathError(f"end_condition {end_condition!r}: expected 'clamped' or 'natural'")
+    for what, d in (("start_derivative", start_derivative), ("end_derivative", end_derivative)):
+        if d is not None and np.shape(d) != (n,):
+            raise PathError(f"{what} has shape {np.shape(d)}, expected ({n},)")
+    coef = cubic_coefficients(knots, wp, end_condition, start_derivative, end_derivative)
+
+    def expression(s: ca.SX) -> ca.SX:
+        pieces = []
+        for k in range(K - 1):
+            h = s - knots[k]
+            c = coef[k]
+            pieces.append(ca.DM(c[0]) + h * (ca.DM(c[1]) + h * (ca.DM(c[2]) + h * ca.DM(c[3]))))
+        out = pieces[-1]
+        for k in range(K - 3, -1, -1):
+            out = ca.if_else(s < knots[k + 1], pieces[k], out)
+        return out
+
+    return Path(name, expression, 0.0, 1.0, breakpoints=knots[1:-1], waypoints=wp,
+                description=f"C2 cubic spline through {K} waypoints ({end_condition}, "
+                            f"{parameterization} knots)")
+
+
+def _checked_waypoints(waypoints: Any, name: str) -> np.ndarray:
+    try:
+        wp = np.asarray(waypoints, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise PathError(f"path {name!r}: waypoints are not a numeric array: {exc}") from exc
+    if wp.ndim != 2:
+        raise PathError(f"path {name!r}: waypoints have shape {wp.shape}, expected (K, n)")
+    if wp.shape[0] < 2:
+        raise PathError(f"path {name!r}: {wp.shape[0]} waypoint(s), expected at least 2")
+    bad = ~np.isfinite(wp)
+    if bad.any():
+        k, j = np.argwhere(bad)[0]
+        raise PathError(f"path {name!r}: waypoint {k + 1}, joint {j + 1} is {wp[k, j]}, "
+                        "expected a finite number")
+    step = np.linalg.norm(np.diff(wp, axis=0), axis=1)
+    dup = np.flatnonzero(step <= DUPLICATE_WAYPOINT_DISTANCE)
+    if dup.size:
+        k = dup[0]
+        raise PathError(f"path {name!r}: waypoints {k + 1} and {k + 2} are the same point "
+                        f"{wp[k].tolist()}; expected consecutive waypoints to differ")
+    return wp
+
+
+def read_waypoints_csv(path: str | FilePath) -> np.ndarray:
+    """Read waypoints from a CSV file: one row a waypoint, one column a joint.
+
+    A first row that is not numeric is taken as a header.  Empty lines and
+    lines starting with ``#`` are skipped.
+    """
+    path = FilePath(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise PathError(f"waypoint file {str(path)!r} cannot be read: {exc.strerror}") from exc
+    rows = [r for r in csv.reader(text.splitlines())
+            if r and any(c.strip() for c in r) and not r[0].lstrip().startswith("#")]
+    if rows and not _numeric_row(rows[0]):
+        rows = rows[1:]
+    values = []
+    for i, row in enumerate(rows):
+        try:
+            values.append([float(c) for c in row])
+        except ValueError as exc:
+            raise PathError(f"waypoint file {path.name}: row {i + 1} {row} is not numeric") from exc
+    if len({len(r) for r in values}) > 1:
+        widths = [len(r) for r in values]
+        k = next(i for i, w in enumerate(widths) if w != widths[0])
+        raise PathError(f"waypoint file {path.name}: row {k + 1} has {widths[k]} columns, "
+                        f"row 1 has {widths[0]}")
+    if not values:
+        raise PathError(f"waypoint file {path.name} has no waypoints")
+    return np.array(values)
+
+
+def _numeric_row(row: list[str]) -> bool:
+    try:
+        [float(c) for c in row]
+    except ValueError:
+        return False
+    return True
+
+
+def path_names() -> list[str]:
+    """Names :func:`load_path` accepts besides CSV file paths."""
+    return list(ANALYTIC_PATHS) + sorted(p.stem for p in (models_dir() / "paths").glob("*.csv"))
+
+
+def load_path(name_or_csv: str | FilePath, **spline_options: Any) -> Path:
+    """A path by name (``paper-ellipse``, or a CSV in ``models/paths/``) or from a CSV file.
+
+    CSV paths are splined with :func:`spline_path` (options passed on).
+    """
+    key = str(name_or_csv)
+    if key in ANALYTIC_PATHS:
+        return ANALYTIC_PATHS[key]()
+    shipped = models_dir() / "paths" / f"{key}.csv"
+    file = shipped if shipped.is_file() else FilePath(key)
+    if file.is_file():
+        name = file.stem if file is shipped else key
+        return spline_path(read_waypoints_csv(file), name=name, **spline_options)
+    raise PathError(f"unknown path {key!r}: expected one of {', '.join(path_names())} "
+                    "or the path of a CSV file of waypoints")

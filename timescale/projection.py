@@ -1,0 +1,123 @@
+"""The robot's dynamics projected onto a path: ``a1..a4(s)`` of paper eq. (2).
+
+Along ``q = f(s)``, with ``q' = f'(s) s'`` and ``q'' = f'(s) s'' + f''(s) s'^2``,
+
+    a1(s) s'' + a2(s) s'^2 + a3(s) s' + a4(s) = tau                       (2)
+
+    a1 = M(f) f'                      (inertia along the path)
+    a2 = M(f) f'' + c(f, f')          (quadratic velocity term)
+    a3 = D f'                         (viscous friction, kept separate)
+    a4 = g(f)                         (gravity)
+
+The rigid-body terms come from inverse dynamics alone (toppra's trick, done
+symbolically): ``a4 = ID(f, 0, 0)``, ``a1 = ID(f, 0, f') - a4``,
+``a2 = ID(f, f', f'') - a4``; common subexpressions are shared (``casadi.cse``).
+
+:class:`ProjectedDynamics` is the one seam between the robot and everything
+after it: planners, the on-line scaler and the generated C read it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path as FilePath
+
+import casadi as ca
+import numpy as np
+
+from .batch import BatchFunction, dense_function
+from .compile import compile_function
+from .errors import TimescaleError
+from .paths import Path
+from .robot import Robot, _c_name
+
+
+@dataclass(frozen=True)
+class PathSample:
+    """Path and projected dynamics on a grid of N values of ``s``.
+
+    ``q, dq, ddq``: ``f, f', f''`` (N, n).  ``a1..a4``: coefficients of eq. (2)
+    (N, n), in torque units per (1/s^2, 1/s^2, 1/s, 1) of ``s''``, ``s'^2``, ``s'``, 1.
+    """
+
+    s: np.ndarray
+    q: np.ndarray
+    dq: np.ndarray
+    ddq: np.ndarray
+    a1: np.ndarray
+    a2: np.ndarray
+    a3: np.ndarray
+    a4: np.ndarray
+
+    def torque(self, sd: np.ndarray, sdd: np.ndarray) -> np.ndarray:
+        """Joint torques (N, n) of eq. (2) for path speed ``sd`` and acceleration ``sdd`` (N,)."""
+        sd = np.asarray(sd, float)[:, None]
+        sdd = np.asarray(sdd, float)[:, None]
+        return self.a1 * sdd + self.a2 * sd**2 + self.a3 * sd + self.a4
+
+
+class ProjectedDynamics:
+    """``a1..a4(s)`` of a robot along a path, symbolic and compiled.
+
+    Args:
+        robot: the robot (its model gives M, c, g, D and the torque limits).
+        path: the path; it must fit the robot (dimension, position limits).
+        compiled: evaluate numbers through generated C (cached on disk); if
+            False, through CasADi's virtual machine.
+        cache_dir: compiled-library cache folder (default :func:`timescale.compile.cache_dir`).
+    """
+
+    def __init__(self, robot: Robot, path: Path, *, compiled: bool = True,
+                 cache_dir: str | FilePath | None = None) -> None:
+        path.check_fits(robot)
+        self.robot, self.path, self.n = robot, path, robot.n
+        s = ca.SX.sym("s")
+        f, fd, fdd = path.symbolic(s)
+        a1, a2, a3, a4 = self.symbolic(s)
+        name = f"projection_{_c_name(robot.name)}_{_c_name(path.name)}"
+        self.function = dense_function(
+            name, [s], [f, fd, fdd, a1, a2, a3, a4],
+            ["s"], ["q", "dq_ds", "d2q_ds2", "a1", "a2", "a3", "a4"])
+        fn = compile_function(self.function, directory=cache_dir) if compiled else self.function
+        self.compiled = compiled
+        self._batch = BatchFunction(fn)
+
+    def __repr__(self) -> str:
+        return f"ProjectedDynamics(robot={self.robot.name!r}, path={self.path.name!r})"
+
+    @property
+    def s0(self) -> float:
+        return self.path.s0
+
+    @property
+    def sf(self) -> float:
+        return self.path.sf
+
+    def symbolic(self, s: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
+        """``a1, a2, a3, a4`` as SX expressions (n,) of the symbol ``s``."""
+        f, fd, fdd = self.path.symbolic(s)
+        zero = ca.SX.zeros(self.n)
+        tree = self.robot.tree
+        a4 = tree.rnea(f, zero, zero)
+        a1 = tree.rnea(f, zero, fd) - a4
+        a2 = tree.rnea(f, fd, fdd) - a4
+        a3 = ca.DM(self.robot.damping) * fd
+        return tuple(ca.cse([a1, a2, a3, a4]))
+
+    def sample(self, s: np.ndarray | float) -> PathSample:
+        """Path and coefficients at the values ``s`` (N,), in one batched call."""
+        s = np.atleast_1d(np.asarray(s, dtype=float)).reshape(-1)
+        if s.size == 0:
+            raise TimescaleError("sample needs at least one value of s")
+        lo, hi = self.path.s0, self.path.sf
+        if np.any(~np.isfinite(s)) or s.min() < lo - 1e-12 or s.max() > hi + 1e-12:
+            raise TimescaleError(
+                f"s must lie in [{lo:g}, {hi:g}], got values in [{s.min():g}, {s.max():g}]")
+        out = self._batch(s.reshape(-1, 1))
+        return PathSample(s, *out)
+
+
+def project(robot: Robot, path: Path, *, compiled: bool = True,
+            cache_dir: str | FilePath | None = None) -> ProjectedDynamics:
+    """Project ``robot``'s dynamics onto ``path``: the :class:`ProjectedDynamics` of eq. (2)."""
+    return ProjectedDynamics(robot, path, compiled=compiled, cache_dir=cache_dir)

@@ -1,0 +1,261 @@
+"""Symbolic rigid-body algorithms over a kinematic tree taken from Pinocchio.
+
+Pinocchio supplies the tree (parents, joint placements, joint axes, link
+inertias, armature); this module builds, as CasADi SX expressions,
+
+* :meth:`KinematicTree.rnea` - inverse dynamics, recursive Newton-Euler,
+* :meth:`KinematicTree.crba` - joint-space mass matrix, composite rigid body,
+* :meth:`KinematicTree.aba` - forward dynamics, articulated body algorithm,
+
+in Pinocchio's conventions (local frames, linear-angular spatial vectors), so
+that they can be checked against ``pinocchio.rnea / crba / aba`` number for
+number.  Friction is not part of these: :class:`timescale.robot.Robot` adds it.
+
+Coordinates: one scalar per degree of freedom.  A continuous (unbounded
+revolute) joint, which Pinocchio stores as ``(cos q, sin q)``, is the angle
+``q`` here.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from . import spatial as sp
+from .errors import RobotModelError
+
+#: Pinocchio joint short names that timescale supports, and what they are.
+_AXES = {"X": (1.0, 0.0, 0.0), "Y": (0.0, 1.0, 0.0), "Z": (0.0, 0.0, 1.0)}
+
+
+@dataclass(frozen=True)
+class TreeJoint:
+    """One 1-DoF joint of the tree and the link it carries.
+
+    Attributes:
+        name: joint name.
+        parent: index of the parent joint in the tree (-1 for the base).
+        rotation, translation: placement of the joint frame in the parent joint
+            frame at zero joint position (3x3, 3; m).
+        kind: ``"revolute"`` or ``"prismatic"``.
+        axis: unit joint axis in the joint frame (3,).
+        unbounded: continuous joint (Pinocchio stores it as cos/sin).
+        mass, com, inertia: link mass (kg), centre of mass in the joint frame (m),
+            rotational inertia about the com (kg m^2).
+        armature: rotor inertia added on the diagonal of the mass matrix.
+    """
+
+    name: str
+    parent: int
+    rotation: np.ndarray
+    translation: np.ndarray
+    kind: str
+    axis: np.ndarray
+    unbounded: bool
+    mass: float
+    com: np.ndarray
+    inertia: np.ndarray
+    armature: float
+
+    @property
+    def subspace(self) -> np.ndarray:
+        """Motion subspace ``S`` (6,), linear-angular."""
+        z = np.zeros(3)
+        return np.concatenate([z, self.axis] if self.kind == "revolute" else [self.axis, z])
+
+    def transform(self, q: ca.SX) -> tuple[ca.SX, ca.SX]:
+        """Parent-from-joint transform ``(R, p)`` at joint position ``q``."""
+        Rp = ca.SX(ca.DM(self.rotation))
+        pp = ca.SX(ca.DM(self.translation))
+        if self.kind == "revolute":
+            return Rp @ sp.axis_rotation(self.axis, q), pp
+        return Rp, pp + Rp @ ca.DM(self.axis) * q
+
+
+def _joint_kind(joint_model, name: str) -> tuple[str, np.ndarray, bool]:
+    short = joint_model.shortname()
+    kind_map = {
+        "JointModelR": ("revolute", False),
+        "JointModelRUB": ("revolute", True),
+        "JointModelP": ("prismatic", False),
+    }
+    for prefix, (kind, unbounded) in kind_map.items():
+        rest = short[len(prefix):]
+        if short.startswith(prefix) and rest in _AXES:
+            return kind, np.array(_AXES[rest]), unbounded
+    unaligned = {
+        "JointModelRevoluteUnaligned": ("revolute", False),
+        "JointModelRevoluteUnboundedUnaligned": ("revolute", True),
+        "JointModelPrismaticUnaligned": ("prismatic", False),
+    }
+    if short in unaligned:
+        kind, unbounded = unaligned[short]
+        axis = np.asarray(joint_model.extract().axis, dtype=float)
+        return kind, axis / np.linalg.norm(axis), unbounded
+    raise RobotModelError(
+        f"joint {name!r} has type {short}, which timescale does not support "
+        "(expected a revolute, continuous or prismatic joint about an axis)"
+    )
+
+
+class KinematicTree:
+    """A tree of 1-DoF joints with the symbolic algorithms over it.
+
+    Args:
+        joints: joints in Pinocchio's order (each parent before its children).
+        gravity: gravity acceleration in the base frame (3,), m/s^2.
+    """
+
+    def __init__(self, joints: list[TreeJoint], gravity: np.ndarray) -> None:
+        self.joints = joints
+        self.gravity = np.asarray(gravity, dtype=float)
+        self.n = len(joints)
+
+    @classmethod
+    def from_pinocchio(cls, model) -> KinematicTree:
+        """Extract the tree of a ``pinocchio.Model`` whose joints all have one DoF."""
+        joints = []
+        for i in range(1, model.njoints):
+            jm = model.joints[i]
+            name = model.names[i]
+            if jm.nv != 1:
+                raise RobotModelError(
+                    f"joint {name!r} has {jm.nv} degrees of freedom ({jm.shortname()}); "
+                    "timescale supports 1-DoF joints only"
+                )
+            kind, axis, unbounded = _joint_kind(jm, name)
+            placement = model.jointPlacements[i]
+            inertia = model.inertias[i]
+            joints.append(
+                TreeJoint(
+                    name=name,
+                    parent=model.parents[i] - 1,
+                    rotation=np.array(placement.rotation),
+                    translation=np.array(placement.translation),
+                    kind=kind,
+                    axis=axis,
+                    unbounded=unbounded,
+                    mass=float(inertia.mass),
+                    com=np.array(inertia.lever),
+                    inertia=np.array(inertia.inertia),
+                    armature=float(model.armature[jm.idx_v]),
+                )
+            )
+        return cls(joints, np.array(model.gravity.linear))
+
+    # -- kinematics shared by the algorithms ---------------------------------
+    def _transforms(self, q: ca.SX) -> list[tuple[ca.SX, ca.SX]]:
+        return [j.transform(q[i]) for i, j in enumerate(self.joints)]
+
+    def rnea(self, q: ca.SX, v: ca.SX, a: ca.SX) -> ca.SX:
+        """Inverse dynamics ``tau = M(q) a + C(q, v) v + g(q)`` (rigid body and armature).
+
+        Args: q (n,) rad or m; v (n,) rad/s or m/s; a (n,) rad/s^2 or m/s^2.
+        Returns: tau (n,), N m or N.
+        """
+        X = self._transforms(q)
+        zero = ca.SX.zeros(3)
+        vel, acc, frc = [], [], []
+        for i, j in enumerate(self.joints):
+            R, p = X[i]
+            if j.parent < 0:
+                vp, wp = zero, zero
+                avp, awp = ca.SX(ca.DM(-self.gravity)), zero
+            else:
+                (vp, wp), (avp, awp) = vel[j.parent], acc[j.parent]
+            vi, wi = sp.motion_act_inv(R, p, vp, wp)
+            ai, bi = sp.motion_act_inv(R, p, avp, awp)
+            u = ca.DM(j.axis)
+            if j.kind == "revolute":
+                sv, sw = zero, u * v[i]
+                sa, sb = zero, u * a[i]
+            else:
+                sv, sw = u * v[i], zero
+                sa, sb = u * a[i], zero
+            # bias acceleration of the joint: v_i x (S qdot), with v_i the link velocity
+            vi, wi = vi + sv, wi + sw
+            cv, cw = sp.motion_cross(vi, wi, sv, sw)
+            ai, bi = ai + sa + cv, bi + sb + cw
+            vel.append((vi, wi))
+            acc.append((ai, bi))
+            hf, hn = sp.inertia_apply(j.mass, j.com, j.inertia, vi, wi)
+            ff, fn = sp.inertia_apply(j.mass, j.com, j.inertia, ai, bi)
+            gf, gn = sp.force_cross(vi, wi, hf, hn)
+            frc.append([ff + gf, fn + gn])
+        tau = [None] * self.n
+        for i in reversed(range(self.n)):
+            j = self.joints[i]
+            f, n = frc[i]
+            u = ca.DM(j.axis)
+            tau[i] = ca.dot(u, n if j.kind == "revolute" else f) + j.armature * a[i]
+            if j.parent >= 0:
+                R, p = X[i]
+                pf, pn = sp.force_act(R, p, f, n)
+                frc[j.parent][0] = frc[j.parent][0] + pf
+                frc[j.parent][1] = frc[j.parent][1] + pn
+        return ca.vertcat(*tau)
+
+    def crba(self, q: ca.SX) -> ca.SX:
+        """Joint-space mass matrix ``M(q)`` (n x n), composite rigid body algorithm."""
+        X = self._transforms(q)
+        Xinv = [sp.motion_inv_matrix(R, p) for R, p in X]
+        Ic = [ca.SX(ca.DM(sp.spatial_inertia_matrix(j.mass, j.com, j.inertia)))
+              for j in self.joints]
+        S = [ca.DM(j.subspace) for j in self.joints]
+        M = ca.SX.zeros(self.n, self.n)
+        for i in reversed(range(self.n)):
+            j = self.joints[i]
+            if j.parent >= 0:
+                Ic[j.parent] = Ic[j.parent] + Xinv[i].T @ Ic[i] @ Xinv[i]
+        for i in range(self.n):
+            F = Ic[i] @ S[i]
+            M[i, i] = ca.dot(S[i], F) + self.joints[i].armature
+            k = i
+            while self.joints[k].parent >= 0:
+                F = Xinv[k].T @ F
+                k = self.joints[k].parent
+                M[i, k] = ca.dot(S[k], F)
+                M[k, i] = M[i, k]
+        return M
+
+    def aba(self, q: ca.SX, v: ca.SX, tau: ca.SX) -> ca.SX:
+        """Forward dynamics ``a = M(q)^-1 (tau - C(q, v) v - g(q))``, articulated body algorithm.
+
+        Args: q, v (n,); tau (n,) N m or N.  Returns: a (n,).
+        """
+        X = self._transforms(q)
+        Xinv = [sp.motion_inv_matrix(R, p) for R, p in X]
+        S = [ca.DM(j.subspace) for j in self.joints]
+        vel, cbias, IA, pA = [], [], [], []
+        for i, j in enumerate(self.joints):
+            vp = ca.SX.zeros(6) if j.parent < 0 else vel[j.parent]
+            vJ = S[i] * v[i]
+            vi = Xinv[i] @ vp + vJ
+            vel.append(vi)
+            cbias.append(sp.motion_cross_matrix(vi[:3], vi[3:]) @ vJ)
+            Ii = ca.SX(ca.DM(sp.spatial_inertia_matrix(j.mass, j.com, j.inertia)))
+            IA.append(Ii)
+            h = Ii @ vi
+            gf, gn = sp.force_cross(vi[:3], vi[3:], h[:3], h[3:])
+            pA.append(ca.vertcat(gf, gn))
+        U, D, u = [None] * self.n, [None] * self.n, [None] * self.n
+        for i in reversed(range(self.n)):
+            j = self.joints[i]
+            U[i] = IA[i] @ S[i]
+            D[i] = ca.dot(S[i], U[i]) + j.armature
+            u[i] = tau[i] - ca.dot(S[i], pA[i])
+            if j.parent >= 0:
+                Ia = IA[i] - (U[i] @ U[i].T) / D[i]
+                pa = pA[i] + Ia @ cbias[i] + U[i] * (u[i] / D[i])
+                IA[j.parent] = IA[j.parent] + Xinv[i].T @ Ia @ Xinv[i]
+                pA[j.parent] = pA[j.parent] + Xinv[i].T @ pa
+        a0 = ca.SX(ca.DM(np.concatenate([-self.gravity, np.zeros(3)])))
+        acc, qdd = [None] * self.n, [None] * self.n
+        for i, j in enumerate(self.joints):
+            ap = a0 if j.parent < 0 else acc[j.parent]
+            ai = Xinv[i] @ ap + cbias[i]
+            qdd[i] = (u[i] - ca.dot(U[i], ai)) / D[i]
+            acc[i] = ai + S[i] * qdd[i]
+        return ca.vertcat(*qdd)

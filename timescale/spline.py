@@ -1,0 +1,63 @@
+"""Cubic spline coefficients through waypoints (numpy; done once, before anything symbolic).
+
+The spline is C2: value, first and second derivative are continuous at the
+interior knots.  End conditions:
+
+* ``"clamped"`` - given first derivatives at both ends (default zero: the path
+  starts and stops with zero path velocity ``dq/ds``);
+* ``"natural"`` - zero second derivatives at both ends.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def cubic_coefficients(
+    knots: np.ndarray,
+    values: np.ndarray,
+    end_condition: str = "clamped",
+    start_derivative: np.ndarray | None = None,
+    end_derivative: np.ndarray | None = None,
+) -> np.ndarray:
+    """Coefficients ``c`` of shape (K-1, 4, n) so that on ``[t_k, t_{k+1}]``
+
+        f(s) = c[k,0] + c[k,1] h + c[k,2] h^2 + c[k,3] h^3,   h = s - t_k.
+
+    Args:
+        knots: strictly increasing ``t`` (K,).
+        values: waypoints (K, n).
+        end_condition: ``"clamped"`` or ``"natural"``.
+        start_derivative, end_derivative: ``df/ds`` at the ends for ``"clamped"`` (n,).
+    """
+    t = np.asarray(knots, dtype=float)
+    y = np.asarray(values, dtype=float)
+    K, n = y.shape
+    h = np.diff(t)
+    # Unknowns: second derivatives m_k at the knots; standard tridiagonal system.
+    A = np.zeros((K, K))
+    rhs = np.zeros((K, n))
+    slope = np.diff(y, axis=0) / h[:, None]
+    for k in range(1, K - 1):
+        A[k, k - 1] = h[k - 1]
+        A[k, k] = 2.0 * (h[k - 1] + h[k])
+        A[k, k + 1] = h[k]
+        rhs[k] = 6.0 * (slope[k] - slope[k - 1])
+    if end_condition == "natural":
+        A[0, 0] = A[-1, -1] = 1.0
+    elif end_condition == "clamped":
+        d0 = np.zeros(n) if start_derivative is None else np.asarray(start_derivative, float)
+        d1 = np.zeros(n) if end_derivative is None else np.asarray(end_derivative, float)
+        A[0, 0], A[0, 1] = 2.0 * h[0], h[0]
+        rhs[0] = 6.0 * (slope[0] - d0)
+        A[-1, -2], A[-1, -1] = h[-1], 2.0 * h[-1]
+        rhs[-1] = 6.0 * (d1 - slope[-1])
+    else:
+        raise ValueError(f"end_condition {end_condition!r}: expected 'clamped' or 'natural'")
+    m = np.linalg.solve(A, rhs)
+    c = np.empty((K - 1, 4, n))
+    c[:, 0] = y[:-1]
+    c[:, 1] = slope - h[:, None] * (2.0 * m[:-1] + m[1:]) / 6.0
+    c[:, 2] = m[:-1] / 2.0
+    c[:, 3] = (m[1:] - m[:-1]) / (6.0 * h[:, None])
+    return c
