@@ -198,15 +198,15 @@ def spline_path(
     coef = cubic_coefficients(knots, wp, end_condition, start_derivative, end_derivative)
 
     def expression(s: ca.SX) -> ca.SX:
-        pieces = []
-        for k in range(K - 1):
-            h = s - knots[k]
-            c = coef[k]
-            pieces.append(ca.DM(c[0]) + h * (ca.DM(c[1]) + h * (ca.DM(c[2]) + h * ca.DM(c[3]))))
-        out = pieces[-1]
+        # Select the interval's knot and coefficients first (constants: their
+        # derivative is zero), then evaluate one polynomial in Horner form.
+        start, c = ca.DM(knots[K - 2]), [ca.DM(coef[K - 2, i]) for i in range(4)]
         for k in range(K - 3, -1, -1):
-            out = ca.if_else(s < knots[k + 1], pieces[k], out)
-        return out
+            inside = s < knots[k + 1]
+            start = ca.if_else(inside, knots[k], start)
+            c = [ca.if_else(inside, ca.DM(coef[k, i]), c[i]) for i in range(4)]
+        h = s - start
+        return c[0] + h * (c[1] + h * (c[2] + h * c[3]))
 
     return Path(name, expression, 0.0, 1.0, breakpoints=knots[1:-1], waypoints=wp,
                 description=f"C2 cubic spline through {K} waypoints ({end_condition}, "

@@ -1,0 +1,96 @@
+"""Generated C: same numbers as CasADi's VM, cache reused across processes, VM fallback."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import textwrap
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from timescale import compile as tc
+from timescale.batch import BatchFunction
+
+
+def _test_function(tag: str) -> ca.Function:
+    x = ca.SX.sym("x", 3)
+    y = ca.SX.sym("y")
+    return ca.Function(f"f_{tag}", [x, y], [ca.sin(x) * y + x[0] ** 3, ca.densify(ca.diag(x))],
+                       ["x", "y"], ["a", "M"])
+
+
+def test_compiled_matches_vm(tmp_path, rng):
+    fn = _test_function("vm")
+    compiled = tc.compile_function(fn, directory=tmp_path)
+    x = rng.normal(size=(100, 3))
+    y = rng.normal(size=(100, 1))
+    fast = BatchFunction(compiled)
+    assert fast.native is not None
+    a1, M1 = fast(x, y)
+    a2, M2 = BatchFunction(fn)(x, y)
+    assert a1.shape == (100, 3) and M1.shape == (100, 3, 3)
+    assert np.abs(a1 - a2).max() <= 1e-12 and np.abs(M1 - M2).max() <= 1e-12
+    np.testing.assert_allclose(M1[5], np.diag(x[5]), atol=0)
+    single = fast(x[0], y[0])
+    np.testing.assert_allclose(single[0], a2[0], atol=1e-12)
+
+
+SCRIPT = textwrap.dedent("""
+    import casadi as ca, json, sys
+    from timescale import compile as tc
+    x = ca.SX.sym("x", 3); y = ca.SX.sym("y")
+    fn = ca.Function("f_cache", [x, y], [ca.sin(x) * y + x[0] ** 3], ["x", "y"], ["a"])
+    out = tc.compile_function(fn, directory=sys.argv[1])
+    print(json.dumps({**tc.stats, "value": float(out([1, 2, 3], 2)[0])}))
+""")
+
+
+def _run(directory):
+    import json
+
+    res = subprocess.run([sys.executable, "-c", SCRIPT, str(directory)], capture_output=True,
+                         text=True, check=True)
+    return json.loads(res.stdout.strip().splitlines()[-1])
+
+
+def test_cache_reused_by_a_second_process(tmp_path):
+    first = _run(tmp_path)
+    second = _run(tmp_path)
+    assert first["compiled"] == 1 and first["loaded_from_cache"] == 0
+    assert second["compiled"] == 0 and second["loaded_from_cache"] == 1
+    assert first["value"] == second["value"] == pytest.approx(np.sin(1) * 2 + 1)
+    assert len(list(tmp_path.glob("*.so"))) == 1
+
+
+def test_concurrent_compilation_is_safe(tmp_path):
+    procs = [subprocess.Popen([sys.executable, "-c", SCRIPT, str(tmp_path)],
+                              stdout=subprocess.PIPE, text=True) for _ in range(3)]
+    outs = [p.communicate()[0] for p in procs]
+    assert all(p.returncode == 0 for p in procs), outs
+    assert len(list(tmp_path.glob("*.so"))) == 1
+    assert not list(tmp_path.glob(".*.tmp"))
+
+
+def test_no_compiler_falls_back_with_one_warning(tmp_path, monkeypatch):
+    monkeypatch.setenv("CC", "no-such-compiler-xyz")
+    monkeypatch.setattr(tc, "_warned_no_compiler", False)
+    fn = _test_function("nocc")
+    with pytest.warns(RuntimeWarning, match="no C compiler found"):
+        out = tc.compile_function(fn, directory=tmp_path)
+    assert out is fn
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        tc.compile_function(_test_function("nocc2"), directory=tmp_path)  # no second warning
+    assert not list(tmp_path.glob("*.so"))
+
+
+def test_broken_compiler_is_a_clear_error(tmp_path, monkeypatch):
+    monkeypatch.setenv("CC", "false")
+    with pytest.raises(tc.CompilationError, match="f_broken.*failed"):
+        tc.compile_function(_test_function("broken"), directory=tmp_path)
+    assert os.listdir(tmp_path) == [] or not list(tmp_path.glob("*.so"))

@@ -1,0 +1,140 @@
+"""The ``timescale`` command line.
+
+Subcommands import CasADi and Pinocchio only when they run, so ``timescale
+--help`` stays fast.  Bad input exits with status 2 and one line on stderr
+beginning ``error:``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+
+EPILOG = """examples:
+  timescale robots
+  timescale project --robot lab2 --path paper-ellipse --grid 9
+  timescale project --robot panda --path my_waypoints.csv --out coefficients.csv
+"""
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="timescale",
+        description="Torque-limited path following by on-line trajectory time scaling "
+                    "(Dahl & Nielsen): robot dynamics projected onto a path, compiled to C.",
+        epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+    r = sub.add_parser("robots", help="list the built-in and example-robot-data robots",
+                       description="List robot names with their DOF and torque limits.",
+                       epilog="example:\n  timescale robots",
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    r.add_argument("--json", metavar="FILE|-", help="write the list as JSON")
+    pr = sub.add_parser(
+        "project", help="project a robot's dynamics onto a path: a1..a4(s) of eq. (2)",
+        description="Evaluate a1..a4(s) of a1 s'' + a2 s'^2 + a3 s' + a4 = tau on a grid of s.",
+        epilog="example:\n  timescale project --robot ur5 --path ur5-demo --grid 5 --json -",
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    pr.add_argument("--robot", required=True, help="built-in name (lab2, ur5, ...) or URDF file")
+    pr.add_argument("--path", required=True,
+                    help="built-in path name (paper-ellipse, ur5-demo, ...) or CSV of waypoints")
+    pr.add_argument("--grid", type=int, default=11, help="number of grid points (default 11)")
+    pr.add_argument("--out", metavar="FILE.csv",
+                    help="write s, q, dq, ddq, a1..a4 per grid point as CSV")
+    pr.add_argument("--json", metavar="FILE|-", help="write a summary as JSON ('-': stdout)")
+    return p
+
+
+def _write_json(obj, target: str) -> None:
+    text = json.dumps(obj, indent=2)
+    if target == "-":
+        print(text)
+    else:
+        with open(target, "w") as fh:
+            fh.write(text + "\n")
+
+
+def _cmd_robots(args: argparse.Namespace) -> int:
+    from .builtin_robots import BUILTIN_ROBOTS, load_builtin_robot
+    from .urdf import describe_example_robots
+
+    rows = [{"name": n, "dof": (r := load_builtin_robot(n)).n,
+             "torque_limits": r.torque_limits.tolist()} for n in BUILTIN_ROBOTS]
+    rows += describe_example_robots()
+    if args.json:
+        _write_json(rows, args.json)
+        return 0
+    print(f"{'robot':<10} {'dof':>3}  torque limits")
+    for row in rows:
+        limits = ", ".join(f"{t:g}" for t in row["torque_limits"] or [])
+        print(f"{row['name']:<10} {row['dof'] or '-':>3}  {limits or row.get('error', '')}")
+    return 0
+
+
+def _cmd_project(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from .errors import TimescaleError
+    from .paths import load_path
+    from .projection import project
+    from .robots import load_robot
+
+    if args.grid < 2:
+        raise TimescaleError(f"--grid {args.grid}: expected an integer >= 2")
+    robot, path = load_robot(args.robot), load_path(args.path)
+    proj = project(robot, path)
+    sample = proj.sample(path.grid(args.grid))
+    n = robot.n
+    if args.out:
+        cols = ["s"] + [f"{name}{i + 1}" for name in ("q", "dq", "ddq", "a1_", "a2_", "a3_", "a4_")
+                        for i in range(n)]
+        data = np.column_stack([sample.s, sample.q, sample.dq, sample.ddq, sample.a1,
+                                sample.a2, sample.a3, sample.a4])
+        try:
+            np.savetxt(args.out, data, delimiter=",", header=",".join(cols), comments="")
+        except OSError as exc:
+            raise TimescaleError(f"--out {args.out!r}: cannot write: {exc.strerror}") from exc
+    summary = {
+        "robot": robot.name, "path": path.name, "dof": n, "grid": args.grid,
+        "s0": path.s0, "sf": path.sf, "joints": list(robot.joint_names),
+        "torque_limits": robot.torque_limits.tolist(),
+        "max_abs_a1": np.abs(sample.a1).max(axis=0).tolist(),
+        "max_abs_a4": np.abs(sample.a4).max(axis=0).tolist(),
+        "static_torque_ratio": float(np.max(np.abs(sample.a4) / robot.torque_limits)),
+    }
+    if args.json:
+        _write_json(summary, args.json)
+    else:
+        print(f"{robot.name} along {path.name}: {n} joints, s in [{path.s0:g}, {path.sf:g}]")
+        print(f"{'s':>9} " + " ".join(f"{'a1_' + str(i + 1):>10}" for i in range(n)))
+        for k in range(sample.s.size):
+            print(f"{sample.s[k]:9.4f} " + " ".join(f"{x:10.4g}" for x in sample.a1[k]))
+        print(f"largest gravity torque / limit along the path: "
+              f"{summary['static_torque_ratio']:.3f}")
+    return 0
+
+
+COMMANDS = {"robots": _cmd_robots, "project": _cmd_project}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``timescale`` console script; returns the exit status."""
+    parser = _parser()
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help()
+        return 0
+    try:
+        return COMMANDS[args.command](args)
+    except Exception as exc:  # bad input: one line, no traceback
+        from .errors import TimescaleError
+
+        if isinstance(exc, TimescaleError):
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+        raise
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
