@@ -77,7 +77,8 @@ def bench(robot_name: str, path_name: str, repeat: int) -> list[tuple[str, str, 
 
     label = f"a1..a4 on {GRID} points"
     rows.append((label, "pinocchio.rnea x3 per point", _median_time(pin_coefficients, repeat)))
-    rows.append((label, "CasADi VM (Function.map)", _median_time(lambda: proj_vm.sample(s), repeat)))
+    rows.append((label, "CasADi VM (Function.map)",
+                 _median_time(lambda: proj_vm.sample(s), repeat)))
     rows.append((label, "timescale C (batched)", _median_time(lambda: proj.sample(s), repeat)))
     # the two coefficient sets agree: a benchmark of wrong numbers is worthless
     ref, ours = pin_coefficients(), proj.sample(s)
