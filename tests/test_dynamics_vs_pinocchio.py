@@ -83,3 +83,51 @@ def test_forward_inverts_inverse(arm, rng):
     q, v, a, _ = random_states(arm, rng, 20)
     tau = arm.inverse_dynamics(q, v, a) + arm.friction(q, v)
     np.testing.assert_allclose(arm.forward_dynamics(q, v, tau), a, rtol=0, atol=1e-8)
+
+
+UNALIGNED = """<?xml version="1.0"?>
+<robot name="skew">
+  <link name="base"/>
+  <link name="l1"><inertial><origin xyz="0.1 0.2 0.3" rpy="0.1 0.2 0.3"/><mass value="2"/>
+    <inertia ixx="0.03" iyy="0.02" izz="0.01" ixy="0.001" ixz="0" iyz="0.002"/></inertial></link>
+  <link name="l2"><inertial><origin xyz="0.3 0 0.1"/><mass value="1.5"/>
+    <inertia ixx="0.01" iyy="0.02" izz="0.02" ixy="0" ixz="0" iyz="0"/></inertial></link>
+  <link name="l3"><inertial><origin xyz="0 0.1 0"/><mass value="0.5"/>
+    <inertia ixx="0.005" iyy="0.005" izz="0.005" ixy="0" ixz="0" iyz="0"/></inertial></link>
+  <joint name="r" type="revolute"><parent link="base"/><child link="l1"/>
+    <axis xyz="0 0.6 0.8"/><limit lower="-3" upper="3" effort="50" velocity="2"/></joint>
+  <joint name="p" type="prismatic"><parent link="l1"/><child link="l2"/>
+    <origin xyz="0.5 0 0.2" rpy="0.3 -0.2 0.1"/><axis xyz="0.48 0.6 0.64"/>
+    <limit lower="-0.5" upper="0.5" effort="100" velocity="1"/></joint>
+  <joint name="c" type="continuous"><parent link="l2"/><child link="l3"/>
+    <origin xyz="0.2 0.1 0"/><axis xyz="1 1 0"/><limit effort="10" velocity="3"/></joint>
+</robot>
+"""
+
+
+def test_unaligned_axes_against_pinocchio(tmp_path, rng):
+    """Revolute, prismatic and continuous joints about unaligned axes (one of each)."""
+    file = tmp_path / "skew.urdf"
+    file.write_text(UNALIGNED)
+    robot = load_robot(str(file))
+    kinds = [j.shortname() for j in robot.pinocchio_model.joints[1:]]
+    assert kinds == ["JointModelRevoluteUnaligned", "JointModelPrismaticUnaligned",
+                     "JointModelRevoluteUnboundedUnaligned"]
+    q, v, a, tau = random_states(robot, rng, N_STATES)
+    rnea, crba, aba, nle, grav = _pinocchio(robot, q, v, a, tau)
+    assert np.abs(robot.inverse_dynamics(q, v, a) - rnea).max() <= TOL
+    assert np.abs(robot.mass_matrix(q) - crba).max() <= TOL
+    assert np.abs(robot.forward_dynamics(q, v, tau) - aba).max() <= TOL
+    assert np.abs(robot.gravity(q) - grav).max() <= TOL
+
+
+def test_panda_with_fingers_unaligned_prismatic(rng):
+    panda = load_robot("panda", locked={}, velocity_limits={"panda_finger_joint1": 0.2})
+    q, v, a, tau = random_states(panda, rng, N_STATES)
+    rnea, crba, aba, _, _ = _pinocchio(panda, q, v, a, tau)
+    assert np.abs(panda.inverse_dynamics(q, v, a) - rnea).max() <= TOL
+    assert np.abs(panda.mass_matrix(q) - crba).max() <= TOL
+    # the fingers weigh 15 g: their rows of M^-1 are large, so accelerations are
+    # compared relative to their size
+    ours = panda.forward_dynamics(q, v, tau)
+    assert np.abs(ours - aba).max() <= 1e-9 * max(1.0, np.abs(aba).max())

@@ -92,7 +92,13 @@ def _joint_kind(joint_model, name: str) -> tuple[str, np.ndarray, bool]:
     }
     if short in unaligned:
         kind, unbounded = unaligned[short]
-        axis = np.asarray(joint_model.extract().axis, dtype=float)
+        # The motion subspace S = (linear, angular) holds the axis; not every
+        # binding exposes ``.axis`` (RevoluteUnboundedUnaligned does not).
+        data = joint_model.createData()
+        q = np.array([1.0, 0.0]) if unbounded else np.zeros(1)
+        joint_model.calc(data, q)
+        S = np.asarray(data.S, dtype=float).reshape(6)
+        axis = S[3:] if kind == "revolute" else S[:3]
         return kind, axis / np.linalg.norm(axis), unbounded
     raise RobotModelError(
         f"joint {name!r} has type {short}, which timescale does not support "
