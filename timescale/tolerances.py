@@ -21,3 +21,39 @@ PATH_LIMIT_CHECK_POINTS: int = 2001
 #: A mass-matrix eigenvalue below this (kg m^2 or kg) at a random configuration
 #: means some joint moves no mass: forward dynamics would be singular.
 MIN_MASS_MATRIX_EIGENVALUE: float = 1e-10
+
+#: A constraint row whose ``|A_r(s)|`` is below this fraction of its largest
+#: value along the path does not bound ``s''`` there (a zero-inertia point):
+#: it bounds ``s'`` alone.
+ZERO_INERTIA_RELATIVE: float = 1e-9
+
+#: Largest ``s'^2`` searched for the maximum velocity curve (1/s^2): a path
+#: speed above 1e6 1/s is treated as unbounded.
+MVC_X_CAP: float = 1e12
+
+#: A profile node whose ``s'^2`` is within this relative distance of the
+#: maximum velocity curve touches it (a switch point).
+MVC_TOUCH_RELATIVE: float = 1e-6
+
+#: The dense re-check of a phase-plane plan must find every limit ratio at
+#: most ``1 + PLAN_DENSE_TOLERANCE``; otherwise the planner tightens the limits
+#: by the excess and plans again.
+PLAN_DENSE_TOLERANCE: float = 1e-7
+
+#: How many times the phase-plane planner may tighten and re-plan.
+PLAN_MAX_TIGHTENING: int = 4
+
+#: The dense re-check samples the plan on this many times the planner's cells.
+DENSE_CHECK_FACTOR: int = 10
+
+#: An integration step is stiff when ``h * d(2 s''_bound)/dx < -STIFF_STEP``
+#: (explicit RK4 is stable up to about 2.8); the sweep then takes an implicit
+#: Euler step instead.
+STIFF_STEP: float = 0.5
+
+#: Newton iterations of an implicit Euler step (scalar; from the explicit predictor).
+IMPLICIT_NEWTON_STEPS: int = 8
+
+#: Illinois (regula falsi) steps locating a zero-inertia point inside one
+#: planner cell; it converges superlinearly, 12 steps reach round-off of s.
+ZERO_CROSSING_STEPS: int = 12

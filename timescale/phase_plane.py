@@ -1,0 +1,488 @@
+"""Minimum-time phase-plane planner (numerical integration, Bobrow / Shin-McKay /
+Pfeiffer-Johanni), in the robust form of a backward and a forward sweep.
+
+With ``x = s'^2`` the dynamics along the path are ``dx/ds = 2 s''`` and every
+constraint row bounds ``s''`` between ``u_min(s, x)`` and ``u_max(s, x)``
+(:mod:`timescale.constraints`; viscous friction enters through ``sqrt(x)``,
+exactly).  The admissible region is ``0 <= x <= x_mvc(s)``, the maximum
+velocity curve (MVC), where ``u_min <= u_max`` and the velocity limits hold.
+
+1. **Backward sweep** (the controllable set): from ``x(sf) = s'_end^2``
+   integrate ``dx/ds = 2 u_min`` backwards, clamped to the MVC:
+   ``K(s) = min(x_mvc(s), backward step of K)``.  The clamps restart the
+   integration on the MVC: they are the backward curves from every switch point.
+2. **Forward sweep**: from ``x(s0) = s'_start^2`` integrate ``dx/ds = 2 u_max``
+   forwards, clamped to ``K``.  The result is the lower envelope of the forward
+   and backward curves: the bang-bang minimum-time profile.
+3. Where a forward curve meets a backward one inside a cell, the crossing is
+   located on the two cubic arcs and becomes a node of the profile.
+
+Both sweeps integrate with RK4 in generated C (one call per sweep over the whole
+grid, :meth:`timescale.compile.NativeBatch.scan`); the MVC is found by bisection
+on ``s'``, vectorised over the grid.  The result is then re-checked densely by
+:mod:`timescale.recheck` and, where the cubic cells overshoot a limit between
+nodes, the limits are tightened by the excess and the plan is made again.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import replace
+
+import casadi as ca
+import numpy as np
+
+from .batch import dense_function
+from .compile import compile_functions, native_batch
+from .constraints import ConstraintRows, PathConstraints
+from .errors import TimescaleError
+from .profile import PathProfile, SwitchPoint, hermite
+from .tolerances import (
+    IMPLICIT_NEWTON_STEPS,
+    MVC_TOUCH_RELATIVE,
+    MVC_X_CAP,
+    STIFF_STEP,
+    ZERO_CROSSING_STEPS,
+)
+
+
+class InfeasiblePathError(TimescaleError):
+    """No trajectory satisfies the limits; the message names where, which joint, which bound."""
+
+
+def sddot_bounds(rows: ConstraintRows, x: np.ndarray, eps: np.ndarray):
+    """See :meth:`ConstraintRows.sddot_bounds`."""
+    return rows.sddot_bounds(x, eps)
+
+
+def _feasible(rows, x, eps):
+    umin, umax, static = sddot_bounds(rows, x, eps)
+    tol = 1e-12 * (1.0 + np.abs(umin) + np.abs(umax))
+    return (umin <= umax + tol) & static & (x <= rows.x_velocity)
+
+
+def _first_positive_root(a, b, c):
+    """Smallest root z > 0 of ``a z^2 + b z + c`` (inf where none), elementwise."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        disc = b * b - 4 * a * c
+        sq = np.sqrt(np.where(disc >= 0, disc, np.nan))
+        # numerically stable pair of roots
+        qq = -0.5 * (b + np.copysign(sq, b))
+        r1 = np.where(a != 0, qq / a, np.where(b != 0, -c / b, np.nan))
+        r2 = np.where(qq != 0, c / qq, np.nan)
+    r1 = np.where(np.isfinite(r1) & (r1 > 0), r1, np.inf)
+    r2 = np.where(np.isfinite(r2) & (r2 > 0), r2, np.inf)
+    return np.minimum(r1, r2)
+
+
+def max_velocity_curve(rows: ConstraintRows, eps: np.ndarray) -> np.ndarray:
+    """``x_mvc(s) = max s'^2`` with ``u_min <= u_max`` and the velocity limits (N,).
+
+    Every bound on ``s''`` is a quadratic in ``z = s'`` (friction enters as
+    ``C z``), so each pair of rows (upper bound of one, lower bound of the
+    other) meets where a quadratic in ``z`` vanishes: the MVC is the smallest
+    such root over all pairs, rows that do not involve ``s''``, and the velocity
+    limit.  Points where even ``s' = 0`` is infeasible get ``-1``.
+    """
+    N = rows.s.size
+    ok0 = _feasible(rows, np.zeros(N), eps)
+    pos, neg = rows.A > eps, rows.A < -eps
+    safe = np.where(pos | neg, rows.A, 1.0)
+    # upper and lower bounds as p + q z + w z^2 (inf / -inf where A ~ 0)
+    top = np.where(pos, rows.hi, rows.lo)
+    bot = np.where(pos, rows.lo, rows.hi)
+    q, w = -rows.C / safe, -rows.B / safe
+    p_up, p_lo = (top - rows.D) / safe, (bot - rows.D) / safe
+    active = pos | neg
+    a = w[:, :, None] - w[:, None, :]
+    b = q[:, :, None] - q[:, None, :]
+    c = p_up[:, :, None] - p_lo[:, None, :]
+    roots = _first_positive_root(a, b, c)
+    both = active[:, :, None] & active[:, None, :]
+    z = np.where(both, roots, np.inf).min(axis=(1, 2))
+    # rows that bound s' only: lo <= B z^2 + C z + D <= hi
+    for lim, sign in ((rows.hi, 1.0), (rows.lo, -1.0)):
+        r = _first_positive_root(-sign * rows.B, -sign * rows.C, sign * (lim - rows.D))
+        z = np.minimum(z, np.where(active, np.inf, r).min(axis=1))
+    x = np.minimum(np.minimum(z, np.sqrt(MVC_X_CAP)) ** 2, rows.x_velocity)
+    return np.where(ok0, x, -1.0)
+
+
+# -- the sweeps, generated as C -----------------------------------------------
+_STEP_CACHE: dict[int, tuple] = {}
+
+
+def _step_functions(R: int):
+    """RK4 steps of ``dx/ds = 2 u_max`` (forward) and ``2 u_min`` (backward), clamped."""
+    if R in _STEP_CACHE:
+        return _STEP_CACHE[R]
+    x = ca.SX.sym("x")
+    coef = ca.SX.sym("coef", 12 * R)  # A, B, C, D at the cell's start, middle and end
+    lo, hi, eps = ca.SX.sym("lo", R), ca.SX.sym("hi", R), ca.SX.sym("eps", R)
+    h = ca.SX.sym("h")
+    cap = ca.SX.sym("cap")
+
+    def bound(xv, point, upper):
+        A, B, C, D = (coef[(4 * point + j) * R:(4 * point + j + 1) * R] for j in range(4))
+        xv = ca.fmax(xv, 0)
+        rest = B * xv + C * ca.sqrt(xv) + D
+        up, dn = hi - rest, lo - rest
+        big = 1e300
+        out = []
+        for r in range(R):
+            pos, neg = A[r] > eps[r], A[r] < -eps[r]
+            safe = ca.if_else(pos + neg, A[r], 1)
+            if upper:
+                out.append(ca.if_else(pos, up[r] / safe, ca.if_else(neg, dn[r] / safe, big)))
+            else:
+                out.append(ca.if_else(pos, dn[r] / safe, ca.if_else(neg, up[r] / safe, -big)))
+        return ca.mmin(ca.vertcat(*out)) if upper else ca.mmax(ca.vertcat(*out))
+
+    fns = []
+    for name, upper in (("pp_forward", True), ("pp_backward", False)):
+        k1 = 2 * bound(x, 0, upper)
+        k2 = 2 * bound(x + 0.5 * h * k1, 1, upper)
+        k3 = 2 * bound(x + 0.5 * h * k2, 1, upper)
+        k4 = 2 * bound(x + h * k3, 2, upper)
+        explicit = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        # Near a zero-inertia point the bound is stiff in x (d u / d x ~ 1/a1).
+        # There the step is implicit Euler with Richardson extrapolation (two half
+        # steps against one full step): second order, L-stable, and it never
+        # evaluates the bound at the step's start, where a1 may vanish exactly.
+        y = ca.SX.sym("y")
+        stiff = 0
+        for point, xv in ((0, x), (1, x + 0.5 * h * k1), (2, x + h * k3)):
+            slope = ca.jacobian(2 * bound(y, point, upper), y)
+            stiff = stiff + (h * ca.substitute(slope, y, xv) < -STIFF_STEP)
+        stiff = stiff > 0
+
+        def implicit_euler(x0, point, step, y=y, upper=upper):
+            g_expr = 2 * bound(y, point, upper)
+            g = ca.Function("g", [y, coef, lo, hi, eps], [g_expr, ca.jacobian(g_expr, y)])
+            yk = ca.fmax(x0 + step * 2 * bound(x0, point, upper), 0)
+            for _ in range(IMPLICIT_NEWTON_STEPS):
+                val, der = g(yk, coef, lo, hi, eps)
+                jac = 1 - step * der
+                yk = ca.fmax(yk - (yk - x0 - step * val) / ca.if_else(
+                    ca.fabs(jac) > 1e-12, jac, 1e-12), 0)
+            return yk
+
+        full = implicit_euler(x, 2, h)
+        halves = implicit_euler(implicit_euler(x, 1, 0.5 * h), 2, 0.5 * h)
+        yk = 2 * halves - full
+        free = ca.fmax(ca.if_else(stiff, yk, explicit), 0)
+        fns.append(dense_function(f"{name}_{R}", [x, coef, lo, hi, eps, h, cap],
+                                  [ca.fmin(free, cap), free, stiff],
+                                  ["x", "coef", "lo", "hi", "eps", "h", "cap"],
+                                  ["x_next", "x_free", "stiff"]))
+    compiled = compile_functions(fns, f"phase_plane_{R}")
+    steps = tuple(native_batch(f) or f for f in compiled)
+    _STEP_CACHE[R] = steps
+    return steps
+
+
+def _coef_stack(rows: ConstraintRows, idx_a, idx_m, idx_b) -> np.ndarray:
+    parts = [getattr(rows, c)[idx] for idx in (idx_a, idx_m, idx_b) for c in "ABCD"]
+    return np.ascontiguousarray(np.hstack(parts))
+
+
+def _scan(step, x0, coef, rows, eps, h, cap):
+    lo, hi = np.ascontiguousarray(rows.lo), np.ascontiguousarray(rows.hi)
+    inputs = [coef, lo, hi, np.ascontiguousarray(eps), np.ascontiguousarray(h[:, None]),
+              np.ascontiguousarray(cap[:, None])]
+    if hasattr(step, "scan"):
+        out, free, stiff = step.scan(np.array([x0]), inputs, coef.shape[0])
+        return out[:, 0], free[:, 0], stiff[:, 0] > 0.5
+    xs, frees, stiffs, x = [], [], [], x0  # CasADi VM fallback (no C compiler)
+    for k in range(coef.shape[0]):
+        nxt, fr, st = step(x, coef[k], lo, hi, eps, h[k], cap[k])
+        x = float(nxt)
+        xs.append(x)
+        frees.append(float(fr))
+        stiffs.append(float(st) > 0.5)
+    return np.array(xs), np.array(frees), np.array(stiffs)
+
+
+# -- the planner ------------------------------------------------------------------
+def zero_inertia_points(constraints: PathConstraints, cells: int) -> np.ndarray:
+    """Values of ``s`` inside the path where some row's ``A_r(s)`` changes sign (the
+    paper's zero-inertia points: some ``a1_i(s) = 0``), located by bisection."""
+    path = constraints.dynamics.path
+    s = path.grid(cells + 1)
+    A = constraints.rows(s).A
+    k, r = np.nonzero(np.sign(A[:-1]) * np.sign(A[1:]) < 0)
+    if k.size == 0:
+        return np.empty(0)
+    lo, hi = s[k], s[k + 1]
+    f_lo, f_hi = A[k, r], A[k + 1, r]
+    idx = np.arange(k.size)
+    for _ in range(ZERO_CROSSING_STEPS):  # Illinois (modified regula falsi)
+        mid = np.clip((lo * f_hi - hi * f_lo) / (f_hi - f_lo), lo, hi)
+        f_mid = constraints.rows(mid).A[idx, r]
+        left = np.sign(f_mid) == np.sign(f_lo)
+        lo, f_lo, f_hi = np.where(left, mid, lo), np.where(left, f_mid, f_lo), \
+            np.where(left, 0.5 * f_hi, f_mid)
+        hi = np.where(left, hi, mid)
+        f_lo = np.where(left, f_lo, 0.5 * f_lo)
+    return np.unique(np.where(np.abs(f_lo) < np.abs(f_hi), lo, hi))
+
+
+def _grid(path, cells: int, extra: np.ndarray | None = None) -> np.ndarray:
+    """Cell boundaries: uniform between the path's breakpoints and ``extra`` points,
+    which are all nodes.  An extra point closer than 1e-3 of a cell to another
+    node is dropped (it would make a degenerate cell)."""
+    inner = np.asarray(path.breakpoints, float)
+    if extra is not None and extra.size:
+        gap = 1e-3 * (path.sf - path.s0) / cells
+        fixed = np.concatenate([[path.s0], inner, [path.sf]])
+        keep = np.min(np.abs(extra[:, None] - fixed[None, :]), axis=1) > gap
+        extra = extra[keep]
+        if extra.size > 1:
+            extra = extra[np.concatenate([[True], np.diff(extra) > gap])]
+        inner = np.unique(np.concatenate([inner, extra]))
+    inner = inner[(inner > path.s0) & (inner < path.sf)]
+    edges = np.concatenate([[path.s0], inner, [path.sf]])
+    lengths = np.diff(edges)
+    counts = np.maximum(1, np.round(cells * lengths / lengths.sum()).astype(int))
+    parts = [np.linspace(a, b, c + 1)[:-1] for a, b, c in zip(edges[:-1], edges[1:], counts)]
+    return np.concatenate(parts + [[path.sf]])
+
+
+def _describe_static_violation(rows: ConstraintRows, k: np.ndarray, eps) -> str:
+    """Which row fails at ``s' = 0`` at the nodes ``k``: the label and the bound."""
+    D = rows.D[k]
+    over = np.maximum(D - rows.hi, rows.lo - D) / (rows.hi - rows.lo) * 2
+    worst = np.unravel_index(np.argmax(over), over.shape)
+    r = worst[1]
+    need = D[worst]
+    return (f"{rows.labels[r]} needs {need:.6g} at rest, outside its limits "
+            f"[{rows.lo[r]:.6g}, {rows.hi[r]:.6g}]")
+
+
+def _intervals(s: np.ndarray, mask: np.ndarray) -> str:
+    idx = np.flatnonzero(mask)
+    return f"s in [{s[idx[0]]:.6g}, {s[idx[-1]]:.6g}]"
+
+
+def _mvc_label(rows: ConstraintRows, x_mvc: np.ndarray, k: int, eps) -> str:
+    """The limit that sets the MVC at node k."""
+    if x_mvc[k] >= rows.x_velocity[k] * (1 - 1e-9):
+        return rows.velocity_labels[rows.velocity_binding[k]]
+    x = np.array([x_mvc[k]])
+    sub = replace(rows, s=rows.s[k:k + 1], A=rows.A[k:k + 1], B=rows.B[k:k + 1],
+                  C=rows.C[k:k + 1], D=rows.D[k:k + 1], x_velocity=rows.x_velocity[k:k + 1])
+    rest = sub.B * x[:, None] + sub.C * np.sqrt(x)[:, None] + sub.D
+    slack = np.minimum(sub.hi - rest, rest - sub.lo)[0] / (sub.hi - sub.lo)
+    return rows.labels[int(np.argmin(slack))]
+
+
+def plan_phase_plane(constraints: PathConstraints, grid: int = 2000) -> PathProfile:
+    """The minimum-time profile by the phase-plane method (see the module docstring).
+
+    Args:
+        constraints: robot, path and limits.
+        grid: number of cells along ``s`` (breakpoints of the path are nodes).
+
+    Raises:
+        InfeasiblePathError: some ``s`` admits no motion at all (e.g. gravity needs
+            more torque than the limit), the MVC reaches zero inside the path, or
+            the start or end speed lies above what the limits allow.
+    """
+    if not (isinstance(grid, (int, np.integer)) and grid >= 4):
+        raise TimescaleError(f"grid {grid!r}: expected an integer >= 4")
+    t_start = time.perf_counter()
+    path = constraints.dynamics.path
+    s = _grid(path, int(grid), zero_inertia_points(constraints, int(grid)))
+    mid = 0.5 * (s[:-1] + s[1:])
+    all_s = np.empty(2 * s.size - 1)
+    all_s[0::2], all_s[1::2] = s, mid
+    rows_all = constraints.rows(all_s)
+    eps = constraints.zero_inertia_eps
+    node = np.arange(0, all_s.size, 2)
+    rows = _subset(rows_all, node)
+    x_mvc = max_velocity_curve(rows, eps)
+    bad = x_mvc < 0
+    if bad.any():
+        raise InfeasiblePathError(
+            f"no motion is possible at {_intervals(s, bad)}: "
+            f"{_describe_static_violation(rows, np.flatnonzero(bad), eps)}")
+    interior = np.zeros(s.size, bool)
+    interior[1:-1] = True
+    zero = interior & (x_mvc <= 1e-14 * max(1.0, x_mvc.max()))
+    if zero.any():
+        k = int(np.flatnonzero(zero)[0])
+        raise InfeasiblePathError(
+            f"the maximum velocity curve reaches zero at {_intervals(s, zero)}: the path "
+            f"cannot be traversed there ({_mvc_label(rows, x_mvc, k, eps)} at its limit)")
+    lim = constraints.limits
+    x_start, x_end = lim.start_speed**2, lim.end_speed**2
+    # Where f'(s) = 0 at an end (a clamped spline), q' = f' s' = 0 whatever s' is:
+    # the end speed does not constrain the path speed there, and the fastest
+    # profile leaves (or arrives) at the limit given by the rows at that end.
+    free_ends = [bool(np.all(np.abs(rows.A[k]) <= eps)) for k in (0, -1)]
+    if free_ends[1]:
+        x_end = x_mvc[-1]
+    for what, x0, k in (("start", x_start, 0), ("end", x_end, -1)):
+        if x0 > x_mvc[k] * (1 + 1e-12):
+            raise InfeasiblePathError(
+                f"{what} speed {np.sqrt(x0):.6g} 1/s lies above the maximum velocity curve "
+                f"at s = {s[k]:.6g} ({np.sqrt(x_mvc[k]):.6g} 1/s, "
+                f"{_mvc_label(rows, x_mvc, k if k >= 0 else s.size - 1, eps)})")
+    fwd, bwd = _step_functions(rows.n_rows)
+    h = np.diff(s)
+    cells = np.arange(s.size - 1)
+    coef_f = _coef_stack(rows_all, 2 * cells, 2 * cells + 1, 2 * cells + 2)
+    coef_b = _coef_stack(rows_all, 2 * cells + 2, 2 * cells + 1, 2 * cells)[::-1].copy()
+    K_rev, Kfree_rev, stiff_rev = _scan(bwd, x_end, coef_b, rows, eps, -h[::-1],
+                             np.ascontiguousarray(x_mvc[:-1][::-1]))
+    K = np.concatenate([K_rev[::-1], [x_end]])
+    K_free = np.concatenate([Kfree_rev[::-1], [x_end]])  # backward step before the MVC clamp
+    if x_start > K[0] * (1 + 1e-9) + 1e-300:
+        raise InfeasiblePathError(
+            f"start speed {np.sqrt(x_start):.6g} 1/s is too high: from s = {s[0]:.6g} the "
+            f"limits allow at most {np.sqrt(K[0]):.6g} 1/s and still reach the end at "
+            f"{lim.end_speed:.6g} 1/s")
+    if free_ends[0]:
+        x_start = K[0]
+    x_next, x_free, stiff_f = _scan(fwd, x_start, coef_f, rows, eps, h,
+                                    np.ascontiguousarray(K[1:]))
+    x = np.concatenate([[x_start], x_next])
+    stiff = stiff_f | stiff_rev[::-1]
+    profile = _assemble(s, x, x_free, K, K_free, x_mvc, rows, eps, path, stiff,
+                        constraints.limits_at)
+    profile.info["solve_time"] = time.perf_counter() - t_start
+    profile.info["free_ends"] = free_ends
+    return profile
+
+
+def _subset(rows: ConstraintRows, idx: np.ndarray) -> ConstraintRows:
+    return replace(rows, s=rows.s[idx], A=rows.A[idx], B=rows.B[idx], C=rows.C[idx],
+                   D=rows.D[idx], x_velocity=rows.x_velocity[idx],
+                   velocity_binding=rows.velocity_binding[idx])
+
+
+def _assemble(s, x, x_free, K, K_free, x_mvc, rows, eps, path, stiff, limits) -> PathProfile:
+    """Cells from the two sweeps: forward arcs, backward arcs, crossings, MVC slides."""
+    h = np.diff(s)
+    umin, umax, _ = sddot_bounds(rows, x, eps)
+    touch = x >= x_mvc * (1 - MVC_TOUCH_RELATIVE)
+    clamped = x_free > K[1:] * (1 + 1e-12) + 1e-300
+    xa, xb = x[:-1].copy(), x[1:].copy()
+    da, db = 2 * umax[:-1], 2 * umax[1:]
+    # backward arcs: the cell starts on the backward curve through K[k+1]
+    on_b = clamped & (K_free[:-1] - xa <= 1e-9 * np.maximum(K_free[:-1], 1e-300))
+    da = np.where(on_b, 2 * umin[:-1], da)
+    db = np.where(clamped, 2 * umin[1:], db)
+    # slides along the MVC (both ends on it): the MVC's own slope
+    slide = clamped & touch[:-1] & touch[1:]
+    mvc_slope = np.gradient(x_mvc, s)
+    da = np.where(slide, mvc_slope[:-1], da)
+    db = np.where(slide, mvc_slope[1:], db)
+    # nodes where some row loses s'' (a1_i = 0, or f' = 0 at a clamped spline's
+    # end): the bound there is a limit from one side only; use the chord
+    # Stiff cells (next to a zero-inertia point, where d u / d x ~ 1/a1): the
+    # bound at a node amplifies the node's integration error; use the chord too.
+    degenerate = (np.abs(rows.A) <= eps).any(axis=1)
+    chord = (xb - xa) / h
+    da = np.where(degenerate[:-1] | ~np.isfinite(da) | stiff, chord, da)
+    db = np.where(degenerate[1:] | ~np.isfinite(db) | stiff, chord, db)
+    cross = clamped & ~on_b & ~slide
+    kind = np.where(clamped, np.where(slide, "S", np.where(on_b, "B", "X")), "F").astype(object)
+    kind = kind + np.where(stiff, "s", "") + np.where(degenerate[:-1] | degenerate[1:], "d", "")
+    splits = _split_crossings(s, x, x_free, K_free, umin, umax, rows, eps, np.flatnonzero(cross))
+    S, XA, XB, DA, DB, KIND = [], [], [], [], [], []
+    for k in range(h.size):
+        S.append(s[k])
+        if k in splits:
+            sc, xc, dl, dr = splits[k]
+            S.append(sc)
+            XA += [xa[k], xc]
+            XB += [xc, xb[k]]
+            DA += [da[k], dr]
+            DB += [dl, db[k]]
+            KIND += [kind[k] + "<", kind[k] + ">"]
+        else:
+            XA.append(xa[k])
+            XB.append(xb[k])
+            DA.append(da[k])
+            DB.append(db[k])
+            KIND.append(kind[k])
+    S.append(s[-1])
+    profile = PathProfile(np.array(S), np.array(XA), np.array(XB), np.array(DA), np.array(DB),
+                          method="phase-plane", grid=h.size, mvc_s=s, mvc_x=x_mvc,
+                          limits=limits)
+    profile.info["cell_kind"] = KIND
+    profile.switch_points = _switch_points(s, x, x_mvc, touch, rows, eps, path)
+    profile.binding = binding_labels(rows, profile)
+    return profile
+
+
+def _split_crossings(s, x, x_free, K_free, umin, umax, rows, eps, idx):
+    """Where, in the cells ``idx``, the forward arc meets the backward arc.
+
+    Both arcs are cubics over the cell (value and slope at both ends, from the
+    RK4 sweeps); their difference changes sign once; bisection finds the root.
+    Returns {cell: (s_cross, x_cross, slope on the forward arc, slope on the backward arc)}.
+    """
+    if idx.size == 0:
+        return {}
+    h = np.diff(s)[idx]
+    end = _subset(rows, idx + 1)
+    start = _subset(rows, idx)
+    f_a, f_b = x[idx], x_free[idx]          # forward arc: from x_k to the unclamped step
+    fd_a, fd_b = 2 * umax[idx], 2 * sddot_bounds(end, f_b, eps)[1]
+    b_a, b_b = K_free[idx], x[idx + 1]      # backward arc: from its unclamped step to K
+    bd_a, bd_b = 2 * sddot_bounds(start, b_a, eps)[0], 2 * umin[idx + 1]
+    lo, hi = np.zeros(idx.size), np.ones(idx.size)
+    for _ in range(60):
+        m = 0.5 * (lo + hi)
+        above = hermite(f_a, f_b, fd_a, fd_b, h, m)[0] > hermite(b_a, b_b, bd_a, bd_b, h, m)[0]
+        hi = np.where(above, m, hi)
+        lo = np.where(above, lo, m)
+    tau = 0.5 * (lo + hi)
+    xc, slope_b = hermite(b_a, b_b, bd_a, bd_b, h, tau)
+    _, slope_f = hermite(f_a, f_b, fd_a, fd_b, h, tau)
+    sc = s[idx] + tau * h
+    return {int(k): (float(sc[j]), float(xc[j]), float(slope_f[j]), float(slope_b[j]))
+            for j, k in enumerate(idx) if 1e-9 < tau[j] < 1 - 1e-9}
+
+
+def _switch_points(s, x, x_mvc, touch, rows, eps, path) -> list[SwitchPoint]:
+    """Groups of consecutive nodes on the MVC, each reported at its middle node."""
+    idx = np.flatnonzero(touch)
+    groups = np.split(idx, np.flatnonzero(np.diff(idx) > 1) + 1) if idx.size else []
+    breaks = np.asarray(path.breakpoints)
+    points = []
+    for g in groups:
+        k = int(g[len(g) // 2])
+        if x[k] <= 0 and (k == 0 or k == s.size - 1):
+            continue  # starting or stopping at rest is not a switch
+        lo_k, hi_k = max(k - 1, 0), min(k + 1, s.size - 1)
+        crosses = (np.abs(rows.A[k]) <= eps) | (np.sign(rows.A[lo_k]) * np.sign(rows.A[hi_k]) < 0)
+        if x_mvc[k] >= rows.x_velocity[k] * (1 - 1e-9):
+            kind = "velocity"
+        elif breaks.size and np.min(np.abs(breaks - s[k])) <= 1e-12 * (1 + abs(s[k])):
+            kind = "discontinuity"
+        elif crosses.any():
+            kind = "singular"
+        else:
+            kind = "tangent"
+        points.append(SwitchPoint(float(s[k]), float(np.sqrt(max(x[k], 0.0))), kind))
+    return points
+
+
+def binding_labels(rows: ConstraintRows, profile: PathProfile) -> list[str]:
+    """Per node of ``rows.s``, the limit nearest to active under the profile."""
+    x, dx = profile.x(rows.s)
+    u = 0.5 * dx
+    value = rows.A * u[:, None] + rows.B * x[:, None] + rows.C * np.sqrt(x)[:, None] + rows.D
+    level = 2 * (value - rows.lo) / (rows.hi - rows.lo) - 1  # -1 at lo, +1 at hi
+    r = np.argmax(np.abs(level), axis=1)
+    vel = np.sqrt(x / rows.x_velocity)
+    out = []
+    for k in range(rows.s.size):
+        if vel[k] >= abs(level[k, r[k]]):
+            out.append(f"{rows.velocity_labels[rows.velocity_binding[k]]} upper")
+        else:
+            out.append(f"{rows.labels[r[k]]} {'upper' if level[k, r[k]] > 0 else 'lower'}")
+    return out
