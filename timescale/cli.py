@@ -14,9 +14,23 @@ from collections.abc import Sequence
 
 EPILOG = """examples:
   timescale robots
+  timescale plan --robot lab2 --path paper-ellipse --plot figure3.png
+  timescale plan --robot ur5 --path ur5-demo --acceleration-limits 8,8,8,10,10,10 --json -
+  timescale plan --robot panda --path my_waypoints.csv --out nominal.csv --dt 0.002
   timescale project --robot lab2 --path paper-ellipse --grid 9
-  timescale project --robot panda --path my_waypoints.csv --out coefficients.csv
 """
+
+PLAN_EPILOG = """examples:
+  timescale plan --robot lab2 --path paper-ellipse --plot figure3.png
+  timescale plan --robot ur5 --path ur5-demo --method collocation --grid 400 --json -
+  timescale plan --robot panda --path waypoints.csv --torque-scale 0.5 --out plan.npz
+
+ROBOT is a built-in name (timescale robots) or a URDF file; PATH is a built-in
+name (paper-ellipse, ur5-demo, panda-demo) or a CSV of joint-space waypoints
+(one row a waypoint), splined on s in [0, 1] with zero path derivative at both
+ends.  Limits: the robot's torque limits times --torque-scale; the URDF joint
+velocity limits unless --no-velocity-limits; acceleration limits only if given.
+Every plan is re-checked densely through Pinocchio (max_torque_ratio)."""
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -31,6 +45,29 @@ def _parser() -> argparse.ArgumentParser:
                        epilog="example:\n  timescale robots",
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     r.add_argument("--json", metavar="FILE|-", help="write the list as JSON")
+    pl = sub.add_parser(
+        "plan", help="plan the minimum-time motion along a path under torque limits",
+        description="Plan the minimum-time trajectory of a robot along a path: phase-plane "
+                    "method (default) or direct collocation, re-checked densely.",
+        epilog=PLAN_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    pl.add_argument("--robot", required=True, help="built-in name or URDF file")
+    pl.add_argument("--path", required=True, help="built-in path name or CSV of waypoints")
+    pl.add_argument("--method", choices=["phase-plane", "collocation"], default="phase-plane")
+    pl.add_argument("--grid", type=int, help="number of cells (default 1000 phase-plane, "
+                                             "400 collocation)")
+    pl.add_argument("--torque-scale", type=float, default=1.0,
+                    help="factor on the torque limits (default 1)")
+    pl.add_argument("--velocity-limits", dest="velocity", action="store_true", default=True,
+                    help="respect the joint velocity limits (default)")
+    pl.add_argument("--no-velocity-limits", dest="velocity", action="store_false",
+                    help="ignore the joint velocity limits")
+    pl.add_argument("--acceleration-limits", metavar="A1,...,An",
+                    help="joint acceleration limits, one per joint (rad/s^2 or m/s^2)")
+    pl.add_argument("--out", metavar="FILE.npz|FILE.csv", help="write the trajectory")
+    pl.add_argument("--dt", type=float, default=0.001,
+                    help="time step of --out FILE.csv rows, s (default 0.001)")
+    pl.add_argument("--plot", metavar="FILE.png", help="write Figure 3 (phase plane, torques)")
+    pl.add_argument("--json", metavar="FILE|-", help="write the report as JSON ('-': stdout)")
     pr = sub.add_parser(
         "project", help="project a robot's dynamics onto a path: a1..a4(s) of eq. (2)",
         description="Evaluate a1..a4(s) of a1 s'' + a2 s'^2 + a3 s' + a4 = tau on a grid of s.",
@@ -115,7 +152,60 @@ def _cmd_project(args: argparse.Namespace) -> int:
     return 0
 
 
-COMMANDS = {"robots": _cmd_robots, "project": _cmd_project}
+def _parse_floats(text: str, what: str) -> list[float]:
+    from .errors import TimescaleError
+
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError as exc:
+        raise TimescaleError(f"{what} {text!r}: expected comma-separated numbers") from exc
+    return values
+
+
+def _cmd_plan(args: argparse.Namespace) -> int:
+    from .constraints import Limits
+    from .errors import TimescaleError
+    from .paths import load_path
+    from .planning import plan
+    from .robots import load_robot
+
+    acc = None
+    if args.acceleration_limits is not None:
+        acc = _parse_floats(args.acceleration_limits, "--acceleration-limits")
+    if args.grid is not None and args.grid < 4:
+        raise TimescaleError(f"--grid {args.grid}: expected an integer >= 4")
+    if not (args.dt > 0):
+        raise TimescaleError(f"--dt {args.dt}: expected a time step > 0 (s)")
+    for option, target, suffixes in (("--out", args.out, (".npz", ".csv")),
+                                     ("--plot", args.plot, (".png", ".pdf", ".svg"))):
+        if target is not None and not target.lower().endswith(suffixes):
+            raise TimescaleError(f"{option} {target!r}: expected a file name ending in "
+                                 f"{' or '.join(suffixes)}")
+    robot, path = load_robot(args.robot), load_path(args.path)
+    limits = Limits(torque_scale=args.torque_scale, velocity=args.velocity, acceleration=acc)
+    result = plan(robot, path, limits, method=args.method, grid=args.grid)
+    if args.out:
+        result.trajectory.save(args.out, dt=args.dt)
+    if args.plot:
+        from .plotting import plot_plan
+
+        plot_plan(result, args.plot)
+    summary = result.summary()
+    if args.json:
+        _write_json(summary, args.json)
+    if args.json != "-":
+        print(f"{robot.name} along {path.name} ({result.method}, {result.grid} cells): "
+              f"traversal time {result.traversal_time:.6f} s, planned in "
+              f"{result.solve_time * 1e3:.1f} ms")
+        print(f"dense re-check on {result.check.points} points: max |tau|/tau_max = "
+              f"{result.check.max_torque_ratio:.9f} (joint {result.check.worst_torque_joint} "
+              f"at s = {result.check.worst_torque_s:.4g})")
+        for p in result.profile.switch_points:
+            print(f"  switch point s = {p.s:.6g}, sdot = {p.sdot:.6g} ({p.kind})")
+    return 0
+
+
+COMMANDS = {"robots": _cmd_robots, "plan": _cmd_plan, "project": _cmd_project}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

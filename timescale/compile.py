@@ -42,6 +42,12 @@ stats = {"compiled": 0, "loaded_from_cache": 0, "virtual_machine": 0}
 _warned_no_compiler = False
 
 
+def c_identifier(name: str) -> str:
+    """A C identifier made from a name (generated functions are named after robots, paths)."""
+    out = "".join(ch if ch.isalnum() else "_" for ch in name)
+    return out if out and not out[0].isdigit() else f"f_{out}"
+
+
 def cache_dir() -> Path:
     """The cache folder: ``$TIMESCALE_CACHE_DIR``, else ``$XDG_CACHE_HOME/timescale``,
     else ``~/.cache/timescale``."""

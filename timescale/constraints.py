@@ -144,26 +144,27 @@ class PathConstraints:
         A = np.abs(self.rows(path.grid(PATH_LIMIT_CHECK_POINTS)).A).max(axis=0)
         return ZERO_INERTIA_RELATIVE * np.maximum(A, 1e-300)
 
-    def limits_at(self, s: np.ndarray):
-        """Exact limits at the values ``s`` (N,), for :class:`~timescale.profile.PathProfile`.
-
-        Returns ``(x_velocity, d x_velocity / ds, bounds)``: the velocity-limit
-        curve on ``s'^2``, its slope, and ``bounds(x) -> (u_min, u_max)``.
-        """
-        sample = self.dynamics.sample(s)
-        rows = self.rows_from_sample(sample)
-        j = rows.velocity_binding
-        k = np.arange(s.size)
-        fd, fdd = sample.dq[k, j], sample.ddq[k, j]
-        vmax = self.velocity_max[j]
+    def velocity_curve(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The joint-velocity limit on ``s'^2`` at ``s`` (N,), ``min_i (qd_max_i / |f'_i|)^2``,
+        and its slope ``d/ds`` (inf and 0 where no joint velocity is limited)."""
+        s = np.asarray(s, dtype=float).reshape(-1)
+        if not np.isfinite(self.velocity_max).any():
+            return np.full(s.size, np.inf), np.zeros(s.size)
+        _, fd, fdd = self.dynamics.path(s)
         with np.errstate(divide="ignore", invalid="ignore"):
-            slope = np.where(np.isfinite(rows.x_velocity), -2 * vmax**2 * fdd / fd**3, 0.0)
-        eps = self.zero_inertia_eps
+            xv = (self.velocity_max[None, :] / np.abs(fd)) ** 2
+            xv = np.where(np.isfinite(self.velocity_max)[None, :], xv, np.inf)
+            j = np.argmin(xv, axis=1)
+            k = np.arange(s.size)
+            vmax, f1, f2 = self.velocity_max[j], fd[k, j], fdd[k, j]
+            x = xv[k, j]
+            slope = np.where(np.isfinite(x), -2 * vmax**2 * f2 / f1**3, 0.0)
+        return x, slope
 
-        def bounds(x):
-            return rows.sddot_bounds(x, eps)[:2]
-
-        return rows.x_velocity, slope, bounds
+    def sddot_limits(self, s: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``u_min, u_max`` (N,) on ``s''`` at the points ``(s, s'^2 = x)``."""
+        rows = self.rows(np.asarray(s, dtype=float).reshape(-1))
+        return rows.sddot_bounds(x, self.zero_inertia_eps)[:2]
 
     def rows_from_sample(self, p: PathSample) -> ConstraintRows:
         A, B, C, D = [p.a1], [p.a2], [p.a3], [p.a4]

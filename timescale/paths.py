@@ -23,10 +23,17 @@ import casadi as ca
 import numpy as np
 
 from .batch import BatchFunction, dense_function
+from .compile import c_identifier as _c_name
+from .compile import compile_function
 from .data import models_dir
 from .errors import PathError
 from .spline import cubic_coefficients
-from .tolerances import DUPLICATE_WAYPOINT_DISTANCE, PATH_LIMIT_CHECK_POINTS, POSITION_LIMIT_SLACK
+from .tolerances import (
+    COMPILE_PATH_ABOVE_POINTS,
+    DUPLICATE_WAYPOINT_DISTANCE,
+    PATH_LIMIT_CHECK_POINTS,
+    POSITION_LIMIT_SLACK,
+)
 
 Expression = Callable[[ca.SX], ca.SX]
 
@@ -67,7 +74,8 @@ class Path:
         fdd = ca.jacobian(fd, s)
         self._symbols = (s, f, fd, fdd)
         self.function = dense_function("path", [s], [f, fd, fdd], ["s"], ["q", "dq_ds", "d2q_ds2"])
-        self._batch = BatchFunction(self.function)
+        self._vm = BatchFunction(self.function)
+        self._compiled: BatchFunction | None = None
         self._check_finite_and_moving()
 
     def __repr__(self) -> str:
@@ -81,9 +89,19 @@ class Path:
     def __call__(self, s: float | np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``f, f', f''`` at ``s``: each (n,) for a scalar ``s``, (N, n) for N values."""
         s = np.asarray(s, dtype=float)
+        batch = self._vm if s.size < COMPILE_PATH_ABOVE_POINTS else self._compiled_batch()
         if s.ndim == 0:
-            return self._batch(s.reshape(1))
-        return self._batch(s.reshape(-1, 1))
+            return batch(s.reshape(1))
+        return batch(s.reshape(-1, 1))
+
+    def _compiled_batch(self) -> BatchFunction:
+        """The path compiled to C (cached on disk), for large batches."""
+        if self._compiled is None:
+            fn = ca.Function(f"path_{_c_name(self.name)}", [self._symbols[0]],
+                             list(self.function.call([self._symbols[0]])),
+                             ["s"], ["q", "dq_ds", "d2q_ds2"])
+            self._compiled = BatchFunction(compile_function(fn))
+        return self._compiled
 
     def grid(self, n_points: int) -> np.ndarray:
         """``n_points`` evenly spaced values of ``s`` from ``s0`` to ``sf``."""

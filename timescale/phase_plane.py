@@ -38,6 +38,7 @@ from .constraints import ConstraintRows, PathConstraints
 from .errors import TimescaleError
 from .profile import PathProfile, SwitchPoint, hermite
 from .tolerances import (
+    END_GRADING_LEVELS,
     IMPLICIT_NEWTON_STEPS,
     MVC_TOUCH_RELATIVE,
     MVC_X_CAP,
@@ -245,7 +246,13 @@ def _grid(path, cells: int, extra: np.ndarray | None = None) -> np.ndarray:
     lengths = np.diff(edges)
     counts = np.maximum(1, np.round(cells * lengths / lengths.sum()).astype(int))
     parts = [np.linspace(a, b, c + 1)[:-1] for a, b, c in zip(edges[:-1], edges[1:], counts)]
-    return np.concatenate(parts + [[path.sf]])
+    s = np.concatenate(parts + [[path.sf]])
+    # Graded cells at both ends: starting or stopping at rest, s' ~ sqrt(s - s0) and
+    # the viscous term C sqrt(x) is not smooth in x; a first step of h 2^-G keeps the
+    # traversal-time error of that singularity at O(h 2^-G) instead of O(h).
+    first, last = s[1] - s[0], s[-1] - s[-2]
+    grade = 0.5 ** np.arange(1, END_GRADING_LEVELS + 1)
+    return np.unique(np.concatenate([s, s[0] + first * grade, s[-1] - last * grade]))
 
 
 def _describe_static_violation(rows: ConstraintRows, k: np.ndarray, eps) -> str:
@@ -292,7 +299,8 @@ def plan_phase_plane(constraints: PathConstraints, grid: int = 2000) -> PathProf
         raise TimescaleError(f"grid {grid!r}: expected an integer >= 4")
     t_start = time.perf_counter()
     path = constraints.dynamics.path
-    s = _grid(path, int(grid), zero_inertia_points(constraints, int(grid)))
+    singular = zero_inertia_points(constraints, int(grid))
+    s = _grid(path, int(grid), singular)
     mid = 0.5 * (s[:-1] + s[1:])
     all_s = np.empty(2 * s.size - 1)
     all_s[0::2], all_s[1::2] = s, mid
@@ -348,10 +356,12 @@ def plan_phase_plane(constraints: PathConstraints, grid: int = 2000) -> PathProf
                                     np.ascontiguousarray(K[1:]))
     x = np.concatenate([[x_start], x_next])
     stiff = stiff_f | stiff_rev[::-1]
-    profile = _assemble(s, x, x_free, K, K_free, x_mvc, rows, eps, path, stiff,
-                        constraints.limits_at)
+    profile = _assemble(s, x, x_free, K, K_free, x_mvc, rows, eps, path, stiff, constraints)
     profile.info["solve_time"] = time.perf_counter() - t_start
     profile.info["free_ends"] = free_ends
+    ends = [path.s0, path.sf]
+    end_zero = [e for e, k in zip(ends, (0, -1)) if (np.abs(rows.A[k]) <= eps).any()]
+    profile.info["zero_inertia_points"] = sorted([*end_zero, *singular.tolist()])
     return profile
 
 
@@ -361,7 +371,8 @@ def _subset(rows: ConstraintRows, idx: np.ndarray) -> ConstraintRows:
                    velocity_binding=rows.velocity_binding[idx])
 
 
-def _assemble(s, x, x_free, K, K_free, x_mvc, rows, eps, path, stiff, limits) -> PathProfile:
+def _assemble(s, x, x_free, K, K_free, x_mvc, rows, eps, path, stiff,
+              constraints: PathConstraints) -> PathProfile:
     """Cells from the two sweeps: forward arcs, backward arcs, crossings, MVC slides."""
     h = np.diff(s)
     umin, umax, _ = sddot_bounds(rows, x, eps)
@@ -382,7 +393,7 @@ def _assemble(s, x, x_free, K, K_free, x_mvc, rows, eps, path, stiff, limits) ->
     # end): the bound there is a limit from one side only; use the chord
     # Stiff cells (next to a zero-inertia point, where d u / d x ~ 1/a1): the
     # bound at a node amplifies the node's integration error; use the chord too.
-    degenerate = (np.abs(rows.A) <= eps).any(axis=1)
+    degenerate = _losing_rows(rows.A, eps)
     chord = (xb - xa) / h
     da = np.where(degenerate[:-1] | ~np.isfinite(da) | stiff, chord, da)
     db = np.where(degenerate[1:] | ~np.isfinite(db) | stiff, chord, db)
@@ -410,11 +421,24 @@ def _assemble(s, x, x_free, K, K_free, x_mvc, rows, eps, path, stiff, limits) ->
     S.append(s[-1])
     profile = PathProfile(np.array(S), np.array(XA), np.array(XB), np.array(DA), np.array(DB),
                           method="phase-plane", grid=h.size, mvc_s=s, mvc_x=x_mvc,
-                          limits=limits)
+                          velocity_curve=constraints.velocity_curve if
+                          np.isfinite(constraints.velocity_max).any() else None,
+                          sddot_limits=constraints.sddot_limits)
     profile.info["cell_kind"] = KIND
     profile.switch_points = _switch_points(s, x, x_mvc, touch, rows, eps, path)
     profile.binding = binding_labels(rows, profile)
     return profile
+
+
+def _losing_rows(A: np.ndarray, eps: np.ndarray) -> np.ndarray:
+    """Nodes (N,) where some row's ``A`` vanishes but not at a neighbour: there the row's
+    bound on ``s''`` is a one-sided limit.  (A row that is zero all along, e.g. a joint
+    the path does not move, bounds ``s'`` alone everywhere and changes nothing.)"""
+    zero = np.abs(A) <= eps
+    near = np.zeros_like(zero)
+    near[1:] |= ~zero[:-1]
+    near[:-1] |= ~zero[1:]
+    return (zero & near).any(axis=1)
 
 
 def _split_crossings(s, x, x_free, K_free, umin, umax, rows, eps, idx):

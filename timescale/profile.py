@@ -79,10 +79,11 @@ class PathProfile:
         mvc_s, mvc_x: the maximum velocity curve ``s'^2`` on the planner's grid.
         binding: per node of ``s``, the label of the limit closest to active.
         info: anything else the planner reports (solve time, tightening, ...).
-        limits: optional ``(s) -> (x_velocity, d x_velocity/ds, bounds)`` where
-            ``bounds(x) -> (u_min, u_max)``: the exact limits at ``s``.  With it,
-            ``s'^2`` is kept under the velocity-limit curve and ``s''`` inside its
-            bounds at every ``s``, not only at the nodes: on a forward arc the
+        velocity_curve: optional ``s -> (x_velocity, d x_velocity / ds)``, the
+            joint-velocity limit on ``s'^2``; the profile is kept under it at every ``s``.
+        sddot_limits: optional ``(s, x) -> (u_min, u_max)``, the exact bounds on
+            ``s''``.  With it, ``s''`` is kept inside its bounds at every ``s``,
+            not only at the nodes: on a forward arc the
             interpolated ``s''`` is replaced by the exact extremal ``u_max``
             where it would exceed it (bang-bang is exactly that), on a backward
             arc by ``u_min``.  ``info["max_consistency_error"]`` reports how far
@@ -101,7 +102,8 @@ class PathProfile:
     mvc_x: np.ndarray | None = None
     binding: list[str] = field(default_factory=list)
     info: dict[str, Any] = field(default_factory=dict)
-    limits: Callable | None = None
+    velocity_curve: Callable | None = None
+    sddot_limits: Callable | None = None
 
     def __post_init__(self) -> None:
         self.h = np.diff(self.s)
@@ -112,7 +114,7 @@ class PathProfile:
         """Time (s) to cross ``tau in [t0, t1]`` of cells ``k``: ``integral h dtau / s'``."""
         tau, w = _substitution_nodes(np.broadcast_to(t0, k.shape), np.broadcast_to(t1, k.shape))
         s = self.s[k][:, None] + tau * self.h[k][:, None]
-        x = self.state(s.reshape(-1))[0].reshape(s.shape)
+        x = self.state(s.reshape(-1), with_sddot=False)[0].reshape(s.shape)
         return np.sum(w * self.h[k][:, None] / np.sqrt(np.maximum(x, 1e-300)), axis=-1)
 
     @property
@@ -139,18 +141,24 @@ class PathProfile:
         x, dx = hermite(self.xa[k], self.xb[k], self.da[k], self.db[k], self.h[k], tau)
         return np.maximum(x, 0.0), dx
 
-    def state(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``s'^2``, ``s''`` and ``(1/2) d(s'^2)/ds`` at ``s`` (1-D array), limits applied."""
+    def state(self, s: np.ndarray, with_sddot: bool = True):
+        """``s'^2``, ``s''`` and ``(1/2) d(s'^2)/ds`` at ``s`` (1-D array), limits applied.
+
+        With ``with_sddot=False`` only ``s'^2`` is computed (for the time law).
+        """
         s = np.asarray(s, dtype=float).reshape(-1)
         x, dx = self.cubic(s)
-        if self.limits is None:
-            return x, 0.5 * dx, 0.5 * dx
-        x_vel, dx_vel, bounds = self.limits(s)
-        over = x > x_vel
-        x = np.where(over, x_vel, x)
-        dx = np.where(over, dx_vel, dx)
-        umin, umax = bounds(x)
-        u = np.minimum(np.maximum(0.5 * dx, umin), np.maximum(umax, umin))
+        if self.velocity_curve is not None:
+            x_vel, dx_vel = self.velocity_curve(s)
+            over = x > x_vel
+            x = np.where(over, x_vel, x)
+            dx = np.where(over, dx_vel, dx)
+        if not with_sddot:
+            return x, None, None
+        u = 0.5 * dx
+        if self.sddot_limits is not None:
+            umin, umax = self.sddot_limits(s, x)
+            u = np.minimum(np.maximum(u, umin), np.maximum(umax, umin))
         return x, u, 0.5 * dx
 
     def x(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

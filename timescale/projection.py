@@ -26,10 +26,11 @@ import casadi as ca
 import numpy as np
 
 from .batch import BatchFunction, dense_function
+from .compile import c_identifier as _c_name
 from .compile import compile_function
 from .errors import TimescaleError
 from .paths import Path
-from .robot import Robot, _c_name
+from .robot import Robot
 
 
 @dataclass(frozen=True)

@@ -26,6 +26,7 @@ import numpy as np
 import pinocchio as pin
 
 from .batch import BatchFunction, dense_function
+from .compile import c_identifier as _c_name
 from .compile import compile_functions
 from .errors import RobotModelError
 from .rigid_body import KinematicTree
@@ -323,7 +324,3 @@ def _checked_limits(limits: JointLimits, n: int, robot: str, names: Sequence[str
     return JointLimits(lower, upper, velocity, torque)
 
 
-def _c_name(name: str) -> str:
-    """A C identifier made from a robot name (generated code names functions after it)."""
-    out = "".join(c if c.isalnum() else "_" for c in name)
-    return out if out and not out[0].isdigit() else f"r_{out}"

@@ -14,6 +14,10 @@ DUPLICATE_WAYPOINT_DISTANCE: float = 1e-12
 #: (rad or m), so that a waypoint exactly on a limit is accepted.
 POSITION_LIMIT_SLACK: float = 1e-9
 
+#: A path evaluated on more points than this at once is compiled to C first
+#: (cached on disk); smaller batches run in CasADi's virtual machine.
+COMPILE_PATH_ABOVE_POINTS: int = 5000
+
 #: Number of points on which a path is sampled to check it against the joint
 #: position limits between waypoints.
 PATH_LIMIT_CHECK_POINTS: int = 2001
@@ -57,3 +61,7 @@ IMPLICIT_NEWTON_STEPS: int = 8
 #: Illinois (regula falsi) steps locating a zero-inertia point inside one
 #: planner cell; it converges superlinearly, 12 steps reach round-off of s.
 ZERO_CROSSING_STEPS: int = 12
+
+#: The phase-plane grid is graded geometrically at both ends of the path
+#: (cells of h/2, h/4, ..., h/2^levels), where the path starts or stops at rest.
+END_GRADING_LEVELS: int = 12

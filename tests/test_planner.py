@@ -1,0 +1,183 @@
+"""The phase-plane planner against direct collocation, closed forms and metamorphic relations.
+
+Collocation (piecewise-constant s'' per cell, constraints at both cell ends)
+converges to the minimum time from above as O(1/N); its Richardson
+extrapolation 2 T(2N) - T(N) is compared with the phase-plane time.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from timescale import load_path, load_robot, project
+from timescale.collocation import cross_check, plan_collocation
+from timescale.constraints import Limits, PathConstraints
+from timescale.paths import Path
+from timescale.phase_plane import InfeasiblePathError, plan_phase_plane
+from timescale.planning import plan
+from timescale.recheck import dense_check
+
+DENSE = 1 + 1e-6  # the phase-plane result must hold every limit to this, between nodes too
+
+
+def _extrapolated_collocation(constraints, warm, n=(200, 400)):
+    t1 = plan_collocation(constraints, n[0], warm_start=warm).traversal_time
+    t2 = plan_collocation(constraints, n[1], warm_start=warm).traversal_time
+    return t2, 2 * t2 - t1
+
+
+CASES = {
+    "lab2": ("lab2", {}, "paper-ellipse", Limits()),
+    "planar2": ("planar2", {}, "paper-ellipse", Limits()),
+    "ur5 friction": ("ur5", {"damping": 2.0}, "ur5-demo", Limits(acceleration=[12] * 6)),
+    "panda": ("panda", {}, "panda-demo", Limits(acceleration=[10] * 7)),
+}
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_phase_plane_agrees_with_collocation(case):
+    name, options, path_name, limits = CASES[case]
+    robot = load_robot(name, **options)
+    assert robot.damping.max() > 0  # viscous friction is part of every one of these cases
+    constraints = PathConstraints(project(robot, load_path(path_name)), limits)
+    pp = plan_phase_plane(constraints, 1000)
+    fine, extrapolated = _extrapolated_collocation(constraints, pp)
+    assert abs(extrapolated - pp.traversal_time) / pp.traversal_time < 2e-3
+    assert fine >= pp.traversal_time * (1 - 1e-6)  # collocation is conservative here
+    check = dense_check(constraints, pp)
+    assert check.max_ratio <= DENSE, check
+    assert check.points >= 10 * pp.grid
+
+
+def test_lab2_switch_points_closed_form():
+    """At s = pi/2 and 3 pi/2, f2' = 0: joint 2's bound is -0.04 s'^2 >= -0.2, s' = sqrt(5)."""
+    result = plan(load_robot("lab2"), load_path("paper-ellipse"))
+    singular = [p for p in result.profile.switch_points if p.kind == "singular"]
+    np.testing.assert_allclose([p.s for p in singular], [np.pi / 2, 3 * np.pi / 2], atol=1e-12)
+    np.testing.assert_allclose([p.sdot for p in singular], np.sqrt(5), rtol=1e-9)
+    np.testing.assert_allclose(result.profile.info["zero_inertia_points"],
+                               np.arange(5) * np.pi / 2, atol=1e-12)
+    assert result.check.max_torque_ratio <= DENSE
+
+
+def _line(robot, length=0.4):
+    return Path("line", lambda s: np.array([length, 0.0]) * s, 0.0, 1.0)
+
+
+def test_double_integrator_bang_bang():
+    """lab2 without friction along q1 = 0.4 s: T = 2 sqrt(L / a_max), a_max = 0.2 / 0.05."""
+    robot = load_robot("lab2", damping=0.0)
+    result = plan(robot, _line(robot), grid=400)
+    assert result.traversal_time == pytest.approx(2 * np.sqrt(0.4 / 4.0), rel=1e-9)
+
+
+def test_damped_double_integrator_closed_form():
+    """m q'' + d q' = tau, bang-bang +-tau_max from rest to rest over L, in closed form."""
+    m, d, F, L = 0.05, 0.0048, 0.2, 0.4
+    robot = load_robot("lab2")
+    result = plan(robot, _line(robot, L), grid=1000)
+    k = d / m
+
+    def pos(t, v0, force):  # solution of m q'' + d q' = force from q=0, q'=v0
+        vinf = force / d
+        return vinf * t + (v0 - vinf) * (1 - np.exp(-k * t)) / k
+
+    def vel(t, v0, force):
+        vinf = force / d
+        return vinf + (v0 - vinf) * np.exp(-k * t)
+
+    # accelerate for t1, then brake (force -F) until rest after t2; bisection on t1
+    lo, hi = 0.0, 5.0
+    for _ in range(200):
+        t1 = 0.5 * (lo + hi)
+        v1 = vel(t1, 0.0, F)
+        t2 = np.log(1 + v1 * d / F) / k  # time to rest under -F
+        dist = pos(t1, 0.0, F) + pos(t2, v1, -F)
+        lo, hi = (t1, hi) if dist < L else (lo, t1)
+    assert result.traversal_time == pytest.approx(t1 + t2, rel=1e-7)
+
+
+def test_only_the_velocity_limit_binds():
+    """Start and end at the velocity limit of joint 1: s' = v / 0.4 all along, T = 0.4 / v."""
+    v = 0.5
+    robot = load_robot("lab2", velocity_limits=[v, 10.0])
+    speed = v / 0.4
+    limits = Limits(start_speed=speed, end_speed=speed)
+    result = plan(robot, _line(robot), limits, grid=200)
+    assert result.traversal_time == pytest.approx(0.4 / v, rel=1e-12)
+    assert result.check.max_velocity_ratio == pytest.approx(1.0, abs=1e-12)
+    assert result.check.max_torque_ratio < 0.1
+
+
+def test_metamorphic_torque_units():
+    """Masses, friction and torque limits scaled together by 10^+-3 leave T unchanged."""
+    path = load_path("paper-ellipse")
+    base = plan(load_robot("planar2"), path).traversal_time
+    for scale in (1e-3, 1e3):
+        robot = load_robot("planar2")
+        robot = robot.with_scaled_inertia(scale).with_friction(robot.damping * scale)
+        # gravity torques scale with the masses too: a1..a4 all scale by `scale`
+        robot = robot.with_torque_limits(robot.torque_limits * scale)
+        assert plan(robot, path).traversal_time == pytest.approx(base, rel=1e-9)
+
+
+def test_metamorphic_tighter_limits_never_faster():
+    robot, path = load_robot("ur5"), load_path("ur5-demo")
+    times = [plan(robot, path, Limits(torque_scale=k)).traversal_time for k in (1.0, 0.8, 0.6)]
+    assert times[0] <= times[1] <= times[2]
+    loose = plan(robot, path, Limits(velocity=False)).traversal_time
+    assert loose <= times[0]
+
+
+def test_metamorphic_sqrt_scaling_without_gravity_and_friction():
+    """With gravity and friction off, torque limits x lambda scale T by 1/sqrt(lambda)."""
+    robot = load_robot("lab2", damping=0.0)
+    path = load_path("paper-ellipse")
+    base = plan(robot, path).traversal_time
+    for lam in (0.25, 4.0):
+        t = plan(robot, path, Limits(torque_scale=lam)).traversal_time
+        assert t == pytest.approx(base / np.sqrt(lam), rel=1e-6)
+
+
+def test_gravity_infeasible_path_is_explained():
+    with pytest.raises(InfeasiblePathError,
+                       match=r"no motion is possible at s in \[.*\]: torque shoulder needs"):
+        plan(load_robot("planar2"), load_path("paper-ellipse"), Limits(torque_scale=0.2))
+
+
+def test_start_speed_above_the_mvc():
+    with pytest.raises(InfeasiblePathError,
+                       match=r"start speed 10 1/s lies above the maximum velocity curve"):
+        plan(load_robot("lab2"), load_path("paper-ellipse"), Limits(start_speed=10.0))
+
+
+def test_start_speed_too_high_to_stop():
+    robot = load_robot("lab2", damping=0.0)
+    with pytest.raises(InfeasiblePathError, match=r"start speed .* is too high"):
+        plan(robot, Path("short", lambda s: np.array([0.01, 0.0]) * s, 0.0, 1.0),
+             Limits(start_speed=100.0))
+
+
+def test_bad_planner_options():
+    from timescale import TimescaleError
+
+    proj = project(load_robot("lab2"), load_path("paper-ellipse"))
+    with pytest.raises(TimescaleError, match=r"grid 2: expected an integer >= 4"):
+        plan(proj, grid=2)
+    with pytest.raises(TimescaleError, match=r"method 'fast'"):
+        plan(proj, method="fast")
+    with pytest.raises(TimescaleError, match=r"acceleration limits \[1.0\]: expected 2 values"):
+        plan(proj, limits=Limits(acceleration=[1.0]))
+    with pytest.raises(TimescaleError, match=r"torque scale -1"):
+        Limits(torque_scale=-1)
+
+
+def test_cross_check_report():
+    constraints = PathConstraints(project(load_robot("lab2"), load_path("paper-ellipse")))
+    pp = plan_phase_plane(constraints, 1000)
+    col = plan_collocation(constraints, 400, warm_start=pp)
+    report = cross_check(pp, col)
+    assert 0 < report.relative_time_difference < 2e-3
+    assert report.max_speed_difference < 0.1
+    assert 0 < report.where_s < 2 * np.pi

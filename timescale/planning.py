@@ -1,0 +1,141 @@
+"""``plan()``: robot + path + limits -> a checked minimum-time nominal trajectory.
+
+It chooses the planner (phase-plane by default, or direct collocation), runs
+the dense re-check of :mod:`timescale.recheck` on the result, and wraps it as a
+:class:`~timescale.trajectory.NominalTrajectory` with its metadata.
+
+A phase-plane profile keeps ``s''`` inside its exact bounds at every ``s``, so
+the re-check holds to round-off.  Should it ever find a limit exceeded by more
+than :data:`~timescale.tolerances.PLAN_DENSE_TOLERANCE` (say, a path whose
+coefficients change faster than the grid resolves), the limits are tightened
+by the excess and the plan is made again, and ``tightening`` in the result
+says by how much.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, replace
+from typing import Any
+
+from .collocation import plan_collocation
+from .constraints import Limits, PathConstraints
+from .errors import TimescaleError
+from .paths import Path
+from .phase_plane import plan_phase_plane
+from .profile import PathProfile
+from .projection import ProjectedDynamics, project
+from .recheck import DenseCheck, dense_check
+from .robot import Robot
+from .tolerances import PLAN_DENSE_TOLERANCE, PLAN_MAX_TIGHTENING
+from .trajectory import NominalTrajectory, versions
+
+METHODS = ("phase-plane", "collocation")
+DEFAULT_GRID = {"phase-plane": 1000, "collocation": 400}
+
+
+@dataclass
+class Plan:
+    """A planned, re-checked trajectory.
+
+    ``profile``: the planner's output; ``trajectory``: it as functions of time;
+    ``check``: the dense re-check; ``solve_time``: the planner's own time (s),
+    after robot, path and compiled functions were loaded; ``tightening``: the
+    factor applied to the limits (1 = none).
+    """
+
+    constraints: PathConstraints
+    profile: PathProfile
+    trajectory: NominalTrajectory
+    check: DenseCheck
+    method: str
+    grid: int
+    solve_time: float
+    tightening: float = 1.0
+
+    @property
+    def traversal_time(self) -> float:
+        return self.profile.traversal_time
+
+    def summary(self) -> dict[str, Any]:
+        """The JSON report of ``timescale plan --json``."""
+        return {
+            "traversal_time": self.traversal_time,
+            "method": self.method,
+            "solve_time": self.solve_time,
+            "grid": self.grid,
+            "max_torque_ratio": self.check.max_torque_ratio,
+            "max_velocity_ratio": self.check.max_velocity_ratio,
+            "max_acceleration_ratio": self.check.max_acceleration_ratio,
+            "worst_torque": {"s": self.check.worst_torque_s,
+                             "joint": self.check.worst_torque_joint},
+            "dense_check_points": self.check.points,
+            "switch_points": [p.as_dict() for p in self.profile.switch_points],
+            "tightening": self.tightening,
+            **{k: v for k, v in self.trajectory.metadata.items() if k != "joint_table"},
+        }
+
+
+def plan(
+    robot: Robot | ProjectedDynamics,
+    path: Path | None = None,
+    limits: Limits | None = None,
+    *,
+    method: str = "phase-plane",
+    grid: int | None = None,
+    warm_start: bool = True,
+) -> Plan:
+    """Plan the minimum-time motion of ``robot`` along ``path`` under ``limits``.
+
+    Args:
+        robot: a robot (then ``path`` is required) or already projected dynamics.
+        path: the path.
+        limits: torque scale, velocity/acceleration limits, end speeds (default: the
+            robot's torque and velocity limits, start and end at rest).
+        method: ``"phase-plane"`` or ``"collocation"``.
+        grid: number of cells (default 1000 for phase-plane, 400 for collocation).
+        warm_start: start collocation from a phase-plane profile.
+
+    Raises:
+        TimescaleError: bad input; :class:`~timescale.phase_plane.InfeasiblePathError`
+            when no trajectory exists.
+    """
+    if method not in METHODS:
+        raise TimescaleError(f"method {method!r}: expected one of {', '.join(METHODS)}")
+    dynamics = robot if isinstance(robot, ProjectedDynamics) else None
+    if dynamics is None:
+        if path is None:
+            raise TimescaleError("plan(robot, path): a path is required")
+        dynamics = project(robot, path)
+    limits = limits or Limits()
+    grid = DEFAULT_GRID[method] if grid is None else grid
+    factor = 1.0
+    for _ in range(PLAN_MAX_TIGHTENING + 1):
+        scaled = replace(limits, torque_scale=limits.torque_scale * factor)
+        constraints = PathConstraints(dynamics, scaled)
+        t0 = time.perf_counter()
+        if method == "phase-plane":
+            profile = plan_phase_plane(constraints, grid)
+        else:
+            start = plan_phase_plane(constraints, max(grid, 200)) if warm_start else None
+            t0 = time.perf_counter()
+            profile = plan_collocation(constraints, grid, warm_start=start)
+        solve_time = time.perf_counter() - t0
+        check = dense_check(PathConstraints(dynamics, limits), profile)
+        if method != "phase-plane" or check.max_ratio <= 1 + PLAN_DENSE_TOLERANCE:
+            break
+        factor /= check.max_ratio * (1 + PLAN_DENSE_TOLERANCE)
+    else:
+        raise TimescaleError(f"the phase-plane plan exceeds its limits by "
+                             f"{check.max_ratio - 1:.3g} even after tightening them "
+                             f"{PLAN_MAX_TIGHTENING} times; try a finer grid")
+    robot_obj, path_obj = dynamics.robot, dynamics.path
+    metadata = {
+        "robot": robot_obj.name, "robot_source": robot_obj.source, "path": path_obj.name,
+        "path_interval": [path_obj.s0, path_obj.sf],
+        "waypoints": None if path_obj.waypoints is None else path_obj.waypoints.tolist(),
+        "limits": limits.as_dict(), "torque_limits": constraints.torque_max.tolist(),
+        "method": method, "grid": int(grid), "versions": versions(),
+    }
+    trajectory = NominalTrajectory(dynamics, profile, metadata=metadata)
+    return Plan(constraints, profile, trajectory, check, method, int(grid), solve_time, factor)
