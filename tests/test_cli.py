@@ -1,0 +1,65 @@
+"""The command line: output files, JSON report, and bad input (exit 2, one 'error:' line)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+
+def run(*args, check=False):
+    res = subprocess.run([sys.executable, "-m", "timescale", *args], capture_output=True,
+                         text=True)
+    if check:
+        assert res.returncode == 0, res.stderr
+    return res
+
+
+def test_help_names_every_command():
+    out = run("--help", check=True).stdout
+    for cmd in ("robots", "plan", "project"):
+        assert cmd in out
+    assert "example" in run("plan", "--help", check=True).stdout
+
+
+def test_plan_json_and_outputs(tmp_path):
+    csv, png = tmp_path / "plan.csv", tmp_path / "fig3.png"
+    res = run("plan", "--robot", "lab2", "--path", "paper-ellipse", "--json", "-", "--out",
+              str(csv), "--dt", "0.01", "--plot", str(png), check=True)
+    report = json.loads(res.stdout)
+    for key in ("traversal_time", "method", "solve_time", "grid", "max_torque_ratio",
+                "switch_points"):
+        assert key in report
+    assert report["method"] == "phase-plane" and report["max_torque_ratio"] <= 1 + 1e-6
+    assert {"s", "sdot", "kind"} <= set(report["switch_points"][0])
+    assert csv.read_text().startswith("t,s,sdot,sddot,q1,q2,qd1,qd2,qdd1,qdd2,tau1,tau2\n")
+    assert png.stat().st_size > 10_000
+
+
+def test_plan_collocation(tmp_path):
+    res = run("plan", "--robot", "lab2", "--path", "paper-ellipse", "--method", "collocation",
+              "--grid", "100", "--json", "-", check=True)
+    assert json.loads(res.stdout)["method"] == "collocation"
+
+
+@pytest.mark.parametrize("args,message", [
+    (["--robot", "lab3", "--path", "paper-ellipse"], "unknown robot 'lab3'"),
+    (["--robot", "ur5", "--path", "ur5-demo", "--acceleration-limits", "1,x"],
+     "--acceleration-limits '1,x': expected comma-separated numbers"),
+    (["--robot", "ur5", "--path", "ur5-demo", "--acceleration-limits", "1,2"],
+     "expected 6 values > 0"),
+    (["--robot", "lab2", "--path", "paper-ellipse", "--out", "x.txt"], "--out 'x.txt'"),
+    (["--robot", "lab2", "--path", "paper-ellipse", "--grid", "2"], "--grid 2"),
+    (["--robot", "planar2", "--path", "paper-ellipse", "--torque-scale", "0.2"],
+     "no motion is possible"),
+    (["--robot", "lab2", "--path", "nowhere.csv"], "unknown path 'nowhere.csv'"),
+    (["--robot", "lab2", "--path", "paper-ellipse", "--out", "/nonexistent/dir/p.csv"],
+     "cannot write '/nonexistent/dir/p.csv'"),
+])
+def test_plan_bad_input(args, message):
+    res = run("plan", *args)
+    assert res.returncode == 2
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error:") and message in lines[0], res.stderr
