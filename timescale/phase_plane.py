@@ -32,7 +32,6 @@ from dataclasses import replace
 import casadi as ca
 import numpy as np
 
-from .batch import dense_function
 from .compile import compile_functions, native_batch
 from .constraints import ConstraintRows, PathConstraints
 from .errors import TimescaleError
@@ -109,6 +108,78 @@ def max_velocity_curve(rows: ConstraintRows, eps: np.ndarray) -> np.ndarray:
     return np.where(ok0, x, -1.0)
 
 
+_MVC_CACHE: dict[int, object] = {}
+
+
+def _sx_first_positive_root(a, b, c):
+    """SX twin of :func:`_first_positive_root` (same formulas, same branches)."""
+    disc = b * b - 4 * a * c
+    ok = disc >= 0
+    sq = ca.sqrt(ca.fmax(disc, 0))
+    qq = -0.5 * (b + ca.if_else(b >= 0, sq, -sq))
+    inf = ca.inf
+    r1 = ca.if_else(a != 0, qq / ca.if_else(a != 0, a, 1),
+                    ca.if_else(b != 0, -c / ca.if_else(b != 0, b, 1), inf))
+    r2 = ca.if_else(qq != 0, c / ca.if_else(qq != 0, qq, 1), inf)
+    r1 = ca.if_else(ok * (r1 > 0), r1, inf)
+    r2 = ca.if_else(ok * (r2 > 0), r2, inf)
+    return ca.fmin(r1, r2)
+
+
+def _mvc_function(R: int):
+    """Generated-C twin of :func:`max_velocity_curve` for one point: (A, B, C, D, lo, hi,
+    eps, x_velocity) -> x_mvc (``-1`` where even ``s' = 0`` is infeasible)."""
+    if R in _MVC_CACHE:
+        return _MVC_CACHE[R]
+    A, B, C, D, lo, hi, eps = (ca.SX.sym(n, R) for n in ("A", "B", "C", "D", "lo", "hi", "eps"))
+    xv = ca.SX.sym("x_velocity")
+    pos = [A[r] > eps[r] for r in range(R)]
+    neg = [A[r] < -eps[r] for r in range(R)]
+    act = [pos[r] + neg[r] for r in range(R)]
+    safe = [ca.if_else(act[r], A[r], 1) for r in range(R)]
+    top = [ca.if_else(pos[r], hi[r], lo[r]) for r in range(R)]
+    bot = [ca.if_else(pos[r], lo[r], hi[r]) for r in range(R)]
+    q = [-C[r] / safe[r] for r in range(R)]
+    w = [-B[r] / safe[r] for r in range(R)]
+    pu = [(top[r] - D[r]) / safe[r] for r in range(R)]
+    pl = [(bot[r] - D[r]) / safe[r] for r in range(R)]
+    z = ca.inf
+    for r in range(R):
+        for k in range(R):
+            root = _sx_first_positive_root(w[r] - w[k], q[r] - q[k], pu[r] - pl[k])
+            z = ca.fmin(z, ca.if_else(act[r] * act[k], root, ca.inf))
+        for lim, sign in ((hi[r], 1.0), (lo[r], -1.0)):
+            root = _sx_first_positive_root(-sign * B[r], -sign * C[r], sign * (lim - D[r]))
+            z = ca.fmin(z, ca.if_else(act[r], ca.inf, root))
+    # feasibility at rest: upper bounds >= lower bounds, static rows inside their box
+    upper = [ca.if_else(pos[r], (hi[r] - D[r]) / safe[r],
+                        ca.if_else(neg[r], (lo[r] - D[r]) / safe[r], ca.inf)) for r in range(R)]
+    lower = [ca.if_else(pos[r], (lo[r] - D[r]) / safe[r],
+                        ca.if_else(neg[r], (hi[r] - D[r]) / safe[r], -ca.inf)) for r in range(R)]
+    umax, umin = ca.mmin(ca.vertcat(*upper)), ca.mmax(ca.vertcat(*lower))
+    ok = umin <= umax + 1e-12 * (1 + ca.fabs(umin) + ca.fabs(umax))
+    for r in range(R):
+        slack = 1e-12 * ca.fabs(hi[r])
+        ok = ok * (act[r] + (lo[r] - D[r] <= slack) * (hi[r] - D[r] >= -slack) > 0)
+    x = ca.fmin(ca.fmin(z, float(np.sqrt(MVC_X_CAP))) ** 2, xv)
+    fn = ca.Function(f"mvc_{R}", [A, B, C, D, lo, hi, eps, xv], [ca.if_else(ok, x, -1.0)],
+                     ["A", "B", "C", "D", "lo", "hi", "eps", "x_velocity"], ["x_mvc"])
+    compiled = compile_functions([fn], f"mvc_{R}")[0]
+    _MVC_CACHE[R] = native_batch(compiled) or compiled
+    return _MVC_CACHE[R]
+
+
+def max_velocity_curve_c(rows: ConstraintRows, eps: np.ndarray) -> np.ndarray:
+    """:func:`max_velocity_curve` in generated C (one call for the whole grid)."""
+    fn = _mvc_function(rows.n_rows)
+    inputs = [np.ascontiguousarray(v) for v in (rows.A, rows.B, rows.C, rows.D, rows.lo,
+                                                rows.hi, eps, rows.x_velocity[:, None])]
+    if hasattr(fn, "scan"):
+        return fn(inputs, rows.s.size)[0][:, 0]
+    return np.array([float(fn(*[v[k] if v.ndim == 2 else v for v in inputs]))
+                     for k in range(rows.s.size)])
+
+
 # -- the sweeps, generated as C -----------------------------------------------
 _STEP_CACHE: dict[int, tuple] = {}
 
@@ -121,7 +192,7 @@ def _step_functions(R: int):
     coef = ca.SX.sym("coef", 12 * R)  # A, B, C, D at the cell's start, middle and end
     lo, hi, eps = ca.SX.sym("lo", R), ca.SX.sym("hi", R), ca.SX.sym("eps", R)
     h = ca.SX.sym("h")
-    cap = ca.SX.sym("cap")
+
 
     def bound(xv, point, upper):
         A, B, C, D = (coef[(4 * point + j) * R:(4 * point + j + 1) * R] for j in range(4))
@@ -140,6 +211,8 @@ def _step_functions(R: int):
         return ca.mmin(ca.vertcat(*out)) if upper else ca.mmax(ca.vertcat(*out))
 
     fns = []
+    args = [x, coef, lo, hi, eps, h]
+    names = ["x", "coef", "lo", "hi", "eps", "h"]
     for name, upper in (("pp_forward", True), ("pp_backward", False)):
         k1 = 2 * bound(x, 0, upper)
         k2 = 2 * bound(x + 0.5 * h * k1, 1, upper)
@@ -170,12 +243,17 @@ def _step_functions(R: int):
 
         full = implicit_euler(x, 2, h)
         halves = implicit_euler(implicit_euler(x, 1, 0.5 * h), 2, 0.5 * h)
-        yk = 2 * halves - full
-        free = ca.fmax(ca.if_else(stiff, yk, explicit), 0)
-        fns.append(dense_function(f"{name}_{R}", [x, coef, lo, hi, eps, h, cap],
-                                  [ca.fmin(free, cap), free, stiff],
-                                  ["x", "coef", "lo", "hi", "eps", "h", "cap"],
-                                  ["x_next", "x_free", "stiff"]))
+        f_explicit = ca.Function(f"{name}_rk4_{R}", args, [explicit, stiff], names,
+                                 ["x_next", "stiff"])
+        f_implicit = ca.Function(f"{name}_implicit_{R}", args, [2 * halves - full], names,
+                                 ["x_next"])
+        # the implicit step runs only where the explicit one is flagged stiff
+        mx = [ca.MX.sym(n_, a.shape[0]) for n_, a in zip(names, args)]
+        mcap = ca.MX.sym("cap")
+        rk, st = f_explicit(*mx)
+        free = ca.fmax(ca.if_else(st, f_implicit(*mx), rk, True), 0)
+        fns.append(ca.Function(f"{name}_{R}", [*mx, mcap], [ca.fmin(free, mcap), free, st],
+                               [*names, "cap"], ["x_next", "x_free", "stiff"]))
     compiled = compile_functions(fns, f"phase_plane_{R}")
     steps = tuple(native_batch(f) or f for f in compiled)
     _STEP_CACHE[R] = steps
@@ -308,7 +386,7 @@ def plan_phase_plane(constraints: PathConstraints, grid: int = 2000) -> PathProf
     eps = constraints.zero_inertia_eps
     node = np.arange(0, all_s.size, 2)
     rows = _subset(rows_all, node)
-    x_mvc = max_velocity_curve(rows, eps)
+    x_mvc = max_velocity_curve_c(rows, eps)
     bad = x_mvc < 0
     if bad.any():
         raise InfeasiblePathError(
@@ -426,7 +504,8 @@ def _assemble(s, x, x_free, K, K_free, x_mvc, rows, eps, path, stiff,
                           sddot_limits=constraints.sddot_limits)
     profile.info["cell_kind"] = KIND
     profile.switch_points = _switch_points(s, x, x_mvc, touch, rows, eps, path)
-    profile.binding = binding_labels(rows, profile)
+    u_node = np.clip(0.5 * np.concatenate([da, db[-1:]]), umin, np.maximum(umax, umin))
+    profile.binding = binding_labels(rows, x, np.where(np.isfinite(u_node), u_node, 0.0))
     return profile
 
 
@@ -495,18 +574,15 @@ def _switch_points(s, x, x_mvc, touch, rows, eps, path) -> list[SwitchPoint]:
     return points
 
 
-def binding_labels(rows: ConstraintRows, profile: PathProfile) -> list[str]:
-    """Per node of ``rows.s``, the limit nearest to active under the profile."""
-    x, dx = profile.x(rows.s)
-    u = 0.5 * dx
+def binding_labels(rows: ConstraintRows, x: np.ndarray, u: np.ndarray) -> list[str]:
+    """Per node of ``rows.s``, the limit nearest to active at ``s'^2 = x``, ``s'' = u``."""
     value = rows.A * u[:, None] + rows.B * x[:, None] + rows.C * np.sqrt(x)[:, None] + rows.D
     level = 2 * (value - rows.lo) / (rows.hi - rows.lo) - 1  # -1 at lo, +1 at hi
     r = np.argmax(np.abs(level), axis=1)
+    k = np.arange(rows.s.size)
     vel = np.sqrt(x / rows.x_velocity)
-    out = []
-    for k in range(rows.s.size):
-        if vel[k] >= abs(level[k, r[k]]):
-            out.append(f"{rows.velocity_labels[rows.velocity_binding[k]]} upper")
-        else:
-            out.append(f"{rows.labels[r[k]]} {'upper' if level[k, r[k]] > 0 else 'lower'}")
-    return out
+    use_vel = vel >= np.abs(level[k, r])
+    labels = np.asarray(rows.labels, dtype=object)[r] + np.where(level[k, r] > 0, " upper",
+                                                                 " lower")
+    vlabels = np.asarray(rows.velocity_labels, dtype=object)[rows.velocity_binding] + " upper"
+    return np.where(use_vel, vlabels, labels).tolist()

@@ -16,8 +16,9 @@ from typing import Any
 
 import numpy as np
 
-#: Gauss-Legendre nodes and weights on [0, 1], 8 points.
-_GL_X, _GL_W = np.polynomial.legendre.leggauss(8)
+#: Gauss-Legendre nodes and weights on [0, 1], 5 points (per half cell, after the
+#: substitution that removes the 1/sqrt singularity: exact for degree 9).
+_GL_X, _GL_W = np.polynomial.legendre.leggauss(5)
 _GL_X = 0.5 * (_GL_X + 1.0)
 _GL_W = 0.5 * _GL_W
 
@@ -54,7 +55,7 @@ def _substitution_nodes(t0, t1):
 
     The interval is split at its middle and each half mapped by ``tau = end -+
     (half) w^2``, which makes the integrand smooth where ``x`` vanishes at an end.
-    Returns ``tau`` (..., 16) and weights (..., 16) such that the integral of
+    Returns ``tau`` (..., 10) and weights (..., 10) such that the integral of
     ``g`` is ``sum(weights * g(tau))``.
     """
     t0, t1 = np.asarray(t0, float)[..., None], np.asarray(t1, float)[..., None]
