@@ -69,7 +69,8 @@ def test_double_integrator_bang_bang():
     """lab2 without friction along q1 = 0.4 s: T = 2 sqrt(L / a_max), a_max = 0.2 / 0.05."""
     robot = load_robot("lab2", damping=0.0)
     result = plan(robot, _line(robot), grid=400)
-    assert result.traversal_time == pytest.approx(2 * np.sqrt(0.4 / 4.0), rel=1e-9)
+    # 1e-8: the time-law quadrature (5 Gauss points per half cell)
+    assert result.traversal_time == pytest.approx(2 * np.sqrt(0.4 / 4.0), rel=1e-8)
 
 
 def test_damped_double_integrator_closed_form():
