@@ -41,6 +41,7 @@ from .tolerances import (
     IMPLICIT_NEWTON_STEPS,
     MVC_TOUCH_RELATIVE,
     MVC_X_CAP,
+    NEAR_VELOCITY,
     STIFF_STEP,
     ZERO_CROSSING_STEPS,
 )
@@ -261,8 +262,13 @@ def _step_functions(R: int):
 
 
 def _coef_stack(rows: ConstraintRows, idx_a, idx_m, idx_b) -> np.ndarray:
-    parts = [getattr(rows, c)[idx] for idx in (idx_a, idx_m, idx_b) for c in "ABCD"]
-    return np.ascontiguousarray(np.hstack(parts))
+    """(cells, 12 R): A, B, C, D at each cell's start, middle and end, as the step reads them."""
+    R = rows.n_rows
+    out = np.empty((len(idx_a), 12 * R))
+    for p, idx in enumerate((idx_a, idx_m, idx_b)):
+        for j, c in enumerate("ABCD"):
+            out[:, (4 * p + j) * R:(4 * p + j + 1) * R] = getattr(rows, c)[idx]
+    return out
 
 
 def _scan(step, x0, coef, rows, eps, h, cap):
@@ -497,11 +503,16 @@ def _assemble(s, x, x_free, K, K_free, x_mvc, rows, eps, path, stiff,
             DB.append(db[k])
             KIND.append(kind[k])
     S.append(s[-1])
+    XA_, XB_ = np.array(XA), np.array(XB)
+    node_of = np.searchsorted(s, np.array(S[:-1]), side="right") - 1  # cell -> grid cell
+    xv_a, xv_b = rows.x_velocity[node_of], rows.x_velocity[np.minimum(node_of + 1, s.size - 1)]
     profile = PathProfile(np.array(S), np.array(XA), np.array(XB), np.array(DA), np.array(DB),
                           method="phase-plane", grid=h.size, mvc_s=s, mvc_x=x_mvc,
                           velocity_curve=constraints.velocity_curve if
                           np.isfinite(constraints.velocity_max).any() else None,
-                          sddot_limits=constraints.sddot_limits)
+                          sddot_limits=constraints.sddot_limits,
+                          near_velocity=np.maximum(XA_, XB_) >= NEAR_VELOCITY * np.minimum(
+                              xv_a, xv_b))
     profile.info["cell_kind"] = KIND
     profile.switch_points = _switch_points(s, x, x_mvc, touch, rows, eps, path)
     u_node = np.clip(0.5 * np.concatenate([da, db[-1:]]), umin, np.maximum(umax, umin))

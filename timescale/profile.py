@@ -82,6 +82,8 @@ class PathProfile:
         info: anything else the planner reports (solve time, tightening, ...).
         velocity_curve: optional ``s -> (x_velocity, d x_velocity / ds)``, the
             joint-velocity limit on ``s'^2``; the profile is kept under it at every ``s``.
+        near_velocity: optional, per cell: whether the cell comes close enough to the
+            velocity-limit curve for ``velocity_curve`` to matter (others skip it).
         sddot_limits: optional ``(s, x) -> (u_min, u_max)``, the exact bounds on
             ``s''``.  With it, ``s''`` is kept inside its bounds at every ``s``,
             not only at the nodes: on a forward arc the
@@ -105,6 +107,7 @@ class PathProfile:
     info: dict[str, Any] = field(default_factory=dict)
     velocity_curve: Callable | None = None
     sddot_limits: Callable | None = None
+    near_velocity: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         self.h = np.diff(self.s)
@@ -150,10 +153,15 @@ class PathProfile:
         s = np.asarray(s, dtype=float).reshape(-1)
         x, dx = self.cubic(s)
         if self.velocity_curve is not None:
-            x_vel, dx_vel = self.velocity_curve(s)
-            over = x > x_vel
-            x = np.where(over, x_vel, x)
-            dx = np.where(over, dx_vel, dx)
+            if self.near_velocity is None:
+                sel = np.arange(s.size)
+            else:
+                sel = np.flatnonzero(self.near_velocity[self._locate(s)[0]])
+            if sel.size:
+                x_vel, dx_vel = self.velocity_curve(s[sel])
+                over = x[sel] > x_vel
+                x[sel] = np.where(over, x_vel, x[sel])
+                dx[sel] = np.where(over, dx_vel, dx[sel])
         if not with_sddot:
             return x, None, None
         u = 0.5 * dx

@@ -59,9 +59,14 @@ STIFF_STEP: float = 0.5
 IMPLICIT_NEWTON_STEPS: int = 8
 
 #: Illinois (regula falsi) steps locating a zero-inertia point inside one
-#: planner cell; it converges superlinearly, 12 steps reach round-off of s.
-ZERO_CROSSING_STEPS: int = 12
+#: planner cell; it converges superlinearly: 7 steps bring a 1e-3 bracket to
+#: about 1e-12.
+ZERO_CROSSING_STEPS: int = 7
 
 #: The phase-plane grid is graded geometrically at both ends of the path
 #: (cells of h/2, h/4, ..., h/2^levels), where the path starts or stops at rest.
 END_GRADING_LEVELS: int = 12
+
+#: A profile cell whose s'^2 comes within this fraction of the velocity-limit
+#: curve at its ends is checked against that curve between its nodes.
+NEAR_VELOCITY: float = 0.9
