@@ -1,0 +1,420 @@
+"""The closed loop: primary controller + on-line bounds + secondary loop + true plant.
+
+One CasADi function is one step of the whole loop; it is generated as C and
+rolled out over the horizon in one call (:meth:`timescale.compile.NativeBatch.scan`),
+so a run costs no Python per step.  :func:`reference_run` is the same loop in
+plain Python (numpy and the robots' own functions, the secondary loop eq. by
+eq.), which the tests hold the generated C to.
+
+Two modes:
+
+* ``continuous`` - the loop's states ``s, s', x_f`` are integrated together with
+  the plant, fixed-step RK4 of step ``dt``, the controller evaluated at every stage;
+* ``sampled`` - the paper's experiment: every ``dt`` (= ``h``) the controller
+  reads the measurement (optionally one sample old, optionally noisy), the
+  secondary loop steps (``s += h s' + h^2 s''/2``, ``s' += h s''``,
+  ``x_f += h x_f'``) and the torque is held while the plant is integrated with
+  ``substeps`` RK4 steps.
+
+In both, the commanded torque saturates at the true actuator limits (the
+plant's), a torque disturbance may be added, ``s'`` is kept >= 0 and ``s`` in
+``[s0, sf]``: ``s`` never decreases.  In ``nominal`` execution the reference
+follows the nominal time law instead.
+
+State: ``q (n), q' (n), s, s', x_f, t`` [, delayed measurement ``q_m, q'_m``].
+Per-step input: measurement noise on ``q, q'`` (2n) and a torque disturbance (n).
+Recorded per step: commanded and applied torque, ``s''``, ``s''_min``, ``s''_max``,
+``gamma``, ``u_s``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from .compile import c_identifier, compile_functions, native_batch
+from .controllers import Gains, controller_terms
+from .errors import TimescaleError
+from .online import SecondaryLoop, bounds_reference, bounds_sx
+from .paths import Path
+from .reference_profile import ReferenceProfile
+from .robot import Robot
+from .tolerances import ZERO_INERTIA_RELATIVE
+
+MODES = ("continuous", "sampled")
+
+
+@dataclass(frozen=True)
+class LoopConfig:
+    """Everything one closed-loop run needs.
+
+    Attributes:
+        model: the controller's robot model (nominal).
+        plant: the true robot (integrated; its torque limits saturate the actuators).
+        path: the path ``q = f(s)``.
+        profile: the nominal profile (and time law) the loop follows.
+        controller: ``"computed-torque"`` or ``"feedforward-pd"``; ``gains`` its gains.
+        loop: the secondary loop (nominal execution, Algorithm 1 or 2).
+        mode: ``"continuous"`` or ``"sampled"``; ``dt``: RK4 step or sampling period (s);
+        substeps: RK4 steps of the plant per sample (sampled mode).
+        delay: the controller reads the measurement of the previous sample (sampled).
+        noise: standard deviation of measurement noise on ``q`` and ``q'`` (sampled).
+        disturbance: constant torque added to the applied torque (n,).
+        torque_limits: the bounds the on-line scaler uses (default: the model's).
+    """
+
+    model: Robot
+    plant: Robot
+    path: Path
+    profile: ReferenceProfile
+    controller: str
+    gains: Gains
+    loop: SecondaryLoop
+    mode: str = "continuous"
+    dt: float = 1e-3
+    substeps: int = 4
+    delay: bool = False
+    noise: tuple[float, float] = (0.0, 0.0)
+    disturbance: np.ndarray | None = None
+    torque_limits: np.ndarray | None = None
+    name: str = "run"
+
+    def __post_init__(self) -> None:
+        if self.mode not in MODES:
+            raise TimescaleError(f"mode {self.mode!r}: expected one of {', '.join(MODES)}")
+        if not (np.isfinite(self.dt) and self.dt > 0):
+            raise TimescaleError(f"dt {self.dt!r}: expected a step > 0 (s)")
+        if not (isinstance(self.substeps, int) and self.substeps >= 1):
+            raise TimescaleError(f"substeps {self.substeps!r}: expected an integer >= 1")
+        if self.model.n != self.plant.n or self.path.dim != self.model.n:
+            raise TimescaleError("model, plant and path must have the same number of joints")
+        if self.loop.kind == "nominal" and self.profile.t is None:
+            raise TimescaleError("nominal execution needs a profile with a time law")
+
+    @property
+    def n(self) -> int:
+        return self.model.n
+
+    @property
+    def scaler_limits(self) -> np.ndarray:
+        return self.model.torque_limits if self.torque_limits is None else self.torque_limits
+
+    @property
+    def n_state(self) -> int:
+        return 2 * self.n + 4 + (2 * self.n if self.delay and self.mode == "sampled" else 0)
+
+    @property
+    def eps(self) -> np.ndarray:
+        """|b1_i| below this counts as b1_i = 0: the planner's zero-inertia tolerance,
+        relative to the largest |a1_i| of the model along the path."""
+        from .projection import project
+
+        a1 = project(self.model, self.path).sample(self.path.grid(1001)).a1
+        return ZERO_INERTIA_RELATIVE * np.maximum(np.abs(a1).max(axis=0), 1e-300)
+
+
+def initial_state(cfg: LoopConfig, q0: np.ndarray | None = None) -> np.ndarray:
+    """At rest at the path's start (or at ``q0``), ``s = s0``, ``s' = 0`` (nominal: the law)."""
+    f0 = cfg.path(cfg.path.s0)[0]
+    q = f0 if q0 is None else np.asarray(q0, float)
+    s, sd = cfg.path.s0, 0.0
+    if cfg.loop.kind == "nominal":
+        s, sd, _ = (float(v) for v in cfg.profile.law(0.0))
+    z = np.concatenate([q, np.zeros(cfg.n), [s, sd, 0.0, 0.0]])
+    if cfg.delay and cfg.mode == "sampled":
+        z = np.concatenate([z, q, np.zeros(cfg.n)])
+    return z
+
+
+# -- the symbolic step ----------------------------------------------------------------
+def _law_terms(cfg: LoopConfig, ctrl: ca.Function, interp: dict, eps, qm, vm, s, sd, xf, t):
+    """Controller, bounds and secondary loop at one instant (SX)."""
+    s0, sf = cfg.path.s0, cfg.path.sf
+    tmax = ca.DM(cfg.scaler_limits)
+    if cfg.loop.kind == "nominal":
+        tc = ca.fmin(ca.fmax(t, 0), cfg.profile.duration)
+        s_r, sd_r, sdd_n = interp["law_s"](tc), interp["law_sdot"](tc), interp["law_sddot"](tc)
+    else:
+        s_r, sd_r = s, sd
+    b1, b2 = ctrl(ca.fmin(ca.fmax(s_r, s0), sf), sd_r, qm, vm)
+    smin, smax = bounds_sx(b1, b2, -tmax, tmax, eps)
+    if cfg.loop.kind == "nominal":
+        sdd, xf_dot, gamma, us = sdd_n, ca.SX(0), ca.SX(1), sdd_n
+    else:
+        sc = ca.fmin(ca.fmax(s, s0), sf)
+        sdd, xf_dot, gamma, us = cfg.loop.sx(sd, xf, interp["sdot"](sc), interp["sddot"](sc),
+                                             smin, smax)
+    tau_cmd = b1 * sdd + b2
+    return sdd, xf_dot, tau_cmd, ca.vertcat(smin, smax, gamma, us)
+
+
+def build_step(cfg: LoopConfig) -> ca.Function:
+    """The closed-loop step ``(z, w) -> (z_next, y)`` as a CasADi function (see module doc)."""
+    n = cfg.n
+    s_sym, sd_sym = ca.SX.sym("s"), ca.SX.sym("sd")
+    q_sym, v_sym = ca.SX.sym("q", n), ca.SX.sym("v", n)
+    b1, b2 = controller_terms(cfg.controller, cfg.model, cfg.path, cfg.gains, s_sym, sd_sym,
+                              q_sym, v_sym)
+    ctrl = ca.Function("controller", [s_sym, sd_sym, q_sym, v_sym], [ca.cse(b1), ca.cse(b2)])
+    fd = cfg.plant.functions["forward_dynamics"]
+    interp = cfg.profile.interpolants
+    eps = ca.DM(cfg.eps)
+    tlim = ca.DM(cfg.plant.torque_limits)
+    z = ca.SX.sym("z", cfg.n_state)
+    w = ca.SX.sym("w", 3 * n)
+    noise_q, noise_v, dist = w[:n], w[n:2 * n], w[2 * n:]
+    q, v = z[:n], z[n:2 * n]
+    s, sd, xf, t = z[2 * n], z[2 * n + 1], z[2 * n + 2], z[2 * n + 3]
+    h = cfg.dt
+    s0, sf = cfg.path.s0, cfg.path.sf
+
+    def applied(tau_cmd):
+        return ca.fmin(ca.fmax(tau_cmd, -tlim), tlim) + dist
+
+    if cfg.mode == "continuous":
+        def rhs(zq, zv, zs, zsd, zxf, zt):
+            sdd, xf_dot, tau_cmd, extra = _law_terms(cfg, ctrl, interp, eps, zq, zv, zs, zsd,
+                                                     zxf, zt)
+            tau = applied(tau_cmd)
+            return (zv, fd(zq, zv, tau), zsd, sdd, xf_dot, tau_cmd, tau, sdd, extra)
+
+        k1 = rhs(q, v, s, sd, xf, t)
+        y = ca.vertcat(k1[5], k1[6], k1[7], k1[8])
+        k2 = rhs(*(a + 0.5 * h * b for a, b in zip((q, v, s, sd, xf), k1[:5])), t + 0.5 * h)
+        k3 = rhs(*(a + 0.5 * h * b for a, b in zip((q, v, s, sd, xf), k2[:5])), t + 0.5 * h)
+        k4 = rhs(*(a + h * b for a, b in zip((q, v, s, sd, xf), k3[:5])), t + h)
+        nxt = [a + h / 6 * (b1_ + 2 * b2_ + 2 * b3_ + b4_) for a, b1_, b2_, b3_, b4_ in
+               zip((q, v, s, sd, xf), k1[:5], k2[:5], k3[:5], k4[:5])]
+        q1, v1, s1, sd1, xf1 = nxt
+        extra_state = []
+    else:
+        if cfg.delay:
+            qm, vm = z[4 + 2 * n:4 + 3 * n], z[4 + 3 * n:4 + 4 * n]
+        else:
+            qm, vm = q + noise_q, v + noise_v
+        sdd, xf_dot, tau_cmd, extra = _law_terms(cfg, ctrl, interp, eps, qm, vm, s, sd, xf, t)
+        tau = applied(tau_cmd)
+        y = ca.vertcat(tau_cmd, tau, sdd, extra)
+        dt = h / cfg.substeps
+        q1, v1 = q, v
+        for _ in range(cfg.substeps):  # torque held over the sample
+            a1 = fd(q1, v1, tau)
+            a2 = fd(q1 + 0.5 * dt * v1, v1 + 0.5 * dt * a1, tau)
+            a3 = fd(q1 + 0.5 * dt * (v1 + 0.5 * dt * a1), v1 + 0.5 * dt * a2, tau)
+            a4 = fd(q1 + dt * (v1 + 0.5 * dt * a2), v1 + dt * a3, tau)
+            q1, v1 = (q1 + dt * v1 + dt**2 / 6 * (a1 + a2 + a3),
+                      v1 + dt / 6 * (a1 + 2 * a2 + 2 * a3 + a4))
+        s1 = s + h * sd + 0.5 * h**2 * sdd
+        sd1 = sd + h * sdd
+        xf1 = xf + h * xf_dot
+        extra_state = [q + noise_q, v + noise_v] if cfg.delay else []
+    t1 = t + h
+    sd1 = ca.fmax(sd1, 0)
+    s1 = ca.fmin(ca.fmax(s1, s), sf)
+    if cfg.loop.kind == "nominal":
+        tc = ca.fmin(t1, cfg.profile.duration)
+        s1, sd1 = interp["law_s"](tc), interp["law_sdot"](tc)
+    z1 = ca.vertcat(q1, v1, s1, sd1, xf1, t1, *extra_state)
+    del s0
+    return ca.Function(f"loop_{c_identifier(cfg.name)}", [z, w], [z1, y], ["z", "w"],
+                       ["z_next", "y"])
+
+
+_COMPILED: dict[int, object] = {}
+
+
+def compiled_step(cfg: LoopConfig):
+    """The step compiled to C (cached on disk by content), with its scan driver."""
+    fn = build_step(cfg)
+    key = hash(fn.serialize())
+    if key not in _COMPILED:
+        ext = compile_functions([fn], f"loop_{c_identifier(cfg.name)}")[0]
+        _COMPILED[key] = native_batch(ext) or ext
+    return _COMPILED[key]
+
+
+@dataclass
+class RunRecord:
+    """Raw traces of a run: ``t`` (N+1,), ``z`` (N+1, n_state), ``y`` (N, n_out)."""
+
+    t: np.ndarray
+    z: np.ndarray
+    y: np.ndarray
+    n: int
+    info: dict = field(default_factory=dict)
+
+    @property
+    def q(self):
+        return self.z[:, :self.n]
+
+    @property
+    def qd(self):
+        return self.z[:, self.n:2 * self.n]
+
+    @property
+    def s(self):
+        return self.z[:, 2 * self.n]
+
+    @property
+    def sdot(self):
+        return self.z[:, 2 * self.n + 1]
+
+    @property
+    def xf(self):
+        return self.z[:, 2 * self.n + 2]
+
+    @property
+    def tau_cmd(self):
+        return self.y[:, :self.n]
+
+    @property
+    def tau(self):
+        return self.y[:, self.n:2 * self.n]
+
+    @property
+    def sddot(self):
+        return self.y[:, 2 * self.n]
+
+    @property
+    def sddot_min(self):
+        return self.y[:, 2 * self.n + 1]
+
+    @property
+    def sddot_max(self):
+        return self.y[:, 2 * self.n + 2]
+
+    @property
+    def gamma(self):
+        return self.y[:, 2 * self.n + 3]
+
+    @property
+    def u_s(self):
+        return self.y[:, 2 * self.n + 4]
+
+
+def disturbance_inputs(cfg: LoopConfig, steps: int, seed: int = 0) -> np.ndarray:
+    """Per-step inputs ``w`` (steps, 3n): noise on ``q, q'`` and the torque disturbance."""
+    n = cfg.n
+    rng = np.random.default_rng(seed)
+    w = np.zeros((steps, 3 * n))
+    if cfg.mode == "sampled" and (cfg.noise[0] > 0 or cfg.noise[1] > 0):
+        w[:, :n] = rng.normal(0.0, cfg.noise[0], (steps, n))
+        w[:, n:2 * n] = rng.normal(0.0, cfg.noise[1], (steps, n))
+    if cfg.disturbance is not None:
+        w[:, 2 * n:] = np.asarray(cfg.disturbance, float)
+    return w
+
+
+def rollout(cfg: LoopConfig, steps: int, z0: np.ndarray | None = None,
+            w: np.ndarray | None = None, step=None) -> RunRecord:
+    """Run ``steps`` steps of the generated-C closed loop in one call.
+
+    ``step``: the compiled step (from :func:`compiled_step`), to reuse it across calls.
+    """
+    step = compiled_step(cfg) if step is None else step
+    z0 = initial_state(cfg) if z0 is None else np.asarray(z0, float)
+    w = disturbance_inputs(cfg, steps) if w is None else np.ascontiguousarray(w, float)
+    if hasattr(step, "scan"):
+        z, y = step.scan(z0, [w], steps)
+    else:  # no C compiler: CasADi's VM, one call per step
+        zs, ys, zk = [], [], z0
+        for k in range(steps):
+            zk, yk = step(zk, w[k])
+            zk = np.array(zk).reshape(-1)
+            zs.append(zk)
+            ys.append(np.array(yk).reshape(-1))
+        z, y = np.array(zs), np.array(ys)
+    z = np.vstack([z0, z])
+    return RunRecord(z[:, 2 * cfg.n + 3], z, y, cfg.n)
+
+
+# -- the plain-Python reference -----------------------------------------------------
+def reference_run(cfg: LoopConfig, steps: int, z0: np.ndarray | None = None,
+                  w: np.ndarray | None = None) -> RunRecord:
+    """The same closed loop in plain Python: the secondary loop and the bounds eq. by eq.
+    (:mod:`timescale.online`), the controller and the plant through CasADi's VM."""
+    n, h = cfg.n, cfg.dt
+    s_sym, sd_sym = ca.SX.sym("s"), ca.SX.sym("sd")
+    q_sym, v_sym = ca.SX.sym("q", n), ca.SX.sym("v", n)
+    b1s, b2s = controller_terms(cfg.controller, cfg.model, cfg.path, cfg.gains, s_sym, sd_sym,
+                                q_sym, v_sym)
+    ctrl = ca.Function("controller_ref", [s_sym, sd_sym, q_sym, v_sym], [b1s, b2s])
+    fd_fn = cfg.plant.functions["forward_dynamics"]
+    prof = cfg.profile
+    tmax = cfg.scaler_limits
+    tlim = cfg.plant.torque_limits
+    eps = cfg.eps
+    s0, sf = cfg.path.s0, cfg.path.sf
+    z = initial_state(cfg) if z0 is None else np.asarray(z0, float).copy()
+    w = disturbance_inputs(cfg, steps) if w is None else np.asarray(w, float)
+
+    def fd(q, v, tau):
+        return np.array(fd_fn(q, v, tau)).reshape(-1)
+
+    def law(qm, vm, s, sd, xf, t):
+        if cfg.loop.kind == "nominal":
+            s_r, sd_r, sdd_n = (float(x) for x in prof.law(min(max(t, 0.0), prof.duration)))
+        else:
+            s_r, sd_r = s, sd
+        b1, b2 = (np.array(x).reshape(-1) for x in ctrl(min(max(s_r, s0), sf), sd_r, qm, vm))
+        smin, smax = bounds_reference(b1, b2, -tmax, tmax, eps)
+        if cfg.loop.kind == "nominal":
+            sdd, xf_dot, gamma, us = sdd_n, 0.0, 1.0, sdd_n
+        else:
+            sdn, sddn = (float(x) for x in prof.at(min(max(s, s0), sf)))
+            sdd, xf_dot, gamma, us = cfg.loop.reference(sd, xf, sdn, sddn, smin, smax)
+        return sdd, xf_dot, b1 * sdd + b2, [smin, smax, gamma, us]
+
+    zs, ys = [z.copy()], []
+    for k in range(steps):
+        q, v = z[:n], z[n:2 * n]
+        s, sd, xf, t = z[2 * n:2 * n + 4]
+        dist = w[k, 2 * n:]
+        if cfg.mode == "continuous":
+            def rhs(state, tt, dist=dist):
+                qq, vv, ss, ssd, xxf = state
+                sdd, xf_dot, tau_cmd, extra = law(qq, vv, ss, ssd, xxf, tt)
+                tau = np.clip(tau_cmd, -tlim, tlim) + dist
+                return [vv, fd(qq, vv, tau), ssd, sdd, xf_dot], (tau_cmd, tau, sdd, extra)
+
+            x0 = [q, v, s, sd, xf]
+            d1, out = rhs(x0, t)
+            d2, _ = rhs([a + 0.5 * h * b for a, b in zip(x0, d1)], t + 0.5 * h)
+            d3, _ = rhs([a + 0.5 * h * b for a, b in zip(x0, d2)], t + 0.5 * h)
+            d4, _ = rhs([a + h * b for a, b in zip(x0, d3)], t + h)
+            q1, v1, s1, sd1, xf1 = (a + h / 6 * (b1_ + 2 * b2_ + 2 * b3_ + b4_)
+                                    for a, b1_, b2_, b3_, b4_ in zip(x0, d1, d2, d3, d4))
+            tau_cmd, tau, sdd, extra = out
+            extra_state = []
+        else:
+            if cfg.delay:
+                qm, vm = z[4 + 2 * n:4 + 3 * n], z[4 + 3 * n:4 + 4 * n]
+            else:
+                qm, vm = q + w[k, :n], v + w[k, n:2 * n]
+            sdd, xf_dot, tau_cmd, extra = law(qm, vm, s, sd, xf, t)
+            tau = np.clip(tau_cmd, -tlim, tlim) + dist
+            dt = h / cfg.substeps
+            q1, v1 = q, v
+            for _ in range(cfg.substeps):
+                a1 = fd(q1, v1, tau)
+                a2 = fd(q1 + 0.5 * dt * v1, v1 + 0.5 * dt * a1, tau)
+                a3 = fd(q1 + 0.5 * dt * (v1 + 0.5 * dt * a1), v1 + 0.5 * dt * a2, tau)
+                a4 = fd(q1 + dt * (v1 + 0.5 * dt * a2), v1 + dt * a3, tau)
+                q1, v1 = (q1 + dt * v1 + dt**2 / 6 * (a1 + a2 + a3),
+                          v1 + dt / 6 * (a1 + 2 * a2 + 2 * a3 + a4))
+            s1 = s + h * sd + 0.5 * h**2 * sdd
+            sd1 = sd + h * sdd
+            xf1 = xf + h * xf_dot
+            extra_state = [q + w[k, :n], v + w[k, n:2 * n]] if cfg.delay else []
+        t1 = t + h
+        sd1 = max(sd1, 0.0)
+        s1 = min(max(s1, s), sf)
+        if cfg.loop.kind == "nominal":
+            s1, sd1, _ = (float(x) for x in prof.law(min(t1, prof.duration)))
+        z = np.concatenate([q1, v1, [s1, sd1, xf1, t1], *extra_state])
+        zs.append(z.copy())
+        ys.append(np.concatenate([tau_cmd, tau, [sdd], extra]))
+    zs = np.array(zs)
+    return RunRecord(zs[:, 2 * n + 3], zs, np.array(ys), n)

@@ -1,0 +1,93 @@
+"""How well a run followed the path (paper section 7).
+
+* path error: distance from ``q(t)`` to the nearest point of the whole curve
+  ``{f(s)}`` - not to the reference point ``f(s(t))``;
+* tracking error: ``|f(s(t)) - q(t)|``;
+* traversal time: the first time ``s`` is within ``tol_s`` of ``sf`` with the
+  robot within ``tol_q`` of ``f(sf)`` (``s'_n(sf) = 0`` is reached only
+  asymptotically);
+* saturation fraction: the fraction of time some joint's commanded torque is at
+  or beyond its limit;
+* ``min_gamma``: how far Algorithm 2 scaled the nominal profile down.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .closed_loop import LoopConfig, RunRecord
+from .paths import Path
+
+#: Samples of the curve for the coarse nearest-point search, and refinement
+#: points per coarse cell around the best one.
+CURVE_SAMPLES = 1001
+REFINE_POINTS = 64
+
+
+def path_error(path: Path, q: np.ndarray) -> np.ndarray:
+    """Distance (N,) from each ``q`` (N, n) to the curve ``{f(s) : s0 <= s <= sf}``.
+
+    Coarse search on :data:`CURVE_SAMPLES` points, then projection onto the
+    polyline of a fine resampling of the two coarse cells around the best point
+    (error ~ curvature x (cell / REFINE_POINTS)^2, below 1e-9 here).
+    """
+    q = np.atleast_2d(np.asarray(q, float))
+    s = path.grid(CURVE_SAMPLES)
+    curve = path(s)[0]
+    best = np.empty(q.shape[0], dtype=int)
+    for a in range(0, q.shape[0], 512):  # chunks keep memory small
+        d = ((q[a:a + 512, None, :] - curve[None, :, :]) ** 2).sum(axis=2)
+        best[a:a + 512] = np.argmin(d, axis=1)
+    lo = s[np.maximum(best - 1, 0)]
+    hi = s[np.minimum(best + 1, s.size - 1)]
+    u = np.linspace(0.0, 1.0, 2 * REFINE_POINTS + 1)
+    fine_s = lo[:, None] + (hi - lo)[:, None] * u[None, :]
+    fine = path(fine_s.reshape(-1))[0].reshape(q.shape[0], u.size, -1)
+    a, b = fine[:, :-1], fine[:, 1:]
+    ab = b - a
+    lam = np.clip(((q[:, None, :] - a) * ab).sum(-1) / np.maximum((ab * ab).sum(-1), 1e-300),
+                  0, 1)
+    proj = a + lam[..., None] * ab
+    return np.sqrt(((q[:, None, :] - proj) ** 2).sum(-1).min(axis=1))
+
+
+def run_metrics(cfg: LoopConfig, rec: RunRecord, tol_s: float, tol_q: float) -> dict:
+    """The metrics of a run, with how it ended.
+
+    ``reached_end``: whether ``s >= sf - tol_s`` and ``|q - f(sf)|_inf <= tol_q``
+    happened; then ``traversal_time`` is the first such time and the traces
+    stop there; otherwise it is None and ``end_reason`` says why.
+    """
+    path = cfg.path
+    f_end = path(path.sf)[0]
+    done = (rec.s >= path.sf - tol_s) & (np.abs(rec.q - f_end).max(axis=1) <= tol_q)
+    reached = bool(done.any())
+    k_end = int(np.argmax(done)) if reached else rec.t.size - 1
+    t = rec.t[:k_end + 1]
+    q = rec.q[:k_end + 1]
+    pe = path_error(path, q)
+    ref = path(np.clip(rec.s[:k_end + 1], path.s0, path.sf))[0]
+    tracking = np.linalg.norm(ref - q, axis=1)
+    steps = max(k_end, 1)
+    tmax = cfg.plant.torque_limits
+    sat = (np.abs(rec.tau_cmd[:steps]) >= tmax * (1 - 1e-9)).any(axis=1)
+    dt = np.diff(rec.t[:steps + 1])
+    if reached:
+        reason = "reached the end"
+    elif rec.sdot[-1] < 1e-6 and rec.s[-1] < path.sf - tol_s:
+        reason = f"stalled at s = {rec.s[-1]:.6g} (s' = 0 before the end)"
+    else:
+        reason = f"time limit {rec.t[-1]:.6g} s reached at s = {rec.s[-1]:.6g}"
+    return {
+        "reached_end": reached,
+        "traversal_time": float(t[-1]) if reached else None,
+        "max_path_error": float(pe.max()),
+        "rms_path_error": float(np.sqrt(np.trapezoid(pe**2, t) / max(t[-1] - t[0], 1e-300))
+                                if t.size > 1 else pe[0]),
+        "max_tracking_error": float(tracking.max()),
+        "saturation_fraction": float(np.sum(dt * sat) / max(np.sum(dt), 1e-300)),
+        "min_gamma": float(rec.gamma[:steps].min()),
+        "end_reason": reason,
+        "end_index": k_end,
+        "s_of_max_path_error": float(rec.s[int(np.argmax(pe))]),
+    }

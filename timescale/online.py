@@ -1,0 +1,116 @@
+"""On-line bounds on the path acceleration and the secondary loop (paper sections 4-5).
+
+Each law is written twice, on purpose: as CasADi SX (compiled into the
+closed-loop step, :mod:`timescale.closed_loop`) and in plain Python, equation
+by equation (:func:`bounds_reference`, :meth:`SecondaryLoop.reference`), which
+the tests run against the generated C.
+
+Bounds (eqs. 10-13), from ``tau_min_i <= b1_i s'' + b2_i <= tau_max_i``::
+
+    alpha_i = (tau_max_i - b2_i)/b1_i if b1_i > 0; (tau_min_i - b2_i)/b1_i if b1_i < 0; +inf if 0
+    beta_i  = (tau_min_i - b2_i)/b1_i if b1_i > 0; (tau_max_i - b2_i)/b1_i if b1_i < 0; -inf if 0
+    s''_max = min_i alpha_i,   s''_min = max_i beta_i
+
+Algorithm 1 (eq. 22): ``u_s = beta s''_n + (alpha/2)(s'_n^2 - s'^2)``, ``s'' = sat(u_s)``.
+Algorithm 2 (eqs. 23-24): ``u_s = beta gamma^2 s''_n + (alpha/2)(gamma^2 s'_n^2 - s'^2)``,
+``gamma = 1 + k x_f``, ``x_f' = s'(-a x_f + 1 - gamma s'_n / s')`` when
+``gamma s'_n / s' > 1``, else ``s'(-a x_f)``.  ``sat`` clips to the bounds,
+unless they conflict (``s''_min > s''_max``): then ``s'' = u_s``.
+``b1_i = 0`` means ``|b1_i| <= eps_i`` (a zero-inertia point of the controller).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import casadi as ca
+
+from .errors import TimescaleError
+
+ALGORITHMS = ("nominal", "alg1", "alg2")
+
+
+def bounds_sx(b1, b2, tau_lo, tau_hi, eps) -> tuple[ca.SX, ca.SX]:
+    """``s''_min, s''_max`` of eqs. (11)-(13) as SX (inputs (n,) each)."""
+    n = b1.shape[0]
+    upper, lower = [], []
+    for i in range(n):
+        pos, neg = b1[i] > eps[i], b1[i] < -eps[i]
+        safe = ca.if_else(pos + neg, b1[i], 1)
+        up = (tau_hi[i] - b2[i]) / safe
+        dn = (tau_lo[i] - b2[i]) / safe
+        upper.append(ca.if_else(pos, up, ca.if_else(neg, dn, ca.inf)))
+        lower.append(ca.if_else(pos, dn, ca.if_else(neg, up, -ca.inf)))
+    return ca.mmax(ca.vertcat(*lower)), ca.mmin(ca.vertcat(*upper))
+
+
+def bounds_reference(b1, b2, tau_lo, tau_hi, eps) -> tuple[float, float]:
+    """Plain-Python eqs. (11)-(13): ``s''_min, s''_max``."""
+    alpha, beta = [], []
+    for i in range(len(b1)):
+        if b1[i] > eps[i]:
+            alpha.append((tau_hi[i] - b2[i]) / b1[i])
+            beta.append((tau_lo[i] - b2[i]) / b1[i])
+        elif b1[i] < -eps[i]:
+            alpha.append((tau_lo[i] - b2[i]) / b1[i])
+            beta.append((tau_hi[i] - b2[i]) / b1[i])
+        else:
+            alpha.append(math.inf)
+            beta.append(-math.inf)
+    return max(beta), min(alpha)
+
+
+@dataclass(frozen=True)
+class SecondaryLoop:
+    """The secondary loop that shapes the reference ``s, s', s''``.
+
+    Attributes:
+        kind: ``"nominal"`` (follow the nominal time law, no bounds), ``"alg1"``, ``"alg2"``.
+        alpha: velocity-profile tracking rate, 1/(unit of s) (eq. 21).
+        beta: weight of the nominal path acceleration (1: track, 0: low-pass).
+        k, a: Algorithm 2's filter constants (eq. 24), per unit of s.
+    """
+
+    kind: str = "alg2"
+    alpha: float = 20.0
+    beta: float = 1.0
+    k: float = 4.0
+    a: float = 0.05
+
+    def __post_init__(self) -> None:
+        if self.kind not in ALGORITHMS:
+            raise TimescaleError(f"algorithm {self.kind!r}: expected one of "
+                                 f"{', '.join(ALGORITHMS)}")
+        for name in ("alpha", "beta", "k", "a"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+                raise TimescaleError(f"{name} = {value!r}: expected a finite number >= 0")
+
+    def sx(self, sd, xf, sdn, sddn, smin, smax):
+        """``(s'', x_f', gamma, u_s)`` as SX, from the state and the bounds."""
+        gamma = 1 + self.k * xf if self.kind == "alg2" else ca.SX(1)
+        us = self.beta * gamma**2 * sddn + 0.5 * self.alpha * (gamma**2 * sdn**2 - sd**2)
+        conflict = smin > smax
+        sdd = ca.if_else(conflict, us, ca.fmin(ca.fmax(us, smin), smax))
+        if self.kind == "alg2":
+            lag = gamma * sdn > sd  # gamma s'_n / s' > 1, written without dividing by s'
+            xf_dot = -self.a * sd * xf + ca.if_else(lag, sd - gamma * sdn, 0)
+        else:
+            xf_dot = ca.SX(0)
+        return sdd, xf_dot, gamma, us
+
+    def reference(self, sd, xf, sdn, sddn, smin, smax):
+        """Plain-Python twin of :meth:`sx`: eqs. (22)-(24) line by line."""
+        gamma = 1 + self.k * xf if self.kind == "alg2" else 1.0
+        us = self.beta * gamma**2 * sddn + 0.5 * self.alpha * (gamma**2 * sdn**2 - sd**2)
+        if smin > smax:
+            sdd = us                       # conflicting bounds: the paper's choice
+        else:
+            sdd = min(max(us, smin), smax)  # sat(u_s, s''_min, s''_max)
+        if self.kind == "alg2":
+            xf_dot = -self.a * sd * xf + (sd - gamma * sdn if gamma * sdn > sd else 0.0)
+        else:
+            xf_dot = 0.0
+        return sdd, xf_dot, gamma, us
+

@@ -1,0 +1,187 @@
+"""Scenarios as data: a TOML file names the robot, the true plant, the path, the plan
+(or a hand-made profile), the controller, the secondary loop and the simulation.
+
+Every key is checked: an unknown key, a missing one or a value of the wrong type
+is a :class:`ScenarioError` naming the table and the key.  See
+``models/paper-fig5.toml`` for a commented example.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path as FilePath
+from typing import Any
+
+import numpy as np
+
+from .data import models_dir, read_toml
+from .errors import TimescaleError
+
+NUM = (int, float)
+
+#: table -> key -> (accepted types, required, default)
+SCHEMA: dict[str, dict[str, tuple[tuple, bool, Any]]] = {
+    "": {"name": ((str,), True, None), "description": ((str,), False, ""),
+         "robot": ((dict,), True, None), "plant": ((dict,), False, {}),
+         "path": ((dict,), True, None), "limits": ((dict,), False, {}),
+         "planner": ((dict,), False, {}), "profile": ((dict,), False, None),
+         "controller": ((dict,), True, None), "loop": ((dict,), True, None),
+         "simulation": ((dict,), True, None)},
+    "robot": {"name": ((str,), True, None), "damping": ((list, *NUM), False, None),
+              "torque_limits": ((list, *NUM), False, None)},
+    "plant": {"inertia_scale": ((list, *NUM), False, 1.0), "payload_mass": (NUM, False, 0.0),
+              "payload_com": ((list,), False, [0.0, 0.0, 0.0]),
+              "damping": ((list, *NUM), False, None), "model_error": ((str,), False, "")},
+    "path": {"name": ((str,), True, None)},
+    "limits": {"torque_scale": (NUM, False, 1.0), "velocity": ((bool,), False, True),
+               "acceleration": ((list,), False, None)},
+    "planner": {"method": ((str,), False, "phase-plane"), "grid": ((int,), False, 1000)},
+    "profile": {"kind": ((str,), True, None), "s": ((list,), True, None),
+                "sdot": ((list,), True, None)},
+    "controller": {"kind": ((str,), True, None), "kp": ((list, *NUM), True, None),
+                   "kv": ((list, *NUM), True, None)},
+    "loop": {"algorithm": ((str,), True, None), "alpha": (NUM, False, 20.0),
+             "beta": (NUM, False, 1.0), "k": (NUM, False, 4.0), "a": (NUM, False, 0.05)},
+    "simulation": {"mode": ((str,), False, "continuous"), "dt": (NUM, True, None),
+                   "substeps": ((int,), False, 4), "duration": (NUM, True, None),
+                   "delay": ((bool,), False, False), "noise_q": (NUM, False, 0.0),
+                   "noise_qd": (NUM, False, 0.0), "disturbance": ((list, *NUM), False, None),
+                   "end_tolerance_s": (NUM, False, 1e-3),
+                   "end_tolerance_q": (NUM, False, 1e-3), "seed": ((int,), False, 0)},
+}
+
+
+class ScenarioError(TimescaleError):
+    """A scenario file is malformed: the message names the table and key."""
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated scenario: ``spec`` holds every table with defaults filled in."""
+
+    name: str
+    source: str
+    spec: dict[str, Any]
+
+    def table(self, name: str) -> dict[str, Any]:
+        return self.spec[name]
+
+
+def _check_table(where: str, table: dict, schema: dict, file: str) -> dict:
+    label = f"[{where}]" if where else "top level"
+    out = {}
+    for key in table:
+        if key not in schema:
+            raise ScenarioError(f"{file}: {label} has unknown key {key!r} (expected one of "
+                                f"{', '.join(sorted(schema))})")
+    for key, (types, required, default) in schema.items():
+        if key not in table:
+            if required:
+                raise ScenarioError(f"{file}: {label} misses required key {key!r}")
+            out[key] = default
+            continue
+        value = table[key]
+        bad_bool = isinstance(value, bool) and bool not in types
+        if not isinstance(value, types) or bad_bool:
+            names = "/".join(t.__name__ for t in types)
+            raise ScenarioError(f"{file}: {label} key {key!r} is {value!r}, expected {names}")
+        out[key] = value
+    return out
+
+
+def load_scenario(name_or_file: str | FilePath) -> Scenario:
+    """Read and validate a scenario by name (``models/<name>.toml``) or file path."""
+    key = str(name_or_file)
+    file = FilePath(key)
+    if not file.is_file():
+        shipped = models_dir() / f"{key.removesuffix('.toml')}.toml"
+        if shipped.is_file():
+            file = shipped
+        else:
+            names = sorted(p.stem for p in models_dir().glob("*.toml"))
+            raise ScenarioError(f"scenario {key!r} not found: expected a TOML file or one of "
+                                f"{', '.join(names)}")
+    raw = read_toml(file)
+    top = _check_table("", raw, SCHEMA[""], file.name)
+    spec = {}
+    for table, schema in SCHEMA.items():
+        if not table:
+            continue
+        value = top.get(table)
+        if value is None:
+            if table == "profile":
+                spec[table] = None
+                continue
+            value = {}
+        spec[table] = _check_table(table, value, schema, file.name)
+    if spec["profile"] is not None and spec["profile"]["kind"] != "piecewise-linear":
+        raise ScenarioError(f"{file.name}: [profile] kind {spec['profile']['kind']!r}: "
+                            "expected 'piecewise-linear'")
+    spec["name"], spec["description"] = top["name"], top["description"]
+    return Scenario(top["name"], str(file), spec)
+
+
+def scenario_names() -> list[str]:
+    return sorted(p.stem for p in models_dir().glob("*.toml"))
+
+
+def _per_joint(value, n, what, file):
+    arr = np.asarray(value, dtype=float).reshape(-1)
+    if arr.size == 1:
+        arr = np.full(n, float(arr[0]))
+    if arr.shape != (n,):
+        raise ScenarioError(f"{file}: {what} has {arr.size} values, expected 1 or {n}")
+    return arr
+
+
+def build(scenario: Scenario, algorithm: str | None = None):
+    """Everything a run needs: ``(config, plan or None, tolerances)``.
+
+    Plans the nominal trajectory with the nominal model unless the scenario gives
+    a hand-made ``[profile]``.  ``algorithm`` overrides ``[loop] algorithm``.
+    """
+    from .closed_loop import LoopConfig
+    from .constraints import Limits
+    from .controllers import Gains
+    from .online import SecondaryLoop
+    from .paths import load_path
+    from .planning import plan
+    from .reference_profile import ReferenceProfile
+    from .robots import load_robot
+
+    spec, file = scenario.spec, FilePath(scenario.source).name
+    r = spec["robot"]
+    model = load_robot(r["name"], damping=r["damping"], torque_limits=r["torque_limits"])
+    n = model.n
+    p = spec["plant"]
+    plant = model.with_scaled_inertia(_per_joint(p["inertia_scale"], n, "[plant] inertia_scale",
+                                                 file))
+    if p["payload_mass"]:
+        plant = plant.with_payload(float(p["payload_mass"]), p["payload_com"])
+    if p["damping"] is not None:
+        plant = plant.with_friction(_per_joint(p["damping"], n, "[plant] damping", file))
+    path = load_path(spec["path"]["name"])
+    result = None
+    if spec["profile"] is not None:
+        profile = ReferenceProfile.piecewise_linear(spec["profile"]["s"],
+                                                    spec["profile"]["sdot"])
+    else:
+        lim = spec["limits"]
+        limits = Limits(torque_scale=float(lim["torque_scale"]), velocity=lim["velocity"],
+                        acceleration=lim["acceleration"])
+        result = plan(model, path, limits, method=spec["planner"]["method"],
+                      grid=spec["planner"]["grid"])
+        profile = ReferenceProfile.from_trajectory(result.trajectory)
+    c = spec["controller"]
+    gains = Gains.of(c["kp"], c["kv"], n)
+    lp = spec["loop"]
+    loop = SecondaryLoop(algorithm or lp["algorithm"], float(lp["alpha"]), float(lp["beta"]),
+                         float(lp["k"]), float(lp["a"]))
+    sim = spec["simulation"]
+    dist = None if sim["disturbance"] is None else _per_joint(sim["disturbance"], n,
+                                                               "[simulation] disturbance", file)
+    cfg = LoopConfig(model, plant, path, profile, c["kind"], gains, loop, mode=sim["mode"],
+                     dt=float(sim["dt"]), substeps=sim["substeps"], delay=sim["delay"],
+                     noise=(float(sim["noise_q"]), float(sim["noise_qd"])), disturbance=dist,
+                     name=f"{scenario.name}_{loop.kind}")
+    return cfg, result, (float(sim["end_tolerance_s"]), float(sim["end_tolerance_q"]))

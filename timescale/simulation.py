@@ -1,0 +1,103 @@
+"""``simulate()``: a scenario run end to end - plan, closed loop in generated C, metrics.
+
+The run stops at the first time the end condition holds (see
+:func:`timescale.metrics.run_metrics`) or at the scenario's ``duration``,
+whichever comes first; it is rolled out in chunks of :data:`CHUNK_SECONDS`
+so a run that ends early does not pay for the whole horizon.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path as FilePath
+from typing import Any
+
+import numpy as np
+
+from .closed_loop import (
+    LoopConfig,
+    RunRecord,
+    compiled_step,
+    disturbance_inputs,
+    initial_state,
+    rollout,
+)
+from .metrics import run_metrics
+from .planning import Plan
+from .scenario import Scenario, build, load_scenario
+
+#: Length of one rolled-out chunk (s of simulated time).
+CHUNK_SECONDS = 1.0
+
+METRIC_KEYS = ("reached_end", "traversal_time", "max_path_error", "rms_path_error",
+               "max_tracking_error", "saturation_fraction", "min_gamma")
+
+
+@dataclass
+class SimulationResult:
+    """A finished run: its config, the nominal plan (if planned), the traces and metrics."""
+
+    scenario: str
+    config: LoopConfig
+    plan: Plan | None
+    record: RunRecord
+    metrics: dict[str, Any]
+
+    def summary(self) -> dict[str, Any]:
+        """The metrics of ``timescale simulate --json`` (exactly :data:`METRIC_KEYS`)."""
+        return {k: self.metrics[k] for k in METRIC_KEYS}
+
+    def save(self, file: str | FilePath) -> None:
+        """Write the traces and metrics to ``.npz``."""
+        import json
+
+        from .errors import TimescaleError
+
+        rec = self.record
+        try:
+            np.savez(file, t=rec.t, z=rec.z, y=rec.y, n=rec.n,
+                     metrics=json.dumps({k: v for k, v in self.metrics.items()}))
+        except OSError as exc:
+            raise TimescaleError(f"cannot write {str(file)!r}: {exc.strerror}") from exc
+
+
+def run_config(cfg: LoopConfig, duration: float, tol_s: float, tol_q: float,
+               seed: int = 0) -> tuple[RunRecord, dict]:
+    """Roll the loop out until the end condition or ``duration``; return traces and metrics."""
+    total = int(math.ceil(duration / cfg.dt - 1e-9))
+    chunk = max(1, int(round(CHUNK_SECONDS / cfg.dt)))
+    w_all = disturbance_inputs(cfg, total, seed)
+    z0 = initial_state(cfg)
+    parts_z, parts_y, done = [z0[None, :]], [], 0
+    f_end = cfg.path(cfg.path.sf)[0]
+    step = compiled_step(cfg)
+    while done < total:
+        steps = min(chunk, total - done)
+        rec = rollout(cfg, steps, parts_z[-1][-1], w_all[done:done + steps], step=step)
+        parts_z.append(rec.z[1:])
+        parts_y.append(rec.y)
+        done += steps
+        last = rec.z[1:]
+        s, q = last[:, 2 * cfg.n], last[:, :cfg.n]
+        if np.any((s >= cfg.path.sf - tol_s) & (np.abs(q - f_end).max(axis=1) <= tol_q)):
+            break
+    z = np.vstack(parts_z)
+    y = np.vstack(parts_y)
+    record = RunRecord(z[:, 2 * cfg.n + 3], z, y, cfg.n)
+    metrics = run_metrics(cfg, record, tol_s, tol_q)
+    k = metrics["end_index"]
+    record = RunRecord(record.t[:k + 1], record.z[:k + 1], record.y[:max(k, 1)], cfg.n)
+    return record, metrics
+
+
+def simulate(scenario: Scenario | str | FilePath, algorithm: str | None = None) -> SimulationResult:
+    """Run a scenario (a :class:`Scenario`, a name in ``models/`` or a TOML file)."""
+    if not isinstance(scenario, Scenario):
+        scenario = load_scenario(scenario)
+    cfg, plan, (tol_s, tol_q) = build(scenario, algorithm)
+    sim = scenario.spec["simulation"]
+    record, metrics = run_config(cfg, float(sim["duration"]), tol_s, tol_q, sim["seed"])
+    if plan is not None:
+        metrics["plan_traversal_time"] = plan.traversal_time
+    return SimulationResult(scenario.name, cfg, plan, record, metrics)
