@@ -63,3 +63,29 @@ def test_plan_bad_input(args, message):
     assert res.returncode == 2
     lines = res.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("error:") and message in lines[0], res.stderr
+
+
+def test_simulate_json_keys_exact(tmp_path):
+    out = tmp_path / "run.npz"
+    res = run("simulate", "paper-fig5", "--json", "-", "--out", str(out), check=True)
+    report = json.loads(res.stdout)
+    assert list(report) == ["reached_end", "traversal_time", "max_path_error", "rms_path_error",
+                            "max_tracking_error", "saturation_fraction", "min_gamma"]
+    assert report["reached_end"] is True and out.stat().st_size > 1000
+
+
+@pytest.mark.parametrize("text,message", [
+    ("name = 'x'\nrobot = 3\n", "top level key 'robot' is 3, expected dict"),
+    ("name = 'x'\n[robot]\nname = 'lab3'\n[path]\nname = 'paper-ellipse'\n[controller]\n"
+     "kind = 'computed-torque'\nkp = 1\nkv = 1\n[loop]\nalgorithm = 'alg2'\n[simulation]\n"
+     "dt = 0.001\nduration = 1.0\n", "unknown robot 'lab3'"),
+    ("name = 'x'\n[robot]\nname = 'lab2'\n", "misses required key 'path'"),
+    ("name = 'x'\n[robot]\nname = 'lab2'\nmass = 2\n", "[robot] has unknown key 'mass'"),
+])
+def test_simulate_bad_scenarios(tmp_path, text, message):
+    file = tmp_path / "bad.toml"
+    file.write_text(text)
+    res = run("simulate", str(file))
+    assert res.returncode == 2
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error:") and message in lines[0], res.stderr

@@ -68,6 +68,21 @@ def _parser() -> argparse.ArgumentParser:
                     help="time step of --out FILE.csv rows, s (default 0.001)")
     pl.add_argument("--plot", metavar="FILE.png", help="write Figure 3 (phase plane, torques)")
     pl.add_argument("--json", metavar="FILE|-", help="write the report as JSON ('-': stdout)")
+    sm = sub.add_parser(
+        "simulate", help="run a scenario: plan, then the closed loop with on-line time scaling",
+        description="Run a scenario (TOML, see models/): plan the nominal trajectory with the "
+                    "nominal model, execute it on the true plant in closed loop (generated C), "
+                    "report path error, traversal time and saturation.",
+        epilog="examples:\n  timescale simulate paper-fig5 --json -\n"
+               "  timescale simulate models/paper-fig4.toml --plot fig4.png\n"
+               "  timescale simulate ur5-payload --algorithm nominal --out run.npz",
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    sm.add_argument("scenario", help="scenario name in models/ or a TOML file")
+    sm.add_argument("--algorithm", choices=["nominal", "alg1", "alg2"],
+                    help="override the scenario's secondary loop")
+    sm.add_argument("--json", metavar="FILE|-", help="write the metrics as JSON ('-': stdout)")
+    sm.add_argument("--plot", metavar="FILE.png", help="write the paper's panels")
+    sm.add_argument("--out", metavar="FILE.npz", help="write the traces")
     pr = sub.add_parser(
         "project", help="project a robot's dynamics onto a path: a1..a4(s) of eq. (2)",
         description="Evaluate a1..a4(s) of a1 s'' + a2 s'^2 + a3 s' + a4 = tau on a grid of s.",
@@ -205,7 +220,38 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     return 0
 
 
-COMMANDS = {"robots": _cmd_robots, "plan": _cmd_plan, "project": _cmd_project}
+def _cmd_simulate(args: argparse.Namespace) -> int:
+    from .errors import TimescaleError
+    from .scenario import load_scenario
+    from .simulation import simulate
+
+    for option, target, suffixes in (("--out", args.out, (".npz",)),
+                                     ("--plot", args.plot, (".png", ".pdf", ".svg"))):
+        if target is not None and not target.lower().endswith(suffixes):
+            raise TimescaleError(f"{option} {target!r}: expected a file name ending in "
+                                 f"{' or '.join(suffixes)}")
+    result = simulate(load_scenario(args.scenario), args.algorithm)
+    if args.out:
+        result.save(args.out)
+    if args.plot:
+        from .plotting import plot_run
+
+        plot_run(result, args.plot)
+    summary = result.summary()
+    if args.json:
+        _write_json(summary, args.json)
+    if args.json != "-":
+        m = result.metrics
+        print(f"{result.scenario} ({result.config.loop.kind}): {m['end_reason']}")
+        for key in summary:
+            print(f"  {key:<20} {summary[key]}")
+        if "plan_traversal_time" in m:
+            print(f"  {'plan_traversal_time':<20} {m['plan_traversal_time']}")
+    return 0
+
+
+COMMANDS = {"robots": _cmd_robots, "plan": _cmd_plan, "simulate": _cmd_simulate,
+            "project": _cmd_project}
 
 
 def main(argv: Sequence[str] | None = None) -> int:
