@@ -80,7 +80,9 @@ def test_simulate_json_keys_exact(tmp_path):
      "kind = 'computed-torque'\nkp = 1\nkv = 1\n[loop]\nalgorithm = 'alg2'\n[simulation]\n"
      "dt = 0.001\nduration = 1.0\n", "unknown robot 'lab3'"),
     ("name = 'x'\n[robot]\nname = 'lab2'\n", "misses required key 'path'"),
-    ("name = 'x'\n[robot]\nname = 'lab2'\nmass = 2\n", "[robot] has unknown key 'mass'"),
+    ("name = 'x'\n[robot]\nname = 'lab2'\nmass = 2\n[path]\nname = 'paper-ellipse'\n"
+     "[controller]\nkind = 'computed-torque'\nkp = 1\nkv = 1\n[loop]\nalgorithm = 'alg2'\n"
+     "[simulation]\ndt = 0.001\nduration = 1.0\n", "[robot] has unknown key 'mass'"),
 ])
 def test_simulate_bad_scenarios(tmp_path, text, message):
     file = tmp_path / "bad.toml"
