@@ -118,10 +118,16 @@ class ReferenceProfile:
     def interpolants(self) -> dict[str, ca.Function]:
         """CasADi 'linear' interpolants: ``sdot_n(s)``, ``sddot_n(s)`` and, when there is a
         time law, ``s_n(t)``, ``sdot_n(t)``, ``sddot_n(t)``."""
-        out = {"sdot": ca.interpolant("sdot_n", "linear", [self.s], self.sdot),
-               "sddot": ca.interpolant("sddot_n", "linear", [self.s], self.sddot)}
+        # binary search: the default lookup scans the table linearly (O(K) per call)
+        opts = {"lookup_mode": ["binary"]}
+
+        def make(name, grid, values):
+            return ca.interpolant(name, "linear", [grid], values, opts)
+
+        out = {"sdot": make("sdot_n", self.s, self.sdot),
+               "sddot": make("sddot_n", self.s, self.sddot)}
         if self.t is not None:
-            out["law_s"] = ca.interpolant("s_n", "linear", [self.t], self.ts)
-            out["law_sdot"] = ca.interpolant("sdot_law", "linear", [self.t], self.tsdot)
-            out["law_sddot"] = ca.interpolant("sddot_law", "linear", [self.t], self.tsddot)
+            out["law_s"] = make("s_n", self.t, self.ts)
+            out["law_sdot"] = make("sdot_law", self.t, self.tsdot)
+            out["law_sddot"] = make("sddot_law", self.t, self.tsddot)
         return out

@@ -1,0 +1,146 @@
+"""On-line scaling and the closed loop: generated C vs Python, same machine, same run.
+
+Run:  python benchmarks/bench_online.py
+
+Per robot (lab2 on paper-ellipse, ur5 and panda on their demo splines, each with
+a 5 % inertia error and computed torque):
+
+* one Algorithm 2 step (controller b1, b2 + bounds eqs. 10-13 + saturation +
+  gamma filter): generated C called from C (the library's batch loop over 10^5
+  states, time per state) and called from Python (one ``casadi.external`` call);
+* the closed loop for 5 s at 1 kHz (RK4, controller at every stage): (i) a plain
+  Python loop with Pinocchio (rnea for b1, b2, aba for the plant, the secondary
+  loop in Python) and (ii) our generated-C rollout (one call); steps per second,
+  real-time factor (simulated / wall time), and the ratio.
+"""
+
+from __future__ import annotations
+
+import time
+
+import casadi as ca
+import numpy as np
+import pinocchio as pin
+
+from timescale import load_path, load_robot
+from timescale.closed_loop import LoopConfig, compiled_step, initial_state, rollout
+from timescale.compile import compile_functions, native_batch
+from timescale.controllers import Gains, controller_terms
+from timescale.online import SecondaryLoop, bounds_reference, bounds_sx
+from timescale.planning import plan
+from timescale.reference_profile import ReferenceProfile
+
+CASES = [("lab2", "paper-ellipse", 81.0, 18.0), ("ur5", "ur5-demo", 2500.0, 100.0),
+         ("panda", "panda-demo", 2500.0, 100.0)]
+SECONDS, DT = 5.0, 1e-3
+
+
+def scaler_function(cfg: LoopConfig) -> ca.Function:
+    """One Algorithm 2 step: (q, v, s, sd, xf) -> (tau_cmd, sdd, xf_dot)."""
+    n = cfg.n
+    q, v = ca.SX.sym("q", n), ca.SX.sym("v", n)
+    s, sd, xf = ca.SX.sym("s"), ca.SX.sym("sd"), ca.SX.sym("xf")
+    b1, b2 = controller_terms(cfg.controller, cfg.model, cfg.path, cfg.gains, s, sd, q, v)
+    tmax = ca.DM(cfg.model.torque_limits)
+    smin, smax = bounds_sx(b1, b2, -tmax, tmax, ca.DM(cfg.eps))
+    interp = cfg.profile.interpolants
+    sdd, xf_dot, _, _ = cfg.loop.sx(sd, xf, interp["sdot"](s), interp["sddot"](s), smin, smax)
+    return ca.Function(f"alg2_step_{cfg.model.name}", [q, v, s, sd, xf],
+                       [b1 * sdd + b2, sdd, xf_dot])
+
+
+def python_loop(cfg: LoopConfig, steps: int) -> float:
+    """The closed loop in plain Python + Pinocchio; returns the wall time (s)."""
+    model_m, model_p = cfg.model.pinocchio_model, cfg.plant.pinocchio_model
+    dm, dp = model_m.createData(), model_p.createData()
+    n, h = cfg.n, cfg.dt
+    Dm, Dp = cfg.model.damping, cfg.plant.damping
+    kp, kv = cfg.gains.kp, cfg.gains.kv
+    tmax, tlim = cfg.model.torque_limits, cfg.plant.torque_limits
+    eps = cfg.eps
+    path, prof, loop = cfg.path, cfg.profile, cfg.loop
+    zero = np.zeros(n)
+    conf_m = cfg.model.to_pinocchio_configuration
+    conf_p = cfg.plant.to_pinocchio_configuration
+
+    def rhs(q, v, s, sd, xf):
+        f, fd, fdd = path(min(max(s, path.s0), path.sf))
+        qm = conf_m(q)
+        g = pin.rnea(model_m, dm, qm, zero, zero)
+        b1 = pin.rnea(model_m, dm, qm, zero, fd) - g
+        e, ed = f - q, fd * sd - v
+        b2 = pin.rnea(model_m, dm, qm, v, fdd * sd**2 + kp * e + kv * ed) + Dm * v
+        smin, smax = bounds_reference(b1, b2, -tmax, tmax, eps)
+        sdn, sddn = prof.at(s)
+        sdd, xf_dot, _, _ = loop.reference(sd, xf, float(sdn), float(sddn), smin, smax)
+        tau = np.clip(b1 * sdd + b2, -tlim, tlim)
+        a = pin.aba(model_p, dp, conf_p(q), v, tau - Dp * v)
+        return [v, a, sd, sdd, xf_dot]
+
+    z = [initial_state(cfg)[:n], np.zeros(n), path.s0, 0.0, 0.0]
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        k1 = rhs(*z)
+        k2 = rhs(*[a + 0.5 * h * b for a, b in zip(z, k1)])
+        k3 = rhs(*[a + 0.5 * h * b for a, b in zip(z, k2)])
+        k4 = rhs(*[a + h * b for a, b in zip(z, k3)])
+        z = [a + h / 6 * (b1 + 2 * b2 + 2 * b3 + b4) for a, b1, b2, b3, b4 in
+             zip(z, k1, k2, k3, k4)]
+        z[3] = max(z[3], 0.0)
+    return time.perf_counter() - t0
+
+
+def main() -> None:
+    steps = int(SECONDS / DT)
+    rows_step, rows_loop = [], []
+    for name, path_name, kp, kv in CASES:
+        robot, path = load_robot(name), load_path(path_name)
+        p = plan(robot, path)
+        cfg = LoopConfig(robot, robot.with_scaled_inertia(1.05), path,
+                         ReferenceProfile.from_trajectory(p.trajectory), "computed-torque",
+                         Gains.of(kp, kv, robot.n), SecondaryLoop("alg2", 20, 1, 4, 0.05),
+                         dt=DT, name=f"bench_{name}")
+        fn = scaler_function(cfg)
+        ext = compile_functions([fn], f"bench_alg2_{name}")[0]
+        native = native_batch(ext)
+        N = 100_000
+        rng = np.random.default_rng(0)
+        f0 = path(path.grid(N))[0]
+        inputs = [np.ascontiguousarray(f0 + 0.01 * rng.normal(size=f0.shape)),
+                  np.ascontiguousarray(0.1 * rng.normal(size=f0.shape)),
+                  np.ascontiguousarray(path.grid(N)[:, None]),
+                  np.ascontiguousarray(rng.uniform(0, 2, (N, 1))), np.zeros((N, 1))]
+        native(inputs, N)
+        t = time.perf_counter()
+        native(inputs, N)
+        from_c = (time.perf_counter() - t) / N
+        args = [inputs[0][0], inputs[1][0], float(inputs[2][0, 0]), 1.0, 0.0]
+        t = time.perf_counter()
+        for _ in range(2000):
+            ext(*args)
+        from_py = (time.perf_counter() - t) / 2000
+        rows_step.append((name, from_c, from_py))
+        step = compiled_step(cfg)
+        rollout(cfg, 10, step=step)
+        t = time.perf_counter()
+        rollout(cfg, steps, step=step)
+        c_time = time.perf_counter() - t
+        py_steps = steps if name == "lab2" else steps // 5
+        py_time = python_loop(cfg, py_steps) * steps / py_steps
+        rows_loop.append((name, py_time, c_time))
+    print("| robot | Algorithm 2 step, C from C | from Python | ratio |")
+    print("|---|---:|---:|---:|")
+    for name, c, py in rows_step:
+        print(f"| {name} | {c * 1e9:.0f} ns | {py * 1e6:.1f} µs | {py / c:.0f}× |")
+    print()
+    print(f"| robot | closed loop {SECONDS:g} s at {1 / DT:g} Hz | steps/s | real-time factor "
+          "| ratio |")
+    print("|---|---|---:|---:|---:|")
+    for name, py, c in rows_loop:
+        for label, wall in (("Python + Pinocchio loop", py), ("timescale generated C", c)):
+            print(f"| {name} | {label} | {steps / wall:,.0f} | {SECONDS / wall:,.1f} | "
+                  f"{py / wall:.0f}× |")
+
+
+if __name__ == "__main__":
+    main()
