@@ -91,3 +91,27 @@ def test_simulate_bad_scenarios(tmp_path, text, message):
     assert res.returncode == 2
     lines = res.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("error:") and message in lines[0], res.stderr
+
+
+def test_paper_main_job(tmp_path):
+    """The README's first command: every figure, summary.json, Algorithm 2 far better."""
+    out = tmp_path / "results"
+    res = run("paper", "--out", str(out), check=True)
+    for name in ("fig2_algorithm1.png", "fig3_minimum_time.png", "fig4_nominal_execution.png",
+                 "fig5_algorithm2.png", "experiment_algorithm2.png",
+                 "experiment_nominal_execution.png", "summary.json"):
+        assert (out / name).stat().st_size > 1000, name
+    summary = json.loads((out / "summary.json").read_text())
+    rows = {r["scenario"]: r for r in summary["scenarios"]}
+    assert rows["paper-fig5"]["max_path_error"] * 10 < rows["paper-fig4"]["max_path_error"]
+    assert rows["paper-experiment"]["max_path_error"] * 5 < \
+        rows["paper-experiment-nominal"]["max_path_error"]
+    assert "paper-fig5" in res.stdout and "smaller than nominal" in res.stdout
+
+
+def test_paper_unwritable_output(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    res = run("paper", "--out", str(blocker / "sub"))
+    assert res.returncode == 2
+    assert res.stderr.strip().startswith("error: output directory")

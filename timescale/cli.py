@@ -13,6 +13,7 @@ import sys
 from collections.abc import Sequence
 
 EPILOG = """examples:
+  timescale paper --out paper-results
   timescale robots
   timescale plan --robot lab2 --path paper-ellipse --plot figure3.png
   timescale plan --robot ur5 --path ur5-demo --acceleration-limits 8,8,8,10,10,10 --json -
@@ -40,6 +41,15 @@ def _parser() -> argparse.ArgumentParser:
                     "(Dahl & Nielsen): robot dynamics projected onto a path, compiled to C.",
         epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
+    pa = sub.add_parser(
+        "paper", help="reproduce the paper's case end to end (figures, summary table)",
+        description="Plan the lab robot's minimum-time trajectory and run the scenarios "
+                    "paper-fig2, paper-fig4, paper-fig5 and paper-experiment; write one PNG "
+                    "per figure and summary.json, and print the summary table.",
+        epilog="example:\n  timescale paper --out paper-results",
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    pa.add_argument("--out", default="paper-results", metavar="DIR",
+                    help="output directory (default paper-results/)")
     r = sub.add_parser("robots", help="list the built-in and example-robot-data robots",
                        description="List robot names with their DOF and torque limits.",
                        epilog="example:\n  timescale robots",
@@ -250,8 +260,17 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
-COMMANDS = {"robots": _cmd_robots, "plan": _cmd_plan, "simulate": _cmd_simulate,
-            "project": _cmd_project}
+def _cmd_paper(args: argparse.Namespace) -> int:
+    from .paper import format_table, run_paper
+
+    summary = run_paper(args.out)
+    print(format_table(summary))
+    print(f"figures and summary.json written to {args.out}/ in {summary['wall_time']:.1f} s")
+    return 0
+
+
+COMMANDS = {"paper": _cmd_paper, "robots": _cmd_robots, "plan": _cmd_plan,
+            "simulate": _cmd_simulate, "project": _cmd_project}
 
 
 def main(argv: Sequence[str] | None = None) -> int:
