@@ -101,3 +101,32 @@ def simulate(scenario: Scenario | str | FilePath, algorithm: str | None = None) 
     if plan is not None:
         metrics["plan_traversal_time"] = plan.traversal_time
     return SimulationResult(scenario.name, cfg, plan, record, metrics)
+
+
+def execute(plan: Plan, plant, *, algorithm: str = "alg2", kp: float = 2500.0,
+            kv: float = 100.0, controller: str = "computed-torque", alpha: float = 20.0,
+            beta: float = 1.0, k: float = 4.0, a: float = 0.05, dt: float = 1e-3,
+            duration: float | None = None, tol_s: float = 1e-3,
+            tol_q: float = 1e-2) -> SimulationResult:
+    """Execute a plan on a (true) plant in closed loop, continuous time, generated C.
+
+    Args:
+        plan: the nominal plan (its robot is the controller's model).
+        plant: the true robot, e.g. ``robot.with_payload(2.0)``.
+        algorithm: ``"nominal"``, ``"alg1"`` or ``"alg2"``; ``alpha, beta, k, a`` its constants.
+        kp, kv: computed-torque gains (1/s^2, 1/s), or torque gains for feedforward-PD.
+        duration: time limit (default: three times the plan's traversal time).
+    """
+    from .controllers import Gains
+    from .online import SecondaryLoop
+    from .reference_profile import ReferenceProfile
+
+    dyn = plan.constraints.dynamics
+    cfg = LoopConfig(dyn.robot, plant, dyn.path, ReferenceProfile.from_trajectory(plan.trajectory),
+                     controller, Gains.of(kp, kv, dyn.robot.n),
+                     SecondaryLoop(algorithm, alpha, beta, k, a), dt=dt,
+                     name=f"{dyn.robot.name}_{algorithm}")
+    horizon = 3 * plan.traversal_time if duration is None else duration
+    record, metrics = run_config(cfg, horizon, tol_s, tol_q)
+    metrics["plan_traversal_time"] = plan.traversal_time
+    return SimulationResult(f"{dyn.robot.name} along {dyn.path.name}", cfg, plan, record, metrics)
