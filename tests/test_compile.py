@@ -94,3 +94,11 @@ def test_broken_compiler_is_a_clear_error(tmp_path, monkeypatch):
     with pytest.raises(tc.CompilationError, match="f_broken.*failed"):
         tc.compile_function(_test_function("broken"), directory=tmp_path)
     assert os.listdir(tmp_path) == [] or not list(tmp_path.glob("*.so"))
+
+
+def test_c_identifier_is_a_valid_casadi_name():
+    for name in ("robust_nominal_-0.10", "lab2*inertia", "9lives", "a--b__c_", "x"):
+        ident = tc.c_identifier(name)
+        x = ca.SX.sym("x")
+        ca.Function(f"loop_{ident}", [x], [x * 2])  # must not raise
+        assert "__" not in ident and ident[0].isalpha()

@@ -47,9 +47,11 @@ def test_algorithm2_stays_on_the_path(fig4, fig5):
     assert m5["reached_end"]
     assert m5["max_path_error"] * 10 <= m4["max_path_error"]  # measured: 22x smaller
     true_min = plan(fig5.config.plant, fig5.config.path).traversal_time
-    # slower than the nominal plan (the plant is heavier), but only slightly above the
-    # true model's own minimum time (measured: +3.4 %)
-    assert m5["plan_traversal_time"] < true_min < m5["traversal_time"] < 1.06 * true_min
+    # slower than the nominal plan (the plant is heavier), but the reference arrives only
+    # slightly after the true model's own minimum time (measured: +3.4 %); the robot then
+    # settles onto f(sf) within 1e-3 (measured: traversal time +8.6 %)
+    assert m5["plan_traversal_time"] < true_min < m5["reference_arrival_time"] < 1.06 * true_min
+    assert m5["reference_arrival_time"] <= m5["traversal_time"] < 1.1 * true_min
     assert 0.8 < m5["min_gamma"] < 1.0
 
 

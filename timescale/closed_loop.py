@@ -146,6 +146,9 @@ def _law_terms(cfg: LoopConfig, ctrl: ca.Function, interp: dict, eps, qm, vm, s,
         sc = ca.fmin(ca.fmax(s, s0), sf)
         sdd, xf_dot, gamma, us = cfg.loop.sx(sd, xf, interp["sdot"](sc), interp["sddot"](sc),
                                              smin, smax)
+        # s never decreases: at rest (s' = 0) the reference cannot brake, so the
+        # command must not carry a deceleration the reference will not make
+        sdd = ca.if_else(sd <= 0, ca.fmax(sdd, 0), sdd)
     tau_cmd = b1 * sdd + b2
     return sdd, xf_dot, tau_cmd, ca.vertcat(smin, smax, gamma, us)
 
@@ -365,6 +368,8 @@ def reference_run(cfg: LoopConfig, steps: int, z0: np.ndarray | None = None,
         else:
             sdn, sddn = (float(x) for x in prof.at(min(max(s, s0), sf)))
             sdd, xf_dot, gamma, us = cfg.loop.reference(sd, xf, sdn, sddn, smin, smax)
+            if sd <= 0:  # at rest the reference cannot brake (s never decreases)
+                sdd = max(sdd, 0.0)
         return sdd, xf_dot, b1 * sdd + b2, [smin, smax, gamma, us]
 
     zs, ys = [z.copy()], []

@@ -44,8 +44,10 @@ _warned_no_compiler = False
 
 def c_identifier(name: str) -> str:
     """A C identifier made from a name (generated functions are named after robots, paths)."""
-    out = "".join(ch if ch.isalnum() else "_" for ch in name)
-    return out if out and not out[0].isdigit() else f"f_{out}"
+    import re
+
+    out = re.sub(r"_+", "_", "".join(ch if ch.isalnum() else "_" for ch in name)).strip("_")
+    return out if out and not out[0].isdigit() else f"f_{out}"  # CasADi: no "__", a letter first
 
 
 def cache_dir() -> Path:

@@ -5,7 +5,8 @@
 * tracking error: ``|f(s(t)) - q(t)|``;
 * traversal time: the first time ``s`` is within ``tol_s`` of ``sf`` with the
   robot within ``tol_q`` of ``f(sf)`` (``s'_n(sf) = 0`` is reached only
-  asymptotically);
+  asymptotically); ``reference_arrival_time`` is the first time ``s`` alone is
+  within ``tol_s`` of ``sf`` (the rest is the robot settling onto ``f(sf)``);
 * saturation fraction: the fraction of time some joint's commanded torque is at
   or beyond its limit;
 * ``min_gamma``: how far Algorithm 2 scaled the nominal profile down.
@@ -78,7 +79,10 @@ def run_metrics(cfg: LoopConfig, rec: RunRecord, tol_s: float, tol_q: float) -> 
         reason = f"stalled at s = {rec.s[-1]:.6g} (s' = 0 before the end)"
     else:
         reason = f"time limit {rec.t[-1]:.6g} s reached at s = {rec.s[-1]:.6g}"
+    arrived = rec.s >= path.sf - tol_s
     return {
+        "reference_arrival_time": float(rec.t[int(np.argmax(arrived))]) if arrived.any()
+        else None,
         "reached_end": reached,
         "traversal_time": float(t[-1]) if reached else None,
         "max_path_error": float(pe.max()),

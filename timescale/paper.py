@@ -66,6 +66,7 @@ def _row(name: str, result: Any, plan_nominal: float, plan_true: float | None) -
     m = result.metrics
     return {"scenario": name, "algorithm": result.config.loop.kind,
             "traversal_time": m["traversal_time"], "reached_end": m["reached_end"],
+            "reference_arrival_time": m["reference_arrival_time"],
             "plan_time_nominal_model": plan_nominal, "plan_time_true_model": plan_true,
             "max_path_error": m["max_path_error"], "rms_path_error": m["rms_path_error"],
             "max_tracking_error": m["max_tracking_error"],
@@ -131,8 +132,8 @@ def run_paper(out: str | FilePath = "paper-results", stream=None) -> dict[str, A
 
 def format_table(summary: dict[str, Any]) -> str:
     """The printed summary table."""
-    head = (f"{'scenario':<28} {'T run':>7} {'T plan':>7} {'T true':>7} {'max path':>9} "
-            f"{'max track':>9} {'saturated':>9}")
+    head = (f"{'scenario':<28} {'T run':>7} {'T ref':>7} {'T plan':>7} {'T true':>7} "
+            f"{'max path':>9} {'max track':>9} {'saturated':>9}")
     lines = [head, "-" * len(head)]
 
     def num(v, fmt):
@@ -140,6 +141,7 @@ def format_table(summary: dict[str, Any]) -> str:
 
     for r in summary["scenarios"]:
         lines.append(f"{r['scenario']:<28} {num(r['traversal_time'], '7.3f')} "
+                     f"{num(r['reference_arrival_time'], '7.3f')} "
                      f"{num(r['plan_time_nominal_model'], '7.3f')} "
                      f"{num(r['plan_time_true_model'], '7.3f')} {r['max_path_error']:9.4f} "
                      f"{r['max_tracking_error']:9.4f} {r['saturation_fraction']:9.2f}")
@@ -149,5 +151,7 @@ def format_table(summary: dict[str, Any]) -> str:
                  f"max |tau|/tau_max = {p['max_torque_ratio']:.9f}")
     lines.append(f"Algorithm 2 (fig5) max path error is "
                  f"{summary['fig5_vs_fig4_path_error_ratio']:.1f}x smaller than nominal "
-                 f"execution's (fig4); T run = first time s >= sf - tol with q near f(sf)")
+                 f"execution's (fig4)")
+    lines.append("T run: first time s >= sf - tol with q within tol of f(sf); T ref: s alone; "
+                 "T plan / T true: minimum time for the nominal / the true model")
     return "\n".join(lines)
