@@ -115,3 +115,70 @@ def test_paper_unwritable_output(tmp_path):
     res = run("paper", "--out", str(blocker / "sub"))
     assert res.returncode == 2
     assert res.stderr.strip().startswith("error: output directory")
+
+
+def test_help_imports_no_heavy_library():
+    """``timescale --help`` stays fast: the CLI imports CasADi, Pinocchio and matplotlib
+    only inside the subcommands."""
+    code = ("import sys, timescale.cli as c\n"
+            "try:\n    c.main(['--help'])\nexcept SystemExit:\n    pass\n"
+            "heavy = [m for m in ('casadi', 'pinocchio', 'matplotlib') if m in sys.modules]\n"
+            "print('HEAVY:' + ','.join(heavy))")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert res.stdout.strip().splitlines()[-1] == "HEAVY:"
+
+
+def test_robots_lists_names_dof_and_limits():
+    out = run("robots", check=True).stdout
+    assert "lab2" in out and "panda" in out and "0.2, 0.2" in out and "87, 87" in out
+
+
+URDF = """<?xml version="1.0"?>
+<robot name="one"><link name="base"/>
+  <link name="l1"><inertial><origin xyz="0.5 0 0"/><mass value="{mass}"/>
+    <inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial></link>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/>
+    <axis xyz="0 0 1"/><limit lower="-3" upper="3" effort="{effort}" velocity="2"/></joint>
+</robot>"""
+
+
+@pytest.mark.parametrize("case,mass,effort,message", [
+    ("negative mass", -1.0, 5.0, "has mass -1.0, expected a mass >= 0"),
+    ("zero effort", 1.0, 0.0, "no positive effort limit for joint(s) j1"),
+])
+def test_bad_urdf(tmp_path, case, mass, effort, message):
+    urdf = tmp_path / "one.urdf"
+    urdf.write_text(URDF.format(mass=mass, effort=effort))
+    waypoints = tmp_path / "wp.csv"
+    waypoints.write_text("0\n1\n")
+    res = run("plan", "--robot", str(urdf), "--path", str(waypoints))
+    assert res.returncode == 2 and message in res.stderr, case
+
+
+@pytest.mark.parametrize("robot,message", [
+    ("/nonexistent/arm.urdf", "URDF file '/nonexistent/arm.urdf' does not exist"),
+    ("pandas", "did you mean 'panda'"),
+])
+def test_bad_robot_names(robot, message):
+    res = run("plan", "--robot", robot, "--path", "paper-ellipse")
+    assert res.returncode == 2 and message in res.stderr
+
+
+def test_unparsable_urdf(tmp_path):
+    urdf = tmp_path / "broken.urdf"
+    urdf.write_text("<robot name='x'><link name='a'>")
+    res = run("plan", "--robot", str(urdf), "--path", "paper-ellipse")
+    assert res.returncode == 2 and "could not be parsed" in res.stderr
+
+
+@pytest.mark.parametrize("text,message", [
+    ("0,0\n1,nan\n2,1\n", "waypoint 2, joint 2 is nan"),
+    ("0,0,0\n1,1,1\n", "has 3 coordinates but robot 'lab2' has 2 joints"),
+    ("0,0\n1,1\n1,1\n2,0\n", "waypoints 2 and 3 are the same point"),
+])
+def test_bad_waypoint_csv(tmp_path, text, message):
+    csv = tmp_path / "wp.csv"
+    csv.write_text(text)
+    res = run("plan", "--robot", "lab2", "--path", str(csv))
+    lines = res.stderr.strip().splitlines()
+    assert res.returncode == 2 and len(lines) == 1 and message in lines[0], res.stderr
