@@ -177,6 +177,17 @@ def _cmd_project(args: argparse.Namespace) -> int:
     return 0
 
 
+def _check_outputs(args: argparse.Namespace, out_suffixes: tuple[str, ...]) -> None:
+    """--out and --plot must name files of the kinds we write."""
+    from .errors import TimescaleError
+
+    for option, target, suffixes in (("--out", args.out, out_suffixes),
+                                     ("--plot", args.plot, (".png", ".pdf", ".svg"))):
+        if target is not None and not target.lower().endswith(suffixes):
+            raise TimescaleError(f"{option} {target!r}: expected a file name ending in "
+                                 f"{' or '.join(suffixes)}")
+
+
 def _parse_floats(text: str, what: str) -> list[float]:
     from .errors import TimescaleError
 
@@ -201,11 +212,7 @@ def _cmd_plan(args: argparse.Namespace) -> int:
         raise TimescaleError(f"--grid {args.grid}: expected an integer >= 4")
     if not (args.dt > 0):
         raise TimescaleError(f"--dt {args.dt}: expected a time step > 0 (s)")
-    for option, target, suffixes in (("--out", args.out, (".npz", ".csv")),
-                                     ("--plot", args.plot, (".png", ".pdf", ".svg"))):
-        if target is not None and not target.lower().endswith(suffixes):
-            raise TimescaleError(f"{option} {target!r}: expected a file name ending in "
-                                 f"{' or '.join(suffixes)}")
+    _check_outputs(args, (".npz", ".csv"))
     robot, path = load_robot(args.robot), load_path(args.path)
     limits = Limits(torque_scale=args.torque_scale, velocity=args.velocity, acceleration=acc)
     result = plan(robot, path, limits, method=args.method, grid=args.grid)
@@ -231,15 +238,10 @@ def _cmd_plan(args: argparse.Namespace) -> int:
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
-    from .errors import TimescaleError
     from .scenario import load_scenario
     from .simulation import simulate
 
-    for option, target, suffixes in (("--out", args.out, (".npz",)),
-                                     ("--plot", args.plot, (".png", ".pdf", ".svg"))):
-        if target is not None and not target.lower().endswith(suffixes):
-            raise TimescaleError(f"{option} {target!r}: expected a file name ending in "
-                                 f"{' or '.join(suffixes)}")
+    _check_outputs(args, (".npz",))
     result = simulate(load_scenario(args.scenario), args.algorithm)
     if args.out:
         result.save(args.out)

@@ -248,53 +248,24 @@ class RunRecord:
     n: int
     info: dict = field(default_factory=dict)
 
-    @property
-    def q(self):
-        return self.z[:, :self.n]
+    # columns: (array, offset in units of n, offset, width in units of n, width)
+    q = property(lambda self: self._cols("z", 0, 0, 1, 0))
+    qd = property(lambda self: self._cols("z", 1, 0, 1, 0))
+    s = property(lambda self: self._cols("z", 2, 0, 0, 1))
+    sdot = property(lambda self: self._cols("z", 2, 1, 0, 1))
+    xf = property(lambda self: self._cols("z", 2, 2, 0, 1))
+    tau_cmd = property(lambda self: self._cols("y", 0, 0, 1, 0))
+    tau = property(lambda self: self._cols("y", 1, 0, 1, 0))
+    sddot = property(lambda self: self._cols("y", 2, 0, 0, 1))
+    sddot_min = property(lambda self: self._cols("y", 2, 1, 0, 1))
+    sddot_max = property(lambda self: self._cols("y", 2, 2, 0, 1))
+    gamma = property(lambda self: self._cols("y", 2, 3, 0, 1))
+    u_s = property(lambda self: self._cols("y", 2, 4, 0, 1))
 
-    @property
-    def qd(self):
-        return self.z[:, self.n:2 * self.n]
-
-    @property
-    def s(self):
-        return self.z[:, 2 * self.n]
-
-    @property
-    def sdot(self):
-        return self.z[:, 2 * self.n + 1]
-
-    @property
-    def xf(self):
-        return self.z[:, 2 * self.n + 2]
-
-    @property
-    def tau_cmd(self):
-        return self.y[:, :self.n]
-
-    @property
-    def tau(self):
-        return self.y[:, self.n:2 * self.n]
-
-    @property
-    def sddot(self):
-        return self.y[:, 2 * self.n]
-
-    @property
-    def sddot_min(self):
-        return self.y[:, 2 * self.n + 1]
-
-    @property
-    def sddot_max(self):
-        return self.y[:, 2 * self.n + 2]
-
-    @property
-    def gamma(self):
-        return self.y[:, 2 * self.n + 3]
-
-    @property
-    def u_s(self):
-        return self.y[:, 2 * self.n + 4]
+    def _cols(self, which: str, a_n: int, a: int, w_n: int, w: int) -> np.ndarray:
+        start, width = a_n * self.n + a, w_n * self.n + w
+        arr = getattr(self, which)
+        return arr[:, start] if (w_n, w) == (0, 1) else arr[:, start:start + width]
 
 
 def disturbance_inputs(cfg: LoopConfig, steps: int, seed: int = 0) -> np.ndarray:

@@ -101,9 +101,13 @@ _BATCH_C = r"""
 typedef long long int ts_int;
 typedef int (*ts_eval)(const double**, double**, ts_int*, double*, int);
 typedef int (*ts_work)(ts_int*, ts_int*, ts_int*, ts_int*);
-int timescale_batch(ts_eval f, ts_work work, ts_int n_points,
-                    ts_int n_in, const double* const* in, const ts_int* in_stride,
-                    ts_int n_out, double* const* out, const ts_int* out_stride) {
+
+/* Evaluate f at n points.  With initial == NULL, a batch: input i of point p is
+   in[i] + p in_stride[i].  Otherwise a recurrence: input 0 is the state, initial
+   for p = 0 and output 0 of point p - 1 after that (out[0] holds the states). */
+static int run(ts_eval f, ts_work work, ts_int n, const double* initial,
+               ts_int n_in, const double* const* in, const ts_int* in_stride,
+               ts_int n_out, double* const* out, const ts_int* out_stride) {
   ts_int sz_arg, sz_res, sz_iw, sz_w, p, i;
   int flag = 0;
   if (work(&sz_arg, &sz_res, &sz_iw, &sz_w)) return -1;
@@ -114,8 +118,9 @@ int timescale_batch(ts_eval f, ts_work work, ts_int n_points,
   ts_int* iw = (ts_int*)malloc(sizeof(ts_int) * (size_t)(sz_iw > 0 ? sz_iw : 1));
   double* w = (double*)malloc(sizeof(double) * (size_t)(sz_w > 0 ? sz_w : 1));
   if (!arg || !res || !iw || !w) flag = -2;
-  for (p = 0; p < n_points && !flag; ++p) {
+  for (p = 0; p < n && !flag; ++p) {
     for (i = 0; i < n_in; ++i) arg[i] = in[i] + p * in_stride[i];
+    if (initial) arg[0] = p == 0 ? initial : out[0] + (p - 1) * out_stride[0];
     for (i = 0; i < n_out; ++i) res[i] = out[i] + p * out_stride[i];
     flag = f(arg, res, iw, w, 0);
   }
@@ -123,29 +128,16 @@ int timescale_batch(ts_eval f, ts_work work, ts_int n_points,
   return flag;
 }
 
-/* A recurrence: state_{p+1}, outputs_p = f(state_p, inputs_p).  Input 0 and output 0
-   are the state; out[0] receives the states after each step (n_steps rows). */
+int timescale_batch(ts_eval f, ts_work work, ts_int n_points,
+                    ts_int n_in, const double* const* in, const ts_int* in_stride,
+                    ts_int n_out, double* const* out, const ts_int* out_stride) {
+  return run(f, work, n_points, 0, n_in, in, in_stride, n_out, out, out_stride);
+}
+
 int timescale_scan(ts_eval f, ts_work work, ts_int n_steps, const double* initial,
                    ts_int n_in, const double* const* in, const ts_int* in_stride,
                    ts_int n_out, double* const* out, const ts_int* out_stride) {
-  ts_int sz_arg, sz_res, sz_iw, sz_w, p, i;
-  int flag = 0;
-  if (work(&sz_arg, &sz_res, &sz_iw, &sz_w)) return -1;
-  if (sz_arg < n_in) sz_arg = n_in;
-  if (sz_res < n_out) sz_res = n_out;
-  const double** arg = (const double**)calloc((size_t)sz_arg, sizeof(double*));
-  double** res = (double**)calloc((size_t)sz_res, sizeof(double*));
-  ts_int* iw = (ts_int*)malloc(sizeof(ts_int) * (size_t)(sz_iw > 0 ? sz_iw : 1));
-  double* w = (double*)malloc(sizeof(double) * (size_t)(sz_w > 0 ? sz_w : 1));
-  if (!arg || !res || !iw || !w) flag = -2;
-  for (p = 0; p < n_steps && !flag; ++p) {
-    arg[0] = p == 0 ? initial : out[0] + (p - 1) * out_stride[0];
-    for (i = 1; i < n_in; ++i) arg[i] = in[i] + p * in_stride[i];
-    for (i = 0; i < n_out; ++i) res[i] = out[i] + p * out_stride[i];
-    flag = f(arg, res, iw, w, 0);
-  }
-  free(arg); free(res); free(iw); free(w);
-  return flag;
+  return run(f, work, n_steps, initial, n_in, in, in_stride, n_out, out, out_stride);
 }
 """
 
@@ -169,6 +161,26 @@ class NativeBatch:
         self.out_sizes = [fn.nnz_out(j) for j in range(self.n_out)]
         self.name = name
 
+    def _run(self, initial: np.ndarray | None, inputs: Sequence, n: int) -> list:
+        Int = ctypes.c_longlong
+        outs = [np.empty((n, k)) for k in self.out_sizes]
+        arrays = list(inputs) if initial is None else [initial, *inputs]
+        in_ptr = (ctypes.c_void_p * self.n_in)(*[a.ctypes.data for a in arrays])
+        in_stride = (Int * self.n_in)(*[0 if a.ndim == 1 else a.shape[1] for a in arrays])
+        out_ptr = (ctypes.c_void_p * self.n_out)(*[o.ctypes.data for o in outs])
+        out_stride = (Int * self.n_out)(*self.out_sizes)
+        if initial is None:
+            flag = self._batch(self._eval, self._work, Int(n), Int(self.n_in), in_ptr, in_stride,
+                               Int(self.n_out), out_ptr, out_stride)
+        else:
+            flag = self.lib.timescale_scan(self._eval, self._work, Int(n),
+                                           ctypes.c_void_p(initial.ctypes.data), Int(self.n_in),
+                                           in_ptr, in_stride, Int(self.n_out), out_ptr,
+                                           out_stride)
+        if flag:
+            raise CompilationError(f"compiled function {self.name} returned error {flag}")
+        return outs
+
     def __call__(self, inputs: Sequence, n_points: int) -> list:
         """Evaluate on ``n_points`` points.
 
@@ -178,17 +190,7 @@ class NativeBatch:
         Returns:
             per output, an array (n_points, size).
         """
-        Int = ctypes.c_longlong
-        outs = [np.empty((n_points, k)) for k in self.out_sizes]
-        in_ptr = (ctypes.c_void_p * self.n_in)(*[a.ctypes.data for a in inputs])
-        in_stride = (Int * self.n_in)(*[0 if a.ndim == 1 else a.shape[1] for a in inputs])
-        out_ptr = (ctypes.c_void_p * self.n_out)(*[o.ctypes.data for o in outs])
-        out_stride = (Int * self.n_out)(*self.out_sizes)
-        flag = self._batch(self._eval, self._work, Int(n_points), Int(self.n_in), in_ptr,
-                           in_stride, Int(self.n_out), out_ptr, out_stride)
-        if flag:
-            raise CompilationError(f"compiled function {self.name} returned error {flag}")
-        return outs
+        return self._run(None, inputs, n_points)
 
     def scan(self, initial: np.ndarray, inputs: Sequence, n_steps: int) -> list:
         """Run the recurrence ``state, outputs = f(state, inputs_p)`` for ``n_steps`` steps.
@@ -199,22 +201,9 @@ class NativeBatch:
         Returns:
             per output, an array (n_steps, size); output 0 holds the states after each step.
         """
-        Int = ctypes.c_longlong
         if self.in_sizes[0] != self.out_sizes[0]:
             raise CompilationError(f"{self.name}: state input and output differ in size")
-        initial = np.ascontiguousarray(initial, dtype=float)
-        outs = [np.empty((n_steps, k)) for k in self.out_sizes]
-        arrays = [initial, *inputs]
-        in_ptr = (ctypes.c_void_p * self.n_in)(*[a.ctypes.data for a in arrays])
-        in_stride = (Int * self.n_in)(*[0 if a.ndim == 1 else a.shape[1] for a in arrays])
-        out_ptr = (ctypes.c_void_p * self.n_out)(*[o.ctypes.data for o in outs])
-        out_stride = (Int * self.n_out)(*self.out_sizes)
-        flag = self.lib.timescale_scan(self._eval, self._work, Int(n_steps),
-                                       ctypes.c_void_p(initial.ctypes.data), Int(self.n_in),
-                                       in_ptr, in_stride, Int(self.n_out), out_ptr, out_stride)
-        if flag:
-            raise CompilationError(f"compiled function {self.name} returned error {flag}")
-        return outs
+        return self._run(np.ascontiguousarray(initial, dtype=float), inputs, n_steps)
 
 
 def compile_functions(
