@@ -160,7 +160,8 @@ def build_step(cfg: LoopConfig) -> ca.Function:
     q_sym, v_sym = ca.SX.sym("q", n), ca.SX.sym("v", n)
     b1, b2 = controller_terms(cfg.controller, cfg.model, cfg.path, cfg.gains, s_sym, sd_sym,
                               q_sym, v_sym)
-    ctrl = ca.Function("controller", [s_sym, sd_sym, q_sym, v_sym], [ca.cse(b1), ca.cse(b2)])
+    b1, b2 = ca.cse([b1, b2])  # b1 and b2 share the joint transforms
+    ctrl = ca.Function("controller", [s_sym, sd_sym, q_sym, v_sym], [b1, b2])
     fd = cfg.plant.functions["forward_dynamics"]
     interp = cfg.profile.interpolants
     eps = ca.DM(cfg.eps)
@@ -221,6 +222,7 @@ def build_step(cfg: LoopConfig) -> ca.Function:
         s1, sd1 = interp["law_s"](tc), interp["law_sdot"](tc)
     z1 = ca.vertcat(q1, v1, s1, sd1, xf1, t1, *extra_state)
     del s0
+    z1, y = ca.cse([z1, y])  # controller and plant share the transforms of q
     return ca.Function(f"loop_{c_identifier(cfg.name)}", [z, w], [z1, y], ["z", "w"],
                        ["z_next", "y"])
 
