@@ -37,6 +37,7 @@ from .constraints import ConstraintRows, PathConstraints
 from .errors import TimescaleError
 from .profile import PathProfile, SwitchPoint, hermite
 from .tolerances import (
+    CROSSING_STEPS,
     END_GRADING_LEVELS,
     IMPLICIT_NEWTON_STEPS,
     MVC_TOUCH_RELATIVE,
@@ -485,35 +486,31 @@ def _assemble(s, x, x_free, K, K_free, x_mvc, rows, eps, path, stiff,
     kind = np.where(clamped, np.where(slide, "S", np.where(on_b, "B", "X")), "F").astype(object)
     kind = kind + np.where(stiff, "s", "") + np.where(degenerate[:-1] | degenerate[1:], "d", "")
     splits = _split_crossings(s, x, x_free, K_free, umin, umax, rows, eps, np.flatnonzero(cross))
-    S, XA, XB, DA, DB, KIND = [], [], [], [], [], []
-    for k in range(h.size):
-        S.append(s[k])
-        if k in splits:
-            sc, xc, dl, dr = splits[k]
-            S.append(sc)
-            XA += [xa[k], xc]
-            XB += [xc, xb[k]]
-            DA += [da[k], dr]
-            DB += [dl, db[k]]
-            KIND += [kind[k] + "<", kind[k] + ">"]
-        else:
-            XA.append(xa[k])
-            XB.append(xb[k])
-            DA.append(da[k])
-            DB.append(db[k])
-            KIND.append(kind[k])
-    S.append(s[-1])
-    XA_, XB_ = np.array(XA), np.array(XB)
-    node_of = np.searchsorted(s, np.array(S[:-1]), side="right") - 1  # cell -> grid cell
+    # insert the crossing nodes: cell k becomes [s_k, s_c] (forward) and [s_c, s_k+1]
+    split = np.array(sorted(splits), dtype=int)
+    sc = np.array([splits[k][0] for k in split])
+    xc = np.array([splits[k][1] for k in split])
+    slope_f = np.array([splits[k][2] for k in split])
+    slope_b = np.array([splits[k][3] for k in split])
+    pos = split + 1
+    S = np.insert(s, pos, sc)
+    XA_ = np.insert(xa, pos, xc)
+    XB_ = np.insert(xb, split, xc)
+    DA = np.insert(da, pos, slope_b)
+    DB = np.insert(db, split, slope_f)
+    KIND = np.insert(kind, pos, kind[split] + ">")
+    KIND[pos + np.arange(split.size) - 1] = kind[split] + "<"
+    XA, XB = XA_, XB_
+    node_of = np.searchsorted(s, S[:-1], side="right") - 1  # cell -> grid cell
     xv_a, xv_b = rows.x_velocity[node_of], rows.x_velocity[np.minimum(node_of + 1, s.size - 1)]
-    profile = PathProfile(np.array(S), np.array(XA), np.array(XB), np.array(DA), np.array(DB),
+    profile = PathProfile(S, XA, XB, DA, DB,
                           method="phase-plane", grid=h.size, mvc_s=s, mvc_x=x_mvc,
                           velocity_curve=constraints.velocity_curve if
                           np.isfinite(constraints.velocity_max).any() else None,
                           sddot_limits=constraints.sddot_limits,
                           near_velocity=np.maximum(XA_, XB_) >= NEAR_VELOCITY * np.minimum(
                               xv_a, xv_b))
-    profile.info["cell_kind"] = KIND
+    profile.info["cell_kind"] = KIND.tolist()
     profile.switch_points = _switch_points(s, x, x_mvc, touch, rows, eps, path)
     u_node = np.clip(0.5 * np.concatenate([da, db[-1:]]), umin, np.maximum(umax, umin))
     profile.binding = binding_labels(rows, x, np.where(np.isfinite(u_node), u_node, 0.0))
@@ -547,13 +544,20 @@ def _split_crossings(s, x, x_free, K_free, umin, umax, rows, eps, idx):
     fd_a, fd_b = 2 * umax[idx], 2 * sddot_bounds(end, f_b, eps)[1]
     b_a, b_b = K_free[idx], x[idx + 1]      # backward arc: from its unclamped step to K
     bd_a, bd_b = 2 * sddot_bounds(start, b_a, eps)[0], 2 * umin[idx + 1]
+    def gap(m):  # forward minus backward arc: < 0 at tau = 0, > 0 at tau = 1
+        return hermite(f_a, f_b, fd_a, fd_b, h, m)[0] - hermite(b_a, b_b, bd_a, bd_b, h, m)[0]
+
     lo, hi = np.zeros(idx.size), np.ones(idx.size)
-    for _ in range(60):
-        m = 0.5 * (lo + hi)
-        above = hermite(f_a, f_b, fd_a, fd_b, h, m)[0] > hermite(b_a, b_b, bd_a, bd_b, h, m)[0]
-        hi = np.where(above, m, hi)
-        lo = np.where(above, lo, m)
-    tau = 0.5 * (lo + hi)
+    g_lo, g_hi = gap(lo), gap(hi)
+    for _ in range(CROSSING_STEPS):  # Illinois (regula falsi), superlinear on a cubic
+        m = np.clip((lo * g_hi - hi * g_lo) / np.where(g_hi != g_lo, g_hi - g_lo, 1.0), lo, hi)
+        g_m = gap(m)
+        left = np.sign(g_m) == np.sign(g_lo)
+        lo, g_lo, g_hi = np.where(left, m, lo), np.where(left, g_m, g_lo), \
+            np.where(left, 0.5 * g_hi, g_m)
+        hi = np.where(left, hi, m)
+        g_lo = np.where(left, g_lo, 0.5 * g_lo)
+    tau = np.where(np.abs(g_lo) < np.abs(g_hi), lo, hi)
     xc, slope_b = hermite(b_a, b_b, bd_a, bd_b, h, tau)
     _, slope_f = hermite(f_a, f_b, fd_a, fd_b, h, tau)
     sc = s[idx] + tau * h
