@@ -299,18 +299,28 @@ def zero_inertia_points(constraints: PathConstraints, cells: int) -> np.ndarray:
     k, r = np.nonzero(np.sign(A[:-1]) * np.sign(A[1:]) < 0)
     if k.size == 0:
         return np.empty(0)
-    lo, hi = s[k], s[k + 1]
-    f_lo, f_hi = A[k, r], A[k + 1, r]
     idx = np.arange(k.size)
-    for _ in range(ZERO_CROSSING_STEPS):  # Illinois (modified regula falsi)
-        mid = np.clip((lo * f_hi - hi * f_lo) / (f_hi - f_lo), lo, hi)
-        f_mid = constraints.rows(mid).A[idx, r]
-        left = np.sign(f_mid) == np.sign(f_lo)
-        lo, f_lo, f_hi = np.where(left, mid, lo), np.where(left, f_mid, f_lo), \
-            np.where(left, 0.5 * f_hi, f_mid)
-        hi = np.where(left, hi, mid)
-        f_lo = np.where(left, f_lo, 0.5 * f_lo)
-    return np.unique(np.where(np.abs(f_lo) < np.abs(f_hi), lo, hi))
+    roots = illinois(lambda m: constraints.rows(m).A[idx, r], s[k], s[k + 1], A[k, r],
+                     A[k + 1, r], ZERO_CROSSING_STEPS)
+    return np.unique(roots)
+
+
+def illinois(f, lo, hi, f_lo, f_hi, steps: int):
+    """The Illinois variant of regula falsi, vectorised: brackets ``[lo, hi]`` with
+    ``f(lo) f(hi) < 0`` shrink around the roots (superlinearly).  Returns, per bracket,
+    the end where ``|f|`` is smaller."""
+    side = np.zeros(lo.shape, dtype=int)  # which end was replaced last: -1 lo, +1 hi
+    for _ in range(steps):
+        m = np.clip((lo * f_hi - hi * f_lo) / np.where(f_hi != f_lo, f_hi - f_lo, 1.0), lo, hi)
+        f_m = f(m)
+        left = np.sign(f_m) == np.sign(f_lo)  # the root lies in [m, hi]
+        f_hi = np.where(left & (side == -1), 0.5 * f_hi, f_hi)
+        f_lo = np.where(~left & (side == 1), 0.5 * f_lo, f_lo)
+        lo, f_lo = np.where(left, m, lo), np.where(left, f_m, f_lo)
+        hi, f_hi = np.where(left, hi, m), np.where(left, f_hi, f_m)
+        side = np.where(left, -1, 1)
+    return np.where(np.abs(f_lo) <= np.abs(f_hi), lo, hi)
+
 
 
 def _grid(path, cells: int, extra: np.ndarray | None = None) -> np.ndarray:
@@ -547,17 +557,8 @@ def _split_crossings(s, x, x_free, K_free, umin, umax, rows, eps, idx):
     def gap(m):  # forward minus backward arc: < 0 at tau = 0, > 0 at tau = 1
         return hermite(f_a, f_b, fd_a, fd_b, h, m)[0] - hermite(b_a, b_b, bd_a, bd_b, h, m)[0]
 
-    lo, hi = np.zeros(idx.size), np.ones(idx.size)
-    g_lo, g_hi = gap(lo), gap(hi)
-    for _ in range(CROSSING_STEPS):  # Illinois (regula falsi), superlinear on a cubic
-        m = np.clip((lo * g_hi - hi * g_lo) / np.where(g_hi != g_lo, g_hi - g_lo, 1.0), lo, hi)
-        g_m = gap(m)
-        left = np.sign(g_m) == np.sign(g_lo)
-        lo, g_lo, g_hi = np.where(left, m, lo), np.where(left, g_m, g_lo), \
-            np.where(left, 0.5 * g_hi, g_m)
-        hi = np.where(left, hi, m)
-        g_lo = np.where(left, g_lo, 0.5 * g_lo)
-    tau = np.where(np.abs(g_lo) < np.abs(g_hi), lo, hi)
+    zeros, ones = np.zeros(idx.size), np.ones(idx.size)
+    tau = illinois(gap, zeros, ones, gap(zeros), gap(ones), CROSSING_STEPS)
     xc, slope_b = hermite(b_a, b_b, bd_a, bd_b, h, tau)
     _, slope_f = hermite(f_a, f_b, fd_a, fd_b, h, tau)
     sc = s[idx] + tau * h

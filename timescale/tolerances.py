@@ -59,9 +59,9 @@ STIFF_STEP: float = 0.5
 IMPLICIT_NEWTON_STEPS: int = 8
 
 #: Illinois (regula falsi) steps locating a zero-inertia point inside one
-#: planner cell; it converges superlinearly: 7 steps bring a 1e-3 bracket to
-#: about 1e-12.
-ZERO_CROSSING_STEPS: int = 7
+#: planner cell; it converges superlinearly: 5 steps agree with 30 to 1e-9 in s
+#: on the ur5 and panda demo paths.
+ZERO_CROSSING_STEPS: int = 5
 
 #: The phase-plane grid is graded geometrically at both ends of the path
 #: (cells of h/2, h/4, ..., h/2^levels), where the path starts or stops at rest.
@@ -72,4 +72,4 @@ END_GRADING_LEVELS: int = 12
 NEAR_VELOCITY: float = 0.9
 
 #: Illinois steps locating where a forward arc meets a backward arc in a cell.
-CROSSING_STEPS: int = 12
+CROSSING_STEPS: int = 8
