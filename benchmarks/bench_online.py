@@ -11,11 +11,14 @@ a 5 % inertia error and computed torque):
 * the closed loop for 5 s at 1 kHz (RK4, controller at every stage): (i) a plain
   Python loop with Pinocchio (rnea for b1, b2, aba for the plant, the secondary
   loop in Python) and (ii) our generated-C rollout (one call); steps per second,
-  real-time factor (simulated / wall time), and the ratio.
+  real-time factor (simulated / wall time), and the ratio; and (iii) the same
+  rollout in sampled mode, a 1 kHz digital controller (torque held over the
+  millisecond, the plant integrated by one RK4 step).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import time
 
 import casadi as ca
@@ -125,9 +128,15 @@ def main() -> None:
         t = time.perf_counter()
         rollout(cfg, steps, step=step)
         c_time = time.perf_counter() - t
+        sampled = dataclasses.replace(cfg, mode="sampled", substeps=1, name=f"bench_s_{name}")
+        step_s = compiled_step(sampled)
+        rollout(sampled, 10, step=step_s)
+        t = time.perf_counter()
+        rollout(sampled, steps, step=step_s)
+        s_time = time.perf_counter() - t
         py_steps = steps if name == "lab2" else steps // 5
         py_time = python_loop(cfg, py_steps) * steps / py_steps
-        rows_loop.append((name, py_time, c_time))
+        rows_loop.append((name, py_time, c_time, s_time))
     print("| robot | Algorithm 2 step, C from C | from Python | ratio |")
     print("|---|---:|---:|---:|")
     for name, c, py in rows_step:
@@ -136,8 +145,9 @@ def main() -> None:
     print(f"| robot | closed loop {SECONDS:g} s at {1 / DT:g} Hz | steps/s | real-time factor "
           "| ratio |")
     print("|---|---|---:|---:|---:|")
-    for name, py, c in rows_loop:
-        for label, wall in (("Python + Pinocchio loop", py), ("timescale generated C", c)):
+    for name, py, c, sampled in rows_loop:
+        for label, wall in (("Python + Pinocchio loop", py), ("timescale generated C", c),
+                            ("timescale generated C, sampled 1 kHz", sampled)):
             print(f"| {name} | {label} | {steps / wall:,.0f} | {SECONDS / wall:,.1f} | "
                   f"{py / wall:.0f}× |")
 
