@@ -11,8 +11,8 @@ reference ``q_r = f(s)``, ``e = q_r - q`` and ``e' = f'(s) s' - q'``:
   ``b1 = H(q) f'``,
   ``b2 = H(q) (f'' s'^2 + Kp e + Kv e') + c(q, q') + D q' + g(q)``.
 
-Products ``H w`` come from inverse dynamics (``ID(q, 0, w) - g(q)``), so no
-mass matrix is formed.
+Products ``H w`` come from inverse dynamics without gravity (``ID(q, 0, w)``),
+so no mass matrix is formed.
 """
 
 from __future__ import annotations
@@ -71,11 +71,10 @@ def controller_terms(kind: str, model: Robot, path: Path, gains: Gains, s: ca.SX
     zero = ca.SX.zeros(n)
     Kp, Kv = ca.DM(gains.kp), ca.DM(gains.kv)
     if kind == "computed-torque":
-        g = tree.rnea(q, zero, zero)
-        b1 = tree.rnea(q, zero, fd) - g
-        b2 = tree.rnea(q, v, fdd * sd**2 + Kp * e + Kv * ed) + D * v
+        b1 = tree.rnea(q, zero, fd, gravity=False)                      # H(q) f'
+        b2 = tree.rnea(q, v, fdd * sd**2 + Kp * e + Kv * ed) + D * v    # H w + c + g + D q'
     else:
-        g = tree.rnea(f, zero, zero)
-        b1 = tree.rnea(f, zero, fd) - g
-        b2 = (tree.rnea(f, fd, fdd) - g) * sd**2 + D * fd * sd + g + Kp * e + Kv * ed
+        b1 = tree.rnea(f, zero, fd, gravity=False)                      # H(f) f'
+        b2 = (tree.rnea(f, fd, fdd, gravity=False) * sd**2 + D * fd * sd
+              + tree.rnea(f, zero, zero) + Kp * e + Kv * ed)
     return b1, b2

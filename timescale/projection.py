@@ -10,8 +10,9 @@ Along ``q = f(s)``, with ``q' = f'(s) s'`` and ``q'' = f'(s) s'' + f''(s) s'^2``
     a4 = g(f)                         (gravity)
 
 The rigid-body terms come from inverse dynamics alone (toppra's trick, done
-symbolically): ``a4 = ID(f, 0, 0)``, ``a1 = ID(f, 0, f') - a4``,
-``a2 = ID(f, f', f'') - a4``; common subexpressions are shared (``casadi.cse``).
+symbolically, with gravity dropped where it would cancel): ``a4 = ID(f, 0, 0)``,
+``a1 = ID_0(f, 0, f')``, ``a2 = ID_0(f, f', f'')`` with ``ID_0`` inverse dynamics
+without gravity; common subexpressions are shared (``casadi.cse``).
 
 :class:`ProjectedDynamics` is the one seam between the robot and everything
 after it: planners, the on-line scaler and the generated C read it.
@@ -100,8 +101,8 @@ class ProjectedDynamics:
         zero = ca.SX.zeros(self.n)
         tree = self.robot.tree
         a4 = tree.rnea(f, zero, zero)
-        a1 = tree.rnea(f, zero, fd) - a4
-        a2 = tree.rnea(f, fd, fdd) - a4
+        a1 = tree.rnea(f, zero, fd, gravity=False)
+        a2 = tree.rnea(f, fd, fdd, gravity=False)
         a3 = ca.DM(self.robot.damping) * fd
         return tuple(ca.cse([a1, a2, a3, a4]))
 

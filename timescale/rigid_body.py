@@ -155,10 +155,11 @@ class KinematicTree:
     def _transforms(self, q: ca.SX) -> list[tuple[ca.SX, ca.SX]]:
         return [j.transform(q[i]) for i, j in enumerate(self.joints)]
 
-    def rnea(self, q: ca.SX, v: ca.SX, a: ca.SX) -> ca.SX:
+    def rnea(self, q: ca.SX, v: ca.SX, a: ca.SX, gravity: bool = True) -> ca.SX:
         """Inverse dynamics ``tau = M(q) a + C(q, v) v + g(q)`` (rigid body and armature).
 
-        Args: q (n,) rad or m; v (n,) rad/s or m/s; a (n,) rad/s^2 or m/s^2.
+        Args: q (n,) rad or m; v (n,) rad/s or m/s; a (n,) rad/s^2 or m/s^2;
+            gravity: False drops ``g(q)`` (one pass gives ``M a + C v``).
         Returns: tau (n,), N m or N.
         """
         X = self._transforms(q)
@@ -168,7 +169,8 @@ class KinematicTree:
             R, p = X[i]
             if j.parent < 0:
                 vp, wp = zero, zero
-                avp, awp = ca.SX(ca.DM(-self.gravity)), zero
+                avp = ca.SX(ca.DM(-self.gravity)) if gravity else zero
+                awp = zero
             else:
                 (vp, wp), (avp, awp) = vel[j.parent], acc[j.parent]
             vi, wi = sp.motion_act_inv(R, p, vp, wp)
@@ -229,39 +231,77 @@ class KinematicTree:
     def aba(self, q: ca.SX, v: ca.SX, tau: ca.SX) -> ca.SX:
         """Forward dynamics ``a = M(q)^-1 (tau - C(q, v) v - g(q))``, articulated body algorithm.
 
+        Articulated inertias are kept as 3x3 blocks ``[[M, H], [H^T, J]]`` and moved
+        to the parent frame with ``(R, p)`` directly (no dense 6x6 products):
+        ``M' = R M R^T``, ``H' = R H R^T - M' [p]x``,
+        ``J' = R J R^T + [p]x H~ - H~^T [p]x - [p]x M' [p]x`` with ``H~ = R H R^T``.
+
         Args: q, v (n,); tau (n,) N m or N.  Returns: a (n,).
         """
         X = self._transforms(q)
-        Xinv = [sp.motion_inv_matrix(R, p) for R, p in X]
-        S = [ca.DM(j.subspace) for j in self.joints]
+        zero3 = ca.SX.zeros(3)
         vel, cbias, IA, pA = [], [], [], []
         for i, j in enumerate(self.joints):
-            vp = ca.SX.zeros(6) if j.parent < 0 else vel[j.parent]
-            vJ = S[i] * v[i]
-            vi = Xinv[i] @ vp + vJ
-            vel.append(vi)
-            cbias.append(sp.motion_cross_matrix(vi[:3], vi[3:]) @ vJ)
-            Ii = ca.SX(ca.DM(sp.spatial_inertia_matrix(j.mass, j.com, j.inertia)))
-            IA.append(Ii)
-            h = Ii @ vi
-            gf, gn = sp.force_cross(vi[:3], vi[3:], h[:3], h[3:])
-            pA.append(ca.vertcat(gf, gn))
-        U, D, u = [None] * self.n, [None] * self.n, [None] * self.n
+            R, p = X[i]
+            vp, wp = (zero3, zero3) if j.parent < 0 else vel[j.parent]
+            vi, wi = sp.motion_act_inv(R, p, vp, wp)
+            u = ca.DM(j.axis)
+            sv, sw = (zero3, u * v[i]) if j.kind == "revolute" else (u * v[i], zero3)
+            vi, wi = vi + sv, wi + sw
+            vel.append((vi, wi))
+            cbias.append(sp.motion_cross(vi, wi, sv, sw))
+            c = np.asarray(j.com, float)
+            cx = np.array([[0, -c[2], c[1]], [c[2], 0, -c[0]], [-c[1], c[0], 0]])
+            IA.append([ca.SX(ca.DM(j.mass * np.eye(3))), ca.SX(ca.DM(-j.mass * cx)),
+                       ca.SX(ca.DM(j.inertia - j.mass * cx @ cx))])
+            hf, hn = sp.inertia_apply(j.mass, j.com, j.inertia, vi, wi)
+            pA.append(list(sp.force_cross(vi, wi, hf, hn)))
+        U, D, uu = [None] * self.n, [None] * self.n, [None] * self.n
         for i in reversed(range(self.n)):
             j = self.joints[i]
-            U[i] = IA[i] @ S[i]
-            D[i] = ca.dot(S[i], U[i]) + j.armature
-            u[i] = tau[i] - ca.dot(S[i], pA[i])
-            if j.parent >= 0:
-                Ia = IA[i] - (U[i] @ U[i].T) / D[i]
-                pa = pA[i] + Ia @ cbias[i] + U[i] * (u[i] / D[i])
-                IA[j.parent] = IA[j.parent] + Xinv[i].T @ Ia @ Xinv[i]
-                pA[j.parent] = pA[j.parent] + Xinv[i].T @ pa
-        a0 = ca.SX(ca.DM(np.concatenate([-self.gravity, np.zeros(3)])))
+            M, H, J = IA[i]
+            ax = ca.DM(j.axis)
+            if j.kind == "revolute":  # S = (0, u): U = I S = (H u, J u)
+                Uf, Un = H @ ax, J @ ax
+                D[i] = ca.dot(ax, Un) + j.armature
+                uu[i] = tau[i] - ca.dot(ax, pA[i][1])
+            else:  # S = (u, 0): U = (M u, H^T u)
+                Uf, Un = M @ ax, H.T @ ax
+                D[i] = ca.dot(ax, Uf) + j.armature
+                uu[i] = tau[i] - ca.dot(ax, pA[i][0])
+            U[i] = (Uf, Un)
+            if j.parent < 0:
+                continue
+            Ma = M - (Uf @ Uf.T) / D[i]
+            Ha = H - (Uf @ Un.T) / D[i]
+            Ja = J - (Un @ Un.T) / D[i]
+            cv, cw = cbias[i]
+            pf = pA[i][0] + Ma @ cv + Ha @ cw + Uf * (uu[i] / D[i])
+            pn = pA[i][1] + Ha.T @ cv + Ja @ cw + Un * (uu[i] / D[i])
+            R, p = X[i]
+            px = sp.skew(p)
+            Mt = R @ Ma @ R.T
+            Ht = R @ Ha @ R.T
+            Jt = R @ Ja @ R.T
+            Hp = Ht - Mt @ px
+            Jp = Jt + px @ Ht - Ht.T @ px - px @ Mt @ px
+            Pm, Ph, Pj = IA[j.parent]
+            IA[j.parent] = [Pm + Mt, Ph + Hp, Pj + Jp]
+            ff, fn = sp.force_act(R, p, pf, pn)
+            pA[j.parent] = [pA[j.parent][0] + ff, pA[j.parent][1] + fn]
         acc, qdd = [None] * self.n, [None] * self.n
+        g0 = ca.SX(ca.DM(-self.gravity))
         for i, j in enumerate(self.joints):
-            ap = a0 if j.parent < 0 else acc[j.parent]
-            ai = Xinv[i] @ ap + cbias[i]
-            qdd[i] = (u[i] - ca.dot(U[i], ai)) / D[i]
-            acc[i] = ai + S[i] * qdd[i]
+            R, p = X[i]
+            ap, bp = (g0, zero3) if j.parent < 0 else acc[j.parent]
+            ai, bi = sp.motion_act_inv(R, p, ap, bp)
+            ai, bi = ai + cbias[i][0], bi + cbias[i][1]
+            Uf, Un = U[i]
+            qdd[i] = (uu[i] - ca.dot(Uf, ai) - ca.dot(Un, bi)) / D[i]
+            ax = ca.DM(j.axis)
+            if j.kind == "revolute":
+                bi = bi + ax * qdd[i]
+            else:
+                ai = ai + ax * qdd[i]
+            acc[i] = (ai, bi)
         return ca.vertcat(*qdd)
