@@ -107,3 +107,15 @@ def test_bad_files(lab2_plan, tmp_path):
     with pytest.raises(TimescaleError, match=r"is not a timescale trajectory file"):
         NominalTrajectory.load(bad)
     json.dumps(lab2_plan.summary())  # the report is JSON-serialisable
+
+
+def test_csv_round_trip(lab2_plan, tmp_path):
+    file = tmp_path / "plan.csv"
+    lab2_plan.trajectory.save(file, dt=0.002)
+    loaded = NominalTrajectory.load(file)
+    assert loaded.metadata["robot"] == "lab2" and loaded.duration == pytest.approx(
+        lab2_plan.traversal_time, abs=1e-9)
+    t = np.linspace(0, loaded.duration, 101)
+    a, b = loaded.sample(t), lab2_plan.trajectory.sample(t)
+    np.testing.assert_allclose(a.s, b.s, atol=1e-5)  # table every 2 ms, cubic in t
+    np.testing.assert_allclose(a.q, b.q, atol=1e-5)

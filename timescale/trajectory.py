@@ -154,16 +154,22 @@ class NominalTrajectory:
                 data = np.column_stack([t, smp.s, smp.sdot, smp.sddot, smp.q, smp.qd,
                                         smp.qdd, smp.tau])
                 np.savetxt(file, data, delimiter=",", header=",".join(header), comments="",
-                           fmt="%.10g")
+                           fmt="%.12g")
+                meta = {k: v for k, v in self.metadata.items() if k != "joint_table"}
+                with open(f"{file}.json", "w") as fh:  # the metadata beside the table
+                    json.dump(meta, fh, indent=2)
         except OSError as exc:
             raise TimescaleError(f"cannot write {str(file)!r}: {exc.strerror}") from exc
 
     @classmethod
     def load(cls, file: str | FilePath,
              dynamics: ProjectedDynamics | None = None) -> NominalTrajectory:
-        """Read a trajectory saved as ``.npz``; pass ``dynamics`` to evaluate ``q`` and
-        ``tau`` from the model instead of the stored table."""
+        """Read a trajectory saved as ``.npz`` or ``.csv`` (with its ``.csv.json``
+        metadata when present); pass ``dynamics`` to evaluate ``q`` and ``tau`` from the
+        model instead of the stored table."""
         file = FilePath(file)
+        if file.suffix == ".csv":
+            return cls._load_csv(file, dynamics)
         try:
             with np.load(file) as data:
                 table = data["table"]
@@ -172,3 +178,19 @@ class NominalTrajectory:
             raise TimescaleError(f"{str(file)!r} is not a timescale trajectory file: "
                                  f"{exc}") from exc
         return cls(dynamics, None, table=table, metadata=meta)
+
+    @classmethod
+    def _load_csv(cls, file: FilePath, dynamics) -> NominalTrajectory:
+        try:
+            header = file.read_text().splitlines()[0].split(",")
+            data = np.loadtxt(file, delimiter=",", skiprows=1, ndmin=2)
+        except (OSError, ValueError, IndexError) as exc:
+            raise TimescaleError(f"{str(file)!r} is not a timescale trajectory file: "
+                                 f"{exc}") from exc
+        if header[:4] != ["t", "s", "sdot", "sddot"] or (len(header) - 4) % 4:
+            raise TimescaleError(f"{str(file)!r}: header {header[:5]}... is not "
+                                 "t,s,sdot,sddot,q1..,qd1..,qdd1..,tau1..")
+        meta_file = FilePath(f"{file}.json")
+        meta = json.loads(meta_file.read_text()) if meta_file.is_file() else {}
+        meta["joint_table"] = np.column_stack([data[:, 1], data[:, 4:]]).tolist()
+        return cls(dynamics, None, table=data[:, :4], metadata=meta)
