@@ -182,3 +182,16 @@ def test_cross_check_report():
     assert 0 < report.relative_time_difference < 2e-3
     assert report.max_speed_difference < 0.1
     assert 0 < report.where_s < 2 * np.pi
+
+
+@pytest.mark.parametrize("case", ["lab2", "planar2", "panda"])
+def test_mvc_generated_c_equals_numpy(case):
+    """The maximum velocity curve in generated C against its numpy twin (same formulas)."""
+    from timescale.phase_plane import max_velocity_curve, max_velocity_curve_c
+
+    name, options, path_name, limits = CASES[case]
+    c = PathConstraints(project(load_robot(name, **options), load_path(path_name)), limits)
+    rows = c.rows(c.dynamics.path.grid(801))
+    a = max_velocity_curve(rows, c.zero_inertia_eps)
+    b = max_velocity_curve_c(rows, c.zero_inertia_eps)
+    np.testing.assert_allclose(b, a, rtol=1e-12, atol=0)

@@ -117,6 +117,15 @@ def _write_json(obj, target: str) -> None:
             fh.write(text + "\n")
 
 
+def _report(args: argparse.Namespace, summary: dict, lines: list[str]) -> int:
+    """Write ``--json`` if asked; print the human-readable lines unless JSON goes to stdout."""
+    if args.json:
+        _write_json(summary, args.json)
+    if args.json != "-":
+        print("\n".join(lines))
+    return 0
+
+
 def _cmd_robots(args: argparse.Namespace) -> int:
     from .builtin_robots import BUILTIN_ROBOTS, load_builtin_robot
     from .urdf import describe_example_robots
@@ -222,19 +231,15 @@ def _cmd_plan(args: argparse.Namespace) -> int:
         from .plotting import plot_plan
 
         plot_plan(result, args.plot)
-    summary = result.summary()
-    if args.json:
-        _write_json(summary, args.json)
-    if args.json != "-":
-        print(f"{robot.name} along {path.name} ({result.method}, {result.grid} cells): "
-              f"traversal time {result.traversal_time:.6f} s, planned in "
-              f"{result.solve_time * 1e3:.1f} ms")
-        print(f"dense re-check on {result.check.points} points: max |tau|/tau_max = "
-              f"{result.check.max_torque_ratio:.9f} (joint {result.check.worst_torque_joint} "
-              f"at s = {result.check.worst_torque_s:.4g})")
-        for p in result.profile.switch_points:
-            print(f"  switch point s = {p.s:.6g}, sdot = {p.sdot:.6g} ({p.kind})")
-    return 0
+    lines = [f"{robot.name} along {path.name} ({result.method}, {result.grid} cells): "
+             f"traversal time {result.traversal_time:.6f} s, planned in "
+             f"{result.solve_time * 1e3:.1f} ms",
+             f"dense re-check on {result.check.points} points: max |tau|/tau_max = "
+             f"{result.check.max_torque_ratio:.9f} (joint {result.check.worst_torque_joint} "
+             f"at s = {result.check.worst_torque_s:.4g})"]
+    lines += [f"  switch point s = {p.s:.6g}, sdot = {p.sdot:.6g} ({p.kind})"
+              for p in result.profile.switch_points]
+    return _report(args, result.summary(), lines)
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
@@ -249,17 +254,12 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         from .plotting import plot_run
 
         plot_run(result, args.plot)
-    summary = result.summary()
-    if args.json:
-        _write_json(summary, args.json)
-    if args.json != "-":
-        m = result.metrics
-        print(f"{result.scenario} ({result.config.loop.kind}): {m['end_reason']}")
-        for key in summary:
-            print(f"  {key:<20} {summary[key]}")
-        if "plan_traversal_time" in m:
-            print(f"  {'plan_traversal_time':<20} {m['plan_traversal_time']}")
-    return 0
+    summary, m = result.summary(), result.metrics
+    lines = [f"{result.scenario} ({result.config.loop.kind}): {m['end_reason']}"]
+    lines += [f"  {key:<20} {summary[key]}" for key in summary]
+    if "plan_traversal_time" in m:
+        lines.append(f"  {'plan_traversal_time':<20} {m['plan_traversal_time']}")
+    return _report(args, summary, lines)
 
 
 def _cmd_paper(args: argparse.Namespace) -> int:

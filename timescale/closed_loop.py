@@ -30,6 +30,7 @@ Recorded per step: commanded and applied torque, ``s''``, ``s''_min``, ``s''_max
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import casadi as ca
 import numpy as np
@@ -105,7 +106,7 @@ class LoopConfig:
     def n_state(self) -> int:
         return 2 * self.n + 4 + (2 * self.n if self.delay and self.mode == "sampled" else 0)
 
-    @property
+    @cached_property
     def eps(self) -> np.ndarray:
         """|b1_i| below this counts as b1_i = 0: the planner's zero-inertia tolerance,
         relative to the largest |a1_i| of the model along the path."""
@@ -172,7 +173,7 @@ def build_step(cfg: LoopConfig) -> ca.Function:
     q, v = z[:n], z[n:2 * n]
     s, sd, xf, t = z[2 * n], z[2 * n + 1], z[2 * n + 2], z[2 * n + 3]
     h = cfg.dt
-    s0, sf = cfg.path.s0, cfg.path.sf
+    sf = cfg.path.sf
 
     def applied(tau_cmd):
         return ca.fmin(ca.fmax(tau_cmd, -tlim), tlim) + dist
@@ -221,7 +222,6 @@ def build_step(cfg: LoopConfig) -> ca.Function:
         tc = ca.fmin(t1, cfg.profile.duration)
         s1, sd1 = interp["law_s"](tc), interp["law_sdot"](tc)
     z1 = ca.vertcat(q1, v1, s1, sd1, xf1, t1, *extra_state)
-    del s0
     z1, y = ca.cse([z1, y])  # controller and plant share the transforms of q
     return ca.Function(f"loop_{c_identifier(cfg.name)}", [z, w], [z1, y], ["z", "w"],
                        ["z_next", "y"])

@@ -52,13 +52,8 @@ class InfeasiblePathError(TimescaleError):
     """No trajectory satisfies the limits; the message names where, which joint, which bound."""
 
 
-def sddot_bounds(rows: ConstraintRows, x: np.ndarray, eps: np.ndarray):
-    """See :meth:`ConstraintRows.sddot_bounds`."""
-    return rows.sddot_bounds(x, eps)
-
-
 def _feasible(rows, x, eps):
-    umin, umax, static = sddot_bounds(rows, x, eps)
+    umin, umax, static = rows.sddot_bounds(x, eps)
     tol = 1e-12 * (1.0 + np.abs(umin) + np.abs(umax))
     return (umin <= umax + tol) & static & (x <= rows.x_velocity)
 
@@ -350,7 +345,7 @@ def _grid(path, cells: int, extra: np.ndarray | None = None) -> np.ndarray:
     return np.unique(np.concatenate([s, s[0] + first * grade, s[-1] - last * grade]))
 
 
-def _describe_static_violation(rows: ConstraintRows, k: np.ndarray, eps) -> str:
+def _describe_static_violation(rows: ConstraintRows, k: np.ndarray) -> str:
     """Which row fails at ``s' = 0`` at the nodes ``k``: the label and the bound."""
     D = rows.D[k]
     over = np.maximum(D - rows.hi, rows.lo - D) / (rows.hi - rows.lo) * 2
@@ -366,7 +361,7 @@ def _intervals(s: np.ndarray, mask: np.ndarray) -> str:
     return f"s in [{s[idx[0]]:.6g}, {s[idx[-1]]:.6g}]"
 
 
-def _mvc_label(rows: ConstraintRows, x_mvc: np.ndarray, k: int, eps) -> str:
+def _mvc_label(rows: ConstraintRows, x_mvc: np.ndarray, k: int) -> str:
     """The limit that sets the MVC at node k."""
     if x_mvc[k] >= rows.x_velocity[k] * (1 - 1e-9):
         return rows.velocity_labels[rows.velocity_binding[k]]
@@ -408,7 +403,7 @@ def plan_phase_plane(constraints: PathConstraints, grid: int = 2000) -> PathProf
     if bad.any():
         raise InfeasiblePathError(
             f"no motion is possible at {_intervals(s, bad)}: "
-            f"{_describe_static_violation(rows, np.flatnonzero(bad), eps)}")
+            f"{_describe_static_violation(rows, np.flatnonzero(bad))}")
     interior = np.zeros(s.size, bool)
     interior[1:-1] = True
     zero = interior & (x_mvc <= 1e-14 * max(1.0, x_mvc.max()))
@@ -416,7 +411,7 @@ def plan_phase_plane(constraints: PathConstraints, grid: int = 2000) -> PathProf
         k = int(np.flatnonzero(zero)[0])
         raise InfeasiblePathError(
             f"the maximum velocity curve reaches zero at {_intervals(s, zero)}: the path "
-            f"cannot be traversed there ({_mvc_label(rows, x_mvc, k, eps)} at its limit)")
+            f"cannot be traversed there ({_mvc_label(rows, x_mvc, k)} at its limit)")
     lim = constraints.limits
     x_start, x_end = lim.start_speed**2, lim.end_speed**2
     # Where f'(s) = 0 at an end (a clamped spline), q' = f' s' = 0 whatever s' is:
@@ -430,7 +425,7 @@ def plan_phase_plane(constraints: PathConstraints, grid: int = 2000) -> PathProf
             raise InfeasiblePathError(
                 f"{what} speed {np.sqrt(x0):.6g} 1/s lies above the maximum velocity curve "
                 f"at s = {s[k]:.6g} ({np.sqrt(x_mvc[k]):.6g} 1/s, "
-                f"{_mvc_label(rows, x_mvc, k if k >= 0 else s.size - 1, eps)})")
+                f"{_mvc_label(rows, x_mvc, k if k >= 0 else s.size - 1)})")
     fwd, bwd = _step_functions(rows.n_rows)
     h = np.diff(s)
     cells = np.arange(s.size - 1)
@@ -470,7 +465,7 @@ def _assemble(s, x, x_free, K, K_free, x_mvc, rows, eps, path, stiff,
               constraints: PathConstraints) -> PathProfile:
     """Cells from the two sweeps: forward arcs, backward arcs, crossings, MVC slides."""
     h = np.diff(s)
-    umin, umax, _ = sddot_bounds(rows, x, eps)
+    umin, umax, _ = rows.sddot_bounds(x, eps)
     touch = x >= x_mvc * (1 - MVC_TOUCH_RELATIVE)
     clamped = x_free > K[1:] * (1 + 1e-12) + 1e-300
     xa, xb = x[:-1].copy(), x[1:].copy()
@@ -551,9 +546,9 @@ def _split_crossings(s, x, x_free, K_free, umin, umax, rows, eps, idx):
     end = _subset(rows, idx + 1)
     start = _subset(rows, idx)
     f_a, f_b = x[idx], x_free[idx]          # forward arc: from x_k to the unclamped step
-    fd_a, fd_b = 2 * umax[idx], 2 * sddot_bounds(end, f_b, eps)[1]
+    fd_a, fd_b = 2 * umax[idx], 2 * end.sddot_bounds(f_b, eps)[1]
     b_a, b_b = K_free[idx], x[idx + 1]      # backward arc: from its unclamped step to K
-    bd_a, bd_b = 2 * sddot_bounds(start, b_a, eps)[0], 2 * umin[idx + 1]
+    bd_a, bd_b = 2 * start.sddot_bounds(b_a, eps)[0], 2 * umin[idx + 1]
     def gap(m):  # forward minus backward arc: < 0 at tau = 0, > 0 at tau = 1
         return hermite(f_a, f_b, fd_a, fd_b, h, m)[0] - hermite(b_a, b_b, bd_a, bd_b, h, m)[0]
 
