@@ -246,7 +246,7 @@ class Robot:
 
     # -- checks ----------------------------------------------------------------
     def _check_inertias(self) -> None:
-        for i, j in enumerate(self.tree.joints):
+        for j in self.tree.joints:
             if not np.isfinite(j.mass) or j.mass < 0:
                 raise RobotModelError(
                     f"robot {self.name!r}: link of joint {j.name!r} has mass {j.mass}, "
@@ -256,7 +256,6 @@ class Robot:
                 raise RobotModelError(
                     f"robot {self.name!r}: link of joint {j.name!r} has an inertia with "
                     f"negative eigenvalue {eig.min():.3g}, expected positive semi-definite")
-            del i
         rng = np.random.default_rng(0)
         lo = np.where(np.isfinite(self.limits.lower), self.limits.lower, -np.pi)
         hi = np.where(np.isfinite(self.limits.upper), self.limits.upper, np.pi)

@@ -180,7 +180,5 @@ def describe_example_robots() -> list[dict[str, Any]]:
 
 def load_example_robot(name: str, **options: Any) -> Robot:
     """Load an example-robot-data arm by timescale name (see :data:`EXAMPLE_ROBOTS`)."""
-    rel, default_locked = EXAMPLE_ROBOTS[name]
-    del rel
-    options.setdefault("locked", default_locked)
+    options.setdefault("locked", EXAMPLE_ROBOTS[name][1])
     return load_urdf(example_robot_urdf(name), name=name, **options)
