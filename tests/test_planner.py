@@ -195,3 +195,22 @@ def test_mvc_generated_c_equals_numpy(case):
     a = max_velocity_curve(rows, c.zero_inertia_eps)
     b = max_velocity_curve_c(rows, c.zero_inertia_eps)
     np.testing.assert_allclose(b, a, rtol=1e-12, atol=0)
+
+
+# Found by a random sweep: a planar2 spline whose acceleration-row zero-inertia point
+# puts a corner of the MVC at a node, where a cell's cubic cut above the MVC and
+# exceeded the acceleration limit by 0.36 %.  Waypoints logged with .tolist().
+CORNER_WAYPOINTS = [[-1.816916651474652, 0.04735854013001856],
+                    [1.8224625313972678, -0.44488387763213605],
+                    [-1.048018792212797, 0.24600807431557553],
+                    [-0.7912919314202023, 1.8783905458829995],
+                    [-1.8261488500226164, -1.2899650424746216]]
+
+
+@pytest.mark.parametrize("grid", [600, 2000])
+def test_mvc_corner_regression(grid):
+    from timescale import spline_path
+
+    c = PathConstraints(project(load_robot("planar2"), spline_path(CORNER_WAYPOINTS)),
+                        Limits(acceleration=[15.0, 15.0]))
+    assert dense_check(c, plan_phase_plane(c, grid)).max_ratio <= DENSE

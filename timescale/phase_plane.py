@@ -514,7 +514,10 @@ def _assemble(s, x, x_free, K, K_free, x_mvc, rows, eps, path, stiff,
                           np.isfinite(constraints.velocity_max).any() else None,
                           sddot_limits=constraints.sddot_limits,
                           near_velocity=np.maximum(XA_, XB_) >= NEAR_VELOCITY * np.minimum(
-                              xv_a, xv_b))
+                              xv_a, xv_b),
+                          mvc_limit=lambda q: max_velocity_curve_c(constraints.rows(q), eps),
+                          near_mvc=np.maximum(XA_, XB_) >= NEAR_VELOCITY * np.minimum(
+                              x_mvc[node_of], x_mvc[np.minimum(node_of + 1, s.size - 1)]))
     profile.info["cell_kind"] = KIND.tolist()
     profile.switch_points = _switch_points(s, x, x_mvc, touch, rows, eps, path)
     u_node = np.clip(0.5 * np.concatenate([da, db[-1:]]), umin, np.maximum(umax, umin))

@@ -84,6 +84,10 @@ class PathProfile:
             joint-velocity limit on ``s'^2``; the profile is kept under it at every ``s``.
         near_velocity: optional, per cell: whether the cell comes close enough to the
             velocity-limit curve for ``velocity_curve`` to matter (others skip it).
+        mvc_limit, near_mvc: optional ``s -> x_mvc(s)`` and, per cell, whether to apply it:
+            next to a zero-inertia point the MVC has a corner that a cubic cell can
+            cut; there ``s'^2`` is kept under the exact MVC too (the time law skips
+            this clip: the excursions are ~1e-6 of ``s'^2`` over parts of a few cells).
         sddot_limits: optional ``(s, x) -> (u_min, u_max)``, the exact bounds on
             ``s''``.  With it, ``s''`` is kept inside its bounds at every ``s``,
             not only at the nodes: on a forward arc the
@@ -108,6 +112,8 @@ class PathProfile:
     velocity_curve: Callable | None = None
     sddot_limits: Callable | None = None
     near_velocity: np.ndarray | None = None
+    mvc_limit: Callable | None = None
+    near_mvc: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         self.h = np.diff(self.s)
@@ -152,6 +158,10 @@ class PathProfile:
         """
         s = np.asarray(s, dtype=float).reshape(-1)
         x, dx = self.cubic(s)
+        if with_sddot and self.mvc_limit is not None and self.near_mvc is not None:
+            sel = np.flatnonzero(self.near_mvc[self._locate(s)[0]])
+            if sel.size:
+                x[sel] = np.minimum(x[sel], np.maximum(self.mvc_limit(s[sel]), 0.0))
         if self.velocity_curve is not None:
             if self.near_velocity is None:
                 sel = np.arange(s.size)

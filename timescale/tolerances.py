@@ -68,7 +68,8 @@ ZERO_CROSSING_STEPS: int = 5
 END_GRADING_LEVELS: int = 12
 
 #: A profile cell whose s'^2 comes within this fraction of the velocity-limit
-#: curve at its ends is checked against that curve between its nodes.
+#: curve (or of the maximum velocity curve) at its ends is checked against that
+#: curve between its nodes.
 NEAR_VELOCITY: float = 0.9
 
 #: Illinois steps locating where a forward arc meets a backward arc in a cell.
