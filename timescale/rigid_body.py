@@ -250,10 +250,9 @@ class KinematicTree:
             vi, wi = vi + sv, wi + sw
             vel.append((vi, wi))
             cbias.append(sp.motion_cross(vi, wi, sv, sw))
-            c = np.asarray(j.com, float)
-            cx = np.array([[0, -c[2], c[1]], [c[2], 0, -c[0]], [-c[1], c[0], 0]])
-            IA.append([ca.SX(ca.DM(j.mass * np.eye(3))), ca.SX(ca.DM(-j.mass * cx)),
-                       ca.SX(ca.DM(j.inertia - j.mass * cx @ cx))])
+            I6 = sp.spatial_inertia_matrix(j.mass, j.com, j.inertia)
+            IA.append([ca.SX(ca.DM(I6[:3, :3])), ca.SX(ca.DM(I6[:3, 3:])),
+                       ca.SX(ca.DM(I6[3:, 3:]))])
             hf, hn = sp.inertia_apply(j.mass, j.com, j.inertia, vi, wi)
             pA.append(list(sp.force_cross(vi, wi, hf, hn)))
         U, D, uu = [None] * self.n, [None] * self.n, [None] * self.n

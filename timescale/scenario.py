@@ -98,9 +98,8 @@ def load_scenario(name_or_file: str | FilePath) -> Scenario:
         if shipped.is_file():
             file = shipped
         else:
-            names = sorted(p.stem for p in models_dir().glob("*.toml"))
             raise ScenarioError(f"scenario {key!r} not found: expected a TOML file or one of "
-                                f"{', '.join(names)}")
+                                f"{', '.join(scenario_names())}")
     raw = read_toml(file)
     top = _check_table("", raw, SCHEMA[""], file.name)
     spec = {}
@@ -122,6 +121,7 @@ def load_scenario(name_or_file: str | FilePath) -> Scenario:
 
 
 def scenario_names() -> list[str]:
+    """Names of the scenarios shipped in ``models/``."""
     return sorted(p.stem for p in models_dir().glob("*.toml"))
 
 

@@ -5,7 +5,7 @@ into the parent frame, ``x_parent = R x_child + p`` (Pinocchio's ``liMi``).
 Spatial motion vectors are ``(v, w)`` (linear first, then angular) and spatial
 forces ``(f, n)``, both as 3-vectors, so that the recursive algorithms work on
 3-vectors and 3x3 matrices rather than dense 6x6 ones.  The 6x6 forms are given
-for the composite-inertia and articulated-body algorithms.
+for the composite-rigid-body algorithm.
 """
 
 from __future__ import annotations
@@ -74,14 +74,6 @@ def motion_inv_matrix(R: SXLike, p: SXLike) -> SXLike:
     return ca.vertcat(ca.horzcat(Rt, -Rt @ skew(p)), ca.horzcat(z, Rt))
 
 
-def force_matrix(R: SXLike, p: SXLike) -> SXLike:
-    """6x6 matrix of ``M`` acting on force vectors (child to parent coordinates).
-
-    It is the transpose of :func:`motion_inv_matrix`.
-    """
-    return motion_inv_matrix(R, p).T
-
-
 def spatial_inertia_matrix(mass: float, com: np.ndarray, inertia_com: np.ndarray) -> np.ndarray:
     """6x6 spatial inertia at the body origin, linear-angular ordering (Pinocchio's)."""
     c = np.asarray(com, dtype=float)
@@ -89,9 +81,3 @@ def spatial_inertia_matrix(mass: float, com: np.ndarray, inertia_com: np.ndarray
     top = np.hstack([mass * np.eye(3), -mass * cx])
     bottom = np.hstack([mass * cx, np.asarray(inertia_com) - mass * cx @ cx])
     return np.vstack([top, bottom])
-
-
-def motion_cross_matrix(v: SXLike, w: SXLike) -> SXLike:
-    """6x6 matrix of ``(v, w) x`` acting on motion vectors."""
-    z = ca.SX.zeros(3, 3)
-    return ca.vertcat(ca.horzcat(skew(w), skew(v)), ca.horzcat(z, skew(w)))
