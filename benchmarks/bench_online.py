@@ -46,8 +46,8 @@ def scaler_function(cfg: LoopConfig) -> ca.Function:
     b1, b2 = controller_terms(cfg.controller, cfg.model, cfg.path, cfg.gains, s, sd, q, v)
     tmax = ca.DM(cfg.model.torque_limits)
     smin, smax = bounds_sx(b1, b2, -tmax, tmax, ca.DM(cfg.eps))
-    interp = cfg.profile.interpolants
-    sdd, xf_dot, _, _ = cfg.loop.sx(sd, xf, interp["sdot"](s), interp["sddot"](s), smin, smax)
+    sdn, sddn = cfg.profile.function(s)
+    sdd, xf_dot, _, _ = cfg.loop.sx(sd, xf, sdn, sddn, smin, smax)
     return ca.Function(f"alg2_step_{cfg.model.name}", [q, v, s, sd, xf],
                        [b1 * sdd + b2, sdd, xf_dot])
 

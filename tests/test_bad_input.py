@@ -119,15 +119,26 @@ def test_duplicate_consecutive_waypoints():
 def test_ragged_csv(tmp_path):
     file = tmp_path / "ragged.csv"
     file.write_text("0,0\n1,1,1\n")
-    with pytest.raises(PathError, match=r"row 2 has 3 columns, row 1 has 2"):
+    with pytest.raises(PathError, match=r"line 2 has 3 columns, line 1 has 2"):
         load_path(str(file))
 
 
 def test_non_numeric_csv(tmp_path):
     file = tmp_path / "text.csv"
     file.write_text("a,b\n0,0\n1,x\n")
-    with pytest.raises(PathError, match=r"row 2 \['1', 'x'\] is not numeric"):
+    with pytest.raises(PathError, match=r"line 3 \['1', 'x'\] is not numeric: 'x' is not a"):
         load_path(str(file))
+
+
+def test_typo_in_the_first_waypoint_is_not_a_header(tmp_path):
+    """A first row with numbers and a typo is an error, not a header silently dropped."""
+    file = tmp_path / "typo.csv"
+    file.write_text("# joint 1, joint 2\n0.1,0.2x\n1,1\n2,0\n")
+    with pytest.raises(PathError, match=r"line 2 \['0.1', '0.2x'\] mixes numbers and text "
+                                        r"\(a header holds column names only\): '0.2x'"):
+        load_path(str(file))
+    file.write_text("q1,q2\n0.1,0.2\n1,1\n2,0\n")  # a real header: names only
+    assert load_path(str(file)).waypoints.shape == (3, 2)
 
 
 def test_waypoint_outside_joint_limits():

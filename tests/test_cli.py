@@ -39,9 +39,16 @@ def test_plan_json_and_outputs(tmp_path):
 
 
 def test_plan_collocation(tmp_path):
+    """Collocation holds its limits at its nodes only; the report says how far the exported
+    trajectory exceeds them in between, in the printed lines and in the JSON."""
     res = run("plan", "--robot", "lab2", "--path", "paper-ellipse", "--method", "collocation",
               "--grid", "100", "--json", "-", check=True)
-    assert json.loads(res.stdout)["method"] == "collocation"
+    report = json.loads(res.stdout)
+    assert report["method"] == "collocation" and report["max_torque_ratio"] > 1 + 1e-6
+    assert any("exceeds its torque" in w for w in report["warnings"])
+    res = run("plan", "--robot", "lab2", "--path", "paper-ellipse", "--method", "collocation",
+              "--grid", "100", check=True)
+    assert "warning: the collocation trajectory exceeds its torque" in res.stdout
 
 
 @pytest.mark.parametrize("args,message", [
@@ -54,6 +61,10 @@ def test_plan_collocation(tmp_path):
     (["--robot", "lab2", "--path", "paper-ellipse", "--grid", "2"], "--grid 2"),
     (["--robot", "planar2", "--path", "paper-ellipse", "--torque-scale", "0.2"],
      "no motion is possible"),
+    # gravity needs 38.13 N m on shoulder_lift_joint over s in [0.769, 0.833], 1.7 % over
+    # the limit 37.5: the admissible speed falls to zero there (a plan would stand still)
+    (["--robot", "ur5", "--path", "ur5-demo", "--torque-scale", "0.25"],
+     "joint 'shoulder_lift_joint' needs 38.12"),
     (["--robot", "lab2", "--path", "nowhere.csv"], "unknown path 'nowhere.csv'"),
     (["--robot", "lab2", "--path", "paper-ellipse", "--out", "/nonexistent/dir/p.csv"],
      "cannot write '/nonexistent/dir/p.csv'"),

@@ -152,3 +152,41 @@ def test_bad_scenarios(tmp_path, text, message):
     with pytest.raises(ScenarioError) as err:
         load_scenario(str(file))
     assert message in str(err.value)
+
+
+def test_reference_profile_reads_the_plans_own_cells():
+    """The loop's CasADi profile equals the plan's cubic cells (numpy) at any s, nodes
+    included: no resampled table in between."""
+    p = plan(load_robot("ur5"), load_path("ur5-demo"))
+    ref = ReferenceProfile.from_trajectory(p.trajectory)
+    rng = np.random.default_rng(7)
+    s = np.concatenate([rng.uniform(0, 1, 300), p.profile.s, [-0.1, 1.1]])
+    fn = ref.function.map(s.size)
+    sd, sdd = (np.array(v).reshape(-1) for v in fn(s[None, :]))
+    sd_np, sdd_np = ref.at(np.clip(s, 0, 1))
+    np.testing.assert_allclose(sd, sd_np, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(sdd, sdd_np, rtol=1e-12, atol=1e-9)
+    # and the profile is the trajectory's: s'' is (1/2) d(s'^2)/ds of the same cells
+    # (the five-point stencil below is exact for cubics, up to round-off)
+    mid = 0.5 * (p.profile.s[:-1] + p.profile.s[1:])
+    d = p.profile.h / 8
+
+    def x(v):
+        return p.profile.x(v)[0]
+
+    slope = (8 * (x(mid + d) - x(mid - d)) - (x(mid + 2 * d) - x(mid - 2 * d))) / (12 * d)
+    np.testing.assert_allclose(ref.at(mid)[1], 0.5 * slope, rtol=1e-9, atol=1e-6)
+
+
+def test_nominal_reference_follows_the_time_law():
+    """Nominal execution integrates s'' = s''_n(s) (eq. 21, beta = 1): its s(t) is the
+    profile's own inverse time law, to the RK4 integration error (dt = 1 ms)."""
+    robot, path = load_robot("lab2"), load_path("paper-ellipse")
+    p = plan(robot, path)
+    cfg = LoopConfig(robot, robot, path, ReferenceProfile.from_trajectory(p.trajectory),
+                     "computed-torque", Gains.of(81, 18, 2), SecondaryLoop("nominal"),
+                     name="nominal-law")
+    rec = rollout(cfg, int(p.traversal_time / cfg.dt) - 10)
+    law = p.profile.s_at(rec.t)
+    # RK4 at 1 ms loses O(dt^2 |jump of s"|) at each bang-bang switch: 2e-5 in s here
+    assert np.abs(rec.s - law).max() < 5e-5

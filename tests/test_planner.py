@@ -43,7 +43,8 @@ def test_phase_plane_agrees_with_collocation(case):
     constraints = PathConstraints(project(robot, load_path(path_name)), limits)
     pp = plan_phase_plane(constraints, 1000)
     fine, extrapolated = _extrapolated_collocation(constraints, pp)
-    assert abs(extrapolated - pp.traversal_time) / pp.traversal_time < 2e-3
+    # the issue's target: within 0.05 % of the optimum that collocation converges to
+    assert abs(extrapolated - pp.traversal_time) / pp.traversal_time < 5e-4
     assert fine >= pp.traversal_time * (1 - 1e-6)  # collocation is conservative here
     check = dense_check(constraints, pp)
     assert check.max_ratio <= DENSE, check
@@ -55,7 +56,10 @@ def test_lab2_switch_points_closed_form():
     result = plan(load_robot("lab2"), load_path("paper-ellipse"))
     singular = [p for p in result.profile.switch_points if p.kind == "singular"]
     np.testing.assert_allclose([p.s for p in singular], [np.pi / 2, 3 * np.pi / 2], atol=1e-12)
-    np.testing.assert_allclose([p.sdot for p in singular], np.sqrt(5), rtol=1e-9)
+    # the admissible profile stays at or under the static limit s'^2 <= 5 there; backing
+    # off the cubic cells next to the singular point costs at most 3e-5 of that speed
+    for p in singular:
+        assert np.sqrt(5) * (1 - 3e-5) <= p.sdot <= np.sqrt(5) * (1 + 1e-12)
     np.testing.assert_allclose(result.profile.info["zero_inertia_points"],
                                np.arange(5) * np.pi / 2, atol=1e-12)
     assert result.check.max_torque_ratio <= DENSE
@@ -96,7 +100,11 @@ def test_damped_double_integrator_closed_form():
         t2 = np.log(1 + v1 * d / F) / k  # time to rest under -F
         dist = pos(t1, 0.0, F) + pos(t2, v1, -F)
         lo, hi = (t1, hi) if dist < L else (lo, t1)
-    assert result.traversal_time == pytest.approx(t1 + t2, rel=1e-7)
+    # the plan is admissible, so never faster than the optimum (to the 1e-9 of the time
+    # law's quadrature); backing off its cubic cells near rest, where friction makes
+    # x(s) ~ a s - b s^(3/2) (no cubic), costs it at most 2e-6
+    assert t1 + t2 <= result.traversal_time * (1 + 1e-9)
+    assert result.traversal_time <= (t1 + t2) * (1 + 2e-6)
 
 
 def test_only_the_velocity_limit_binds():
@@ -214,3 +222,30 @@ def test_mvc_corner_regression(grid):
     c = PathConstraints(project(load_robot("planar2"), spline_path(CORNER_WAYPOINTS)),
                         Limits(acceleration=[15.0, 15.0]))
     assert dense_check(c, plan_phase_plane(c, grid)).max_ratio <= DENSE
+
+
+def test_a_plan_never_stands_still_inside_the_path():
+    """ur5-demo at 0.25 x torque: gravity needs 1.7 % more than shoulder_lift_joint's limit
+    on a short stretch.  No speed carries the robot through, so there is no plan (before
+    this check, one was returned that stood still there: T = 3e148 s)."""
+    import re
+
+    import pinocchio as pin
+
+    robot, path = load_robot("ur5"), load_path("ur5-demo")
+    with pytest.raises(InfeasiblePathError) as info:
+        plan(robot, path, Limits(torque_scale=0.25))
+    msg = str(info.value)
+    found = re.search(r"joint 'shoulder_lift_joint' needs ([\d.]+) N m at rest \(gravity\) for "
+                      r"s in \[([\d.]+), ([\d.]+)\], more than its limit ([\d.]+) N m", msg)
+    assert found, msg
+    need, s_lo, s_hi, limit = (float(v) for v in found.groups())
+    j = robot.joint_names.index("shoulder_lift_joint")
+    assert limit == pytest.approx(0.25 * robot.torque_limits[j], rel=1e-6)
+    # Pinocchio's gravity over the stretch: above the limit inside, the peak as reported
+    s = np.linspace(s_lo, s_hi, 200)
+    model = robot.pinocchio_model
+    data = model.createData()
+    g = np.array([pin.computeGeneralizedGravity(model, data, q)[j] for q in path(s)[0]])
+    assert np.all(np.abs(g) > limit) and np.abs(g).max() == pytest.approx(need, rel=1e-3)
+    assert 0 < s_hi - s_lo < 0.1

@@ -236,9 +236,18 @@ def _cmd_plan(args: argparse.Namespace) -> int:
              f"{result.solve_time * 1e3:.1f} ms",
              f"dense re-check on {result.check.points} points: max |tau|/tau_max = "
              f"{result.check.max_torque_ratio:.9f} (joint {result.check.worst_torque_joint} "
-             f"at s = {result.check.worst_torque_s:.4g})"]
+             f"at s = {result.check.worst_torque_s:.4g}), joint velocity "
+             f"{result.check.max_velocity_ratio:.9f}, acceleration "
+             f"{result.check.max_acceleration_ratio:.9f}"]
+    backoff = result.profile.info.get("backoff")
+    if backoff and backoff["rounds"]:
+        lines.append(f"admissible between grid points: {backoff['cells']} cells backed off in "
+                     f"{backoff['rounds']} rounds (largest margin {backoff['max_margin']:.2g}), "
+                     f"costing {backoff['time_cost'] * 1e3:.3g} ms "
+                     f"({backoff['relative_time_cost'] * 100:.2g} %)")
     lines += [f"  switch point s = {p.s:.6g}, sdot = {p.sdot:.6g} ({p.kind})"
               for p in result.profile.switch_points]
+    lines += [f"warning: {w}" for w in result.warnings]
     return _report(args, result.summary(), lines)
 
 

@@ -19,7 +19,9 @@ Two modes:
 In both, the commanded torque saturates at the true actuator limits (the
 plant's), a torque disturbance may be added, ``s'`` is kept >= 0 and ``s`` in
 ``[s0, sf]``: ``s`` never decreases.  In ``nominal`` execution the reference
-follows the nominal time law instead.
+follows the nominal profile unsaturated: ``s'' = s''_n(s) + (alpha/2)(s'_n(s)^2 - s'^2)``
+(eq. 21 with ``beta = 1``), whose solution is the profile's own time law ``s_n(t)``
+(the term in ``alpha`` only removes the integrator's drift from it).
 
 State: ``q (n), q' (n), s, s', x_f, t`` [, delayed measurement ``q_m, q'_m``].
 Per-step input: measurement noise on ``q, q'`` (2n) and a torque disturbance (n).
@@ -91,7 +93,7 @@ class LoopConfig:
             raise TimescaleError(f"substeps {self.substeps!r}: expected an integer >= 1")
         if self.model.n != self.plant.n or self.path.dim != self.model.n:
             raise TimescaleError("model, plant and path must have the same number of joints")
-        if self.loop.kind == "nominal" and self.profile.t is None:
+        if self.loop.kind == "nominal" and not self.profile.timed:
             raise TimescaleError("nominal execution needs a profile with a time law")
 
     @property
@@ -117,12 +119,13 @@ class LoopConfig:
 
 
 def initial_state(cfg: LoopConfig, q0: np.ndarray | None = None) -> np.ndarray:
-    """At rest at the path's start (or at ``q0``), ``s = s0``, ``s' = 0`` (nominal: the law)."""
+    """At rest at the path's start (or at ``q0``), ``s = s0``, ``s' = 0`` (nominal: the
+    profile's own ``s'_n(s0)``, which is not 0 where ``f'(s0) = 0``)."""
     f0 = cfg.path(cfg.path.s0)[0]
     q = f0 if q0 is None else np.asarray(q0, float)
     s, sd = cfg.path.s0, 0.0
     if cfg.loop.kind == "nominal":
-        s, sd, _ = (float(v) for v in cfg.profile.law(0.0))
+        sd = float(cfg.profile.at(cfg.path.s0)[0])
     z = np.concatenate([q, np.zeros(cfg.n), [s, sd, 0.0, 0.0]])
     if cfg.delay and cfg.mode == "sampled":
         z = np.concatenate([z, q, np.zeros(cfg.n)])
@@ -130,26 +133,18 @@ def initial_state(cfg: LoopConfig, q0: np.ndarray | None = None) -> np.ndarray:
 
 
 # -- the symbolic step ----------------------------------------------------------------
-def _law_terms(cfg: LoopConfig, ctrl: ca.Function, interp: dict, eps, qm, vm, s, sd, xf, t):
+def _law_terms(cfg: LoopConfig, ctrl: ca.Function, nominal: ca.Function, eps, qm, vm, s,
+               sd, xf):
     """Controller, bounds and secondary loop at one instant (SX)."""
     s0, sf = cfg.path.s0, cfg.path.sf
     tmax = ca.DM(cfg.scaler_limits)
-    if cfg.loop.kind == "nominal":
-        tc = ca.fmin(ca.fmax(t, 0), cfg.profile.duration)
-        s_r, sd_r, sdd_n = interp["law_s"](tc), interp["law_sdot"](tc), interp["law_sddot"](tc)
-    else:
-        s_r, sd_r = s, sd
-    b1, b2 = ctrl(ca.fmin(ca.fmax(s_r, s0), sf), sd_r, qm, vm)
+    b1, b2 = ctrl(ca.fmin(ca.fmax(s, s0), sf), sd, qm, vm)
     smin, smax = bounds_sx(b1, b2, -tmax, tmax, eps)
-    if cfg.loop.kind == "nominal":
-        sdd, xf_dot, gamma, us = sdd_n, ca.SX(0), ca.SX(1), sdd_n
-    else:
-        sc = ca.fmin(ca.fmax(s, s0), sf)
-        sdd, xf_dot, gamma, us = cfg.loop.sx(sd, xf, interp["sdot"](sc), interp["sddot"](sc),
-                                             smin, smax)
-        # s never decreases: at rest (s' = 0) the reference cannot brake, so the
-        # command must not carry a deceleration the reference will not make
-        sdd = ca.if_else(sd <= 0, ca.fmax(sdd, 0), sdd)
+    sdn, sddn = nominal(ca.fmin(ca.fmax(s, s0), sf))
+    sdd, xf_dot, gamma, us = cfg.loop.sx(sd, xf, sdn, sddn, smin, smax)
+    # s never decreases: at rest (s' = 0) the reference cannot brake, so the
+    # command must not carry a deceleration the reference will not make
+    sdd = ca.if_else(sd <= 0, ca.fmax(sdd, 0), sdd)
     tau_cmd = b1 * sdd + b2
     return sdd, xf_dot, tau_cmd, ca.vertcat(smin, smax, gamma, us)
 
@@ -164,7 +159,7 @@ def build_step(cfg: LoopConfig) -> ca.Function:
     b1, b2 = ca.cse([b1, b2])  # b1 and b2 share the joint transforms
     ctrl = ca.Function("controller", [s_sym, sd_sym, q_sym, v_sym], [b1, b2])
     fd = cfg.plant.functions["forward_dynamics"]
-    interp = cfg.profile.interpolants
+    nominal = cfg.profile.function
     eps = ca.DM(cfg.eps)
     tlim = ca.DM(cfg.plant.torque_limits)
     z = ca.SX.sym("z", cfg.n_state)
@@ -180,8 +175,8 @@ def build_step(cfg: LoopConfig) -> ca.Function:
 
     if cfg.mode == "continuous":
         def rhs(zq, zv, zs, zsd, zxf, zt):
-            sdd, xf_dot, tau_cmd, extra = _law_terms(cfg, ctrl, interp, eps, zq, zv, zs, zsd,
-                                                     zxf, zt)
+            sdd, xf_dot, tau_cmd, extra = _law_terms(cfg, ctrl, nominal, eps, zq, zv, zs, zsd,
+                                                     zxf)
             tau = applied(tau_cmd)
             return (zv, fd(zq, zv, tau), zsd, sdd, xf_dot, tau_cmd, tau, sdd, extra)
 
@@ -199,7 +194,7 @@ def build_step(cfg: LoopConfig) -> ca.Function:
             qm, vm = z[4 + 2 * n:4 + 3 * n], z[4 + 3 * n:4 + 4 * n]
         else:
             qm, vm = q + noise_q, v + noise_v
-        sdd, xf_dot, tau_cmd, extra = _law_terms(cfg, ctrl, interp, eps, qm, vm, s, sd, xf, t)
+        sdd, xf_dot, tau_cmd, extra = _law_terms(cfg, ctrl, nominal, eps, qm, vm, s, sd, xf)
         tau = applied(tau_cmd)
         y = ca.vertcat(tau_cmd, tau, sdd, extra)
         dt = h / cfg.substeps
@@ -218,9 +213,6 @@ def build_step(cfg: LoopConfig) -> ca.Function:
     t1 = t + h
     sd1 = ca.fmax(sd1, 0)
     s1 = ca.fmin(ca.fmax(s1, s), sf)
-    if cfg.loop.kind == "nominal":
-        tc = ca.fmin(t1, cfg.profile.duration)
-        s1, sd1 = interp["law_s"](tc), interp["law_sdot"](tc)
     z1 = ca.vertcat(q1, v1, s1, sd1, xf1, t1, *extra_state)
     z1, y = ca.cse([z1, y])  # controller and plant share the transforms of q
     return ca.Function(f"loop_{c_identifier(cfg.name)}", [z, w], [z1, y], ["z", "w"],
@@ -330,19 +322,13 @@ def reference_run(cfg: LoopConfig, steps: int, z0: np.ndarray | None = None,
         return np.array(fd_fn(q, v, tau)).reshape(-1)
 
     def law(qm, vm, s, sd, xf, t):
-        if cfg.loop.kind == "nominal":
-            s_r, sd_r, sdd_n = (float(x) for x in prof.law(min(max(t, 0.0), prof.duration)))
-        else:
-            s_r, sd_r = s, sd
-        b1, b2 = (np.array(x).reshape(-1) for x in ctrl(min(max(s_r, s0), sf), sd_r, qm, vm))
+        sc = min(max(s, s0), sf)
+        b1, b2 = (np.array(x).reshape(-1) for x in ctrl(sc, sd, qm, vm))
         smin, smax = bounds_reference(b1, b2, -tmax, tmax, eps)
-        if cfg.loop.kind == "nominal":
-            sdd, xf_dot, gamma, us = sdd_n, 0.0, 1.0, sdd_n
-        else:
-            sdn, sddn = (float(x) for x in prof.at(min(max(s, s0), sf)))
-            sdd, xf_dot, gamma, us = cfg.loop.reference(sd, xf, sdn, sddn, smin, smax)
-            if sd <= 0:  # at rest the reference cannot brake (s never decreases)
-                sdd = max(sdd, 0.0)
+        sdn, sddn = (float(x) for x in prof.at(sc))
+        sdd, xf_dot, gamma, us = cfg.loop.reference(sd, xf, sdn, sddn, smin, smax)
+        if sd <= 0:  # at rest the reference cannot brake (s never decreases)
+            sdd = max(sdd, 0.0)
         return sdd, xf_dot, b1 * sdd + b2, [smin, smax, gamma, us]
 
     zs, ys = [z.copy()], []
@@ -389,8 +375,6 @@ def reference_run(cfg: LoopConfig, steps: int, z0: np.ndarray | None = None,
         t1 = t + h
         sd1 = max(sd1, 0.0)
         s1 = min(max(s1, s), sf)
-        if cfg.loop.kind == "nominal":
-            s1, sd1, _ = (float(x) for x in prof.law(min(t1, prof.duration)))
         z = np.concatenate([q1, v1, [s1, sd1, xf1, t1], *extra_state])
         zs.append(z.copy())
         ys.append(np.concatenate([tau_cmd, tau, [sdd], extra]))

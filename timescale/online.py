@@ -66,7 +66,8 @@ class SecondaryLoop:
     """The secondary loop that shapes the reference ``s, s', s''``.
 
     Attributes:
-        kind: ``"nominal"`` (follow the nominal time law, no bounds), ``"alg1"``, ``"alg2"``.
+        kind: ``"nominal"`` (follow the nominal profile unsaturated, eq. 21 with
+            ``beta = 1``: the nominal time law), ``"alg1"``, ``"alg2"``.
         alpha: velocity-profile tracking rate, 1/(unit of s) (eq. 21).
         beta: weight of the nominal path acceleration (1: track, 0: low-pass).
         k, a: Algorithm 2's filter constants (eq. 24), per unit of s.
@@ -89,6 +90,9 @@ class SecondaryLoop:
 
     def sx(self, sd, xf, sdn, sddn, smin, smax):
         """``(s'', x_f', gamma, u_s)`` as SX, from the state and the bounds."""
+        if self.kind == "nominal":
+            us = sddn + 0.5 * self.alpha * (sdn**2 - sd**2)
+            return us, ca.SX(0), ca.SX(1), us
         gamma = 1 + self.k * xf if self.kind == "alg2" else ca.SX(1)
         us = self.beta * gamma**2 * sddn + 0.5 * self.alpha * (gamma**2 * sdn**2 - sd**2)
         conflict = smin > smax
@@ -102,6 +106,9 @@ class SecondaryLoop:
 
     def reference(self, sd, xf, sdn, sddn, smin, smax):
         """Plain-Python twin of :meth:`sx`: eqs. (22)-(24) line by line."""
+        if self.kind == "nominal":
+            us = sddn + 0.5 * self.alpha * (sdn**2 - sd**2)  # eq. (21), beta = 1, unbounded
+            return us, 0.0, 1.0, us
         gamma = 1 + self.k * xf if self.kind == "alg2" else 1.0
         us = self.beta * gamma**2 * sddn + 0.5 * self.alpha * (gamma**2 * sdn**2 - sd**2)
         if smin > smax:

@@ -257,40 +257,52 @@ def _checked_waypoints(waypoints: Any, name: str) -> np.ndarray:
 def read_waypoints_csv(path: str | FilePath) -> np.ndarray:
     """Read waypoints from a CSV file: one row a waypoint, one column a joint.
 
-    A first row that is not numeric is taken as a header.  Empty lines and
-    lines starting with ``#`` are skipped.
+    A first row is a header when none of its cells is a number (column names such
+    as ``q1,q2``); any other row that is not numeric is an error naming the row and
+    the cell (a typo in the first waypoint is not silently dropped as a header).
+    Empty lines and lines starting with ``#`` are skipped.
     """
     path = FilePath(path)
     try:
         text = path.read_text()
     except OSError as exc:
         raise PathError(f"waypoint file {str(path)!r} cannot be read: {exc.strerror}") from exc
-    rows = [r for r in csv.reader(text.splitlines())
+    rows = [(line, r) for line, r in enumerate(csv.reader(text.splitlines()), start=1)
             if r and any(c.strip() for c in r) and not r[0].lstrip().startswith("#")]
-    if rows and not _numeric_row(rows[0]):
+    header = bool(rows) and _header_row(rows[0][1])
+    if header:
         rows = rows[1:]
-    values = []
-    for i, row in enumerate(rows):
-        try:
-            values.append([float(c) for c in row])
-        except ValueError as exc:
-            raise PathError(f"waypoint file {path.name}: row {i + 1} {row} is not numeric") from exc
+    values, lines = [], []
+    for i, (line, row) in enumerate(rows):
+        bad = [c for c in row if not _is_number(c)]
+        if bad:
+            kind = ("mixes numbers and text (a header holds column names only)"
+                    if i == 0 and not header else "is not numeric")
+            raise PathError(f"waypoint file {path.name}: line {line} {row} {kind}: "
+                            f"{bad[0].strip()!r} is not a number")
+        values.append([float(c) for c in row])
+        lines.append(line)
     if len({len(r) for r in values}) > 1:
         widths = [len(r) for r in values]
         k = next(i for i, w in enumerate(widths) if w != widths[0])
-        raise PathError(f"waypoint file {path.name}: row {k + 1} has {widths[k]} columns, "
-                        f"row 1 has {widths[0]}")
+        raise PathError(f"waypoint file {path.name}: line {lines[k]} has {widths[k]} columns, "
+                        f"line {lines[0]} has {widths[0]}")
     if not values:
         raise PathError(f"waypoint file {path.name} has no waypoints")
     return np.array(values)
 
 
-def _numeric_row(row: list[str]) -> bool:
+def _is_number(cell: str) -> bool:
     try:
-        [float(c) for c in row]
+        float(cell)
     except ValueError:
         return False
     return True
+
+
+def _header_row(row: list[str]) -> bool:
+    """Column names only: every cell non-empty text that is not a number."""
+    return all(c.strip() and not _is_number(c) for c in row)
 
 
 def path_names() -> list[str]:

@@ -32,17 +32,19 @@ from dataclasses import replace
 import casadi as ca
 import numpy as np
 
+from .admissibility import Margins, SubGrid, certify
 from .compile import compile_functions, native_batch
 from .constraints import ConstraintRows, PathConstraints
 from .errors import TimescaleError
 from .profile import PathProfile, SwitchPoint, hermite
 from .tolerances import (
+    BACKOFF_ROUNDS,
+    CERTIFY_TOLERANCE,
     CROSSING_STEPS,
     END_GRADING_LEVELS,
     IMPLICIT_NEWTON_STEPS,
     MVC_TOUCH_RELATIVE,
     MVC_X_CAP,
-    NEAR_VELOCITY,
     STIFF_STEP,
     ZERO_CROSSING_STEPS,
 )
@@ -373,8 +375,14 @@ def _mvc_label(rows: ConstraintRows, x_mvc: np.ndarray, k: int) -> str:
     return rows.labels[int(np.argmin(slack))]
 
 
-def plan_phase_plane(constraints: PathConstraints, grid: int = 2000) -> PathProfile:
+def plan_phase_plane(constraints: PathConstraints, grid: int = 1000) -> PathProfile:
     """The minimum-time profile by the phase-plane method (see the module docstring).
+
+    The sweeps run on the grid; the profile's cubic cells are then checked against
+    every limit between the nodes (:func:`timescale.admissibility.certify`) and, where
+    they overshoot, the limits are tightened in those cells only and the sweeps run
+    again.  ``info["backoff"]`` says how many rounds, cells and how much time it took;
+    ``info["certified_ratio"]`` is the largest limit ratio left on the profile.
 
     Args:
         constraints: robot, path and limits.
@@ -382,22 +390,62 @@ def plan_phase_plane(constraints: PathConstraints, grid: int = 2000) -> PathProf
 
     Raises:
         InfeasiblePathError: some ``s`` admits no motion at all (e.g. gravity needs
-            more torque than the limit), the MVC reaches zero inside the path, or
-            the start or end speed lies above what the limits allow.
+            more torque than the limit), the admissible speed falls to zero inside the
+            path, or the start or end speed lies above what the limits allow.
     """
     if not (isinstance(grid, (int, np.integer)) and grid >= 4):
         raise TimescaleError(f"grid {grid!r}: expected an integer >= 4")
     t_start = time.perf_counter()
     path = constraints.dynamics.path
     singular = zero_inertia_points(constraints, int(grid))
-    s = _grid(path, int(grid), singular)
-    mid = 0.5 * (s[:-1] + s[1:])
-    all_s = np.empty(2 * s.size - 1)
-    all_s[0::2], all_s[1::2] = s, mid
-    rows_all = constraints.rows(all_s)
+    sub = SubGrid.build(_grid(path, int(grid), singular))
+    rows_all = constraints.rows(sub.points)
     eps = constraints.zero_inertia_eps
-    node = np.arange(0, all_s.size, 2)
-    rows = _subset(rows_all, node)
+    margins = Margins(sub, rows_all.n_rows)
+    first_time = None
+    warnings: list[str] = []
+    for _ in range(BACKOFF_ROUNDS + 1):
+        try:
+            profile = _solve(sub, margins.apply(rows_all), eps, constraints)
+        except InfeasiblePathError:
+            if not margins.active:
+                raise
+            # backing off made a requested end speed infeasible: keep the last profile
+            warnings.append("backing off further would put a requested end speed above "
+                            "the limits; the profile keeps its last back-off")
+            break
+        crossings = profile.s[~np.isin(profile.s, sub.s)]
+        cert = certify(profile, sub, rows_all,
+                       constraints.rows(crossings) if crossings.size else None)
+        if first_time is None:
+            first_time = profile.traversal_time
+        if cert.holds(CERTIFY_TOLERANCE):
+            break
+        if margins.rounds == BACKOFF_ROUNDS:
+            break
+        margins.widen(profile, cert, CERTIFY_TOLERANCE)
+    if not cert.holds(CERTIFY_TOLERANCE):
+        label = "velocity" if cert.worst_row < 0 else rows_all.labels[cert.worst_row]
+        warnings.append(f"the profile exceeds {label} by {cert.max_ratio - 1:.3g} (relative) "
+                        f"at s = {cert.worst_s:.6g} after {margins.rounds} back-off rounds; "
+                        "a finer grid will do better")
+    profile.info["solve_time"] = time.perf_counter() - t_start
+    profile.info["certified_ratio"] = cert.max_ratio
+    profile.info["backoff"] = {**margins.report(),
+                               "time_cost": profile.traversal_time - first_time,
+                               "relative_time_cost": profile.traversal_time / first_time - 1}
+    profile.info["warnings"] = warnings
+    profile.info["zero_inertia_points"] = sorted(
+        [*[e for e, k in zip((path.s0, path.sf), (0, -1))
+           if (np.abs(rows_all.A[sub.nodes[k]]) <= eps).any()], *singular.tolist()])
+    return profile
+
+
+def _solve(sub: SubGrid, rows_all: ConstraintRows, eps: np.ndarray,
+           constraints: PathConstraints) -> PathProfile:
+    """Sweeps and assembly on ``sub``'s grid with the (possibly tightened) rows."""
+    s = sub.s
+    rows = _subset(rows_all, sub.nodes)
     x_mvc = max_velocity_curve_c(rows, eps)
     bad = x_mvc < 0
     if bad.any():
@@ -429,10 +477,11 @@ def plan_phase_plane(constraints: PathConstraints, grid: int = 2000) -> PathProf
     fwd, bwd = _step_functions(rows.n_rows)
     h = np.diff(s)
     cells = np.arange(s.size - 1)
-    coef_f = _coef_stack(rows_all, 2 * cells, 2 * cells + 1, 2 * cells + 2)
-    coef_b = _coef_stack(rows_all, 2 * cells + 2, 2 * cells + 1, 2 * cells)[::-1].copy()
+    node, mid = sub.nodes, sub.mids
+    coef_f = _coef_stack(rows_all, node[cells], mid, node[cells + 1])
+    coef_b = _coef_stack(rows_all, node[cells + 1], mid, node[cells])[::-1].copy()
     K_rev, Kfree_rev, stiff_rev = _scan(bwd, x_end, coef_b, rows, eps, -h[::-1],
-                             np.ascontiguousarray(x_mvc[:-1][::-1]))
+                                        np.ascontiguousarray(x_mvc[:-1][::-1]))
     K = np.concatenate([K_rev[::-1], [x_end]])
     K_free = np.concatenate([Kfree_rev[::-1], [x_end]])  # backward step before the MVC clamp
     if x_start > K[0] * (1 + 1e-9) + 1e-300:
@@ -445,14 +494,44 @@ def plan_phase_plane(constraints: PathConstraints, grid: int = 2000) -> PathProf
     x_next, x_free, stiff_f = _scan(fwd, x_start, coef_f, rows, eps, h,
                                     np.ascontiguousarray(K[1:]))
     x = np.concatenate([[x_start], x_next])
+    _check_no_standstill(s, x, rows, constraints)
     stiff = stiff_f | stiff_rev[::-1]
-    profile = _assemble(s, x, x_free, K, K_free, x_mvc, rows, eps, path, stiff, constraints)
-    profile.info["solve_time"] = time.perf_counter() - t_start
+    profile = _assemble(s, x, x_free, K, K_free, x_mvc, rows, eps,
+                        np.asarray(constraints.dynamics.path.breakpoints), stiff, constraints)
     profile.info["free_ends"] = free_ends
-    ends = [path.s0, path.sf]
-    end_zero = [e for e, k in zip(ends, (0, -1)) if (np.abs(rows.A[k]) <= eps).any()]
-    profile.info["zero_inertia_points"] = sorted([*end_zero, *singular.tolist()])
     return profile
+
+
+def _check_no_standstill(s, x, rows: ConstraintRows, constraints: PathConstraints) -> None:
+    """Raise where the profile comes to rest inside the path: that is no plan."""
+    still = np.zeros(s.size, bool)
+    still[1:-1] = x[1:-1] <= 1e-12 * max(float(x.max()), 1e-300)
+    if not still.any():
+        return
+    k = int(np.flatnonzero(still)[0])
+    n = constraints.dynamics.robot.n
+    names = constraints.dynamics.robot.joint_names
+    D, hi, lo = rows.D[:, :n], rows.hi[:n], rows.lo[:n]
+    over = np.maximum(D - hi, lo - D) / hi        # gravity (and the rest at s' = 0) vs limit
+    j = int(np.argmax(over[k])) if over[k].max() > 0 else int(np.argmax(over.max(axis=0)))
+    bad = over[:, j] > 0
+    if bad.any():
+        # the stretch of s where joint j's torque at rest lies outside its limits,
+        # the one containing (or nearest to) the node where the profile stops
+        runs = np.split(np.flatnonzero(bad), np.flatnonzero(np.diff(np.flatnonzero(bad)) > 1) + 1)
+        run = min(runs, key=lambda r: 0 if r[0] <= k <= r[-1] else min(abs(r[0] - k),
+                                                                        abs(r[-1] - k)))
+        worst = run[np.argmax(over[run, j])]
+        joint = constraints.dynamics.robot.tree.joints[j]
+        unit = "N" if joint.kind == "prismatic" else "N m"
+        raise InfeasiblePathError(
+            f"the path cannot be traversed: joint {names[j]!r} needs {abs(D[worst, j]):.6g} "
+            f"{unit} at rest (gravity) for s in [{s[run[0]]:.6g}, {s[run[-1]]:.6g}], more "
+            f"than its limit {hi[j]:.6g} {unit}, and no admissible speed carries the robot "
+            f"through (the speed falls to zero at s = {s[k]:.6g})")
+    raise InfeasiblePathError(
+        f"the path cannot be traversed: the admissible speed falls to zero at s = {s[k]:.6g} "
+        f"({_mvc_label(rows, np.maximum(x, 1e-300), k)})")
 
 
 def _subset(rows: ConstraintRows, idx: np.ndarray) -> ConstraintRows:
@@ -461,7 +540,7 @@ def _subset(rows: ConstraintRows, idx: np.ndarray) -> ConstraintRows:
                    velocity_binding=rows.velocity_binding[idx])
 
 
-def _assemble(s, x, x_free, K, K_free, x_mvc, rows, eps, path, stiff,
+def _assemble(s, x, x_free, K, K_free, x_mvc, rows, eps, breaks, stiff,
               constraints: PathConstraints) -> PathProfile:
     """Cells from the two sweeps: forward arcs, backward arcs, crossings, MVC slides."""
     h = np.diff(s)
@@ -474,55 +553,94 @@ def _assemble(s, x, x_free, K, K_free, x_mvc, rows, eps, path, stiff,
     on_b = clamped & (K_free[:-1] - xa <= 1e-9 * np.maximum(K_free[:-1], 1e-300))
     da = np.where(on_b, 2 * umin[:-1], da)
     db = np.where(clamped, 2 * umin[1:], db)
-    # slides along the MVC (both ends on it): the MVC's own slope
+    # slides along the MVC (both ends on it): the MVC's own slope, exact where the
+    # joint-velocity limit sets it
     slide = clamped & touch[:-1] & touch[1:]
-    mvc_slope = np.gradient(x_mvc, s)
+    mvc_slope = _mvc_slope(s, x_mvc, rows, constraints)
     da = np.where(slide, mvc_slope[:-1], da)
     db = np.where(slide, mvc_slope[1:], db)
     # nodes where some row loses s'' (a1_i = 0, or f' = 0 at a clamped spline's
     # end): the bound there is a limit from one side only; use the chord
     # Stiff cells (next to a zero-inertia point, where d u / d x ~ 1/a1): the
     # bound at a node amplifies the node's integration error; use the chord too.
-    degenerate = _losing_rows(rows.A, eps)
+    # (at a zero-inertia node below the MVC the row that loses s'' does not bind, and
+    # the bound of the other rows is exact there)
+    degenerate = _losing_rows(rows.A, eps) & touch
     chord = (xb - xa) / h
-    da = np.where(degenerate[:-1] | ~np.isfinite(da) | stiff, chord, da)
-    db = np.where(degenerate[1:] | ~np.isfinite(db) | stiff, chord, db)
+    # a node's slope comes from the bound that is active there; only where that
+    # bound is itself stiff does its value at the node amplify the node's error
+    stiff_up, stiff_dn = _stiff_bounds(rows, x, eps, np.minimum(np.r_[h, h[-1]],
+                                                                np.r_[h[0], h]))
+    stiff_a = np.where(on_b, stiff_dn[:-1], stiff_up[:-1]) & ~slide
+    stiff_b = np.where(clamped, stiff_dn[1:], stiff_up[1:]) & ~slide
     cross = clamped & ~on_b & ~slide
     kind = np.where(clamped, np.where(slide, "S", np.where(on_b, "B", "X")), "F").astype(object)
+    # In a crossing cell the profile passes from the arc it enters on to the one it
+    # leaves on: forward arc -> backward arc, forward arc -> MVC (it reaches the
+    # velocity limit, say), or MVC -> backward arc (it leaves it).
+    idx = np.flatnonzero(cross)
+    up, dn = _subset(rows, idx + 1), _subset(rows, idx)
+    fwd = (x[idx], x_free[idx], 2 * umax[idx], 2 * up.sddot_bounds(x_free[idx], eps)[1])
+    bwd = (K_free[idx], x[idx + 1], 2 * dn.sddot_bounds(K_free[idx], eps)[0], 2 * umin[idx + 1])
+    mvc = (x_mvc[idx], x_mvc[idx + 1], mvc_slope[idx], mvc_slope[idx + 1])
+    starts_on, ends_on = touch[idx], touch[idx + 1]
+    first = tuple(np.where(starts_on, m, f) for m, f in zip(mvc, fwd))
+    second = tuple(np.where(ends_on, m, b) for m, b in zip(mvc, bwd))
+    kind[idx] = np.where(starts_on, "MX", np.where(ends_on, "XM", "X"))
+    tau, xc, slope_f, slope_b = _split_crossings(s, first, second, idx)
+    # a crossing at a cell's end makes no new cell: the cell is the one arc
+    at_start, at_end = tau <= 1e-9, tau >= 1 - 1e-9
+    da[idx] = np.where(at_start, second[2], first[2])
+    db[idx] = np.where(at_end, first[3], second[3])
+    da = np.where(degenerate[:-1] | ~np.isfinite(da) | (stiff & stiff_a), chord, da)
+    db = np.where(degenerate[1:] | ~np.isfinite(db) | (stiff & stiff_b), chord, db)
     kind = kind + np.where(stiff, "s", "") + np.where(degenerate[:-1] | degenerate[1:], "d", "")
-    splits = _split_crossings(s, x, x_free, K_free, umin, umax, rows, eps, np.flatnonzero(cross))
-    # insert the crossing nodes: cell k becomes [s_k, s_c] (forward) and [s_c, s_k+1]
-    split = np.array(sorted(splits), dtype=int)
-    sc = np.array([splits[k][0] for k in split])
-    xc = np.array([splits[k][1] for k in split])
-    slope_f = np.array([splits[k][2] for k in split])
-    slope_b = np.array([splits[k][3] for k in split])
+    inside = ~at_start & ~at_end
+    split, sc = idx[inside], s[idx[inside]] + tau[inside] * h[idx[inside]]
+    xc, slope_f, slope_b = xc[inside], slope_f[inside], slope_b[inside]
+    # insert the crossing nodes: cell k becomes [s_k, s_c] (first arc) and [s_c, s_k+1]
     pos = split + 1
     S = np.insert(s, pos, sc)
-    XA_ = np.insert(xa, pos, xc)
-    XB_ = np.insert(xb, split, xc)
+    XA = np.insert(xa, pos, xc)
+    XB = np.insert(xb, split, xc)
     DA = np.insert(da, pos, slope_b)
     DB = np.insert(db, split, slope_f)
     KIND = np.insert(kind, pos, kind[split] + ">")
     KIND[pos + np.arange(split.size) - 1] = kind[split] + "<"
-    XA, XB = XA_, XB_
-    node_of = np.searchsorted(s, S[:-1], side="right") - 1  # cell -> grid cell
-    xv_a, xv_b = rows.x_velocity[node_of], rows.x_velocity[np.minimum(node_of + 1, s.size - 1)]
-    profile = PathProfile(S, XA, XB, DA, DB,
-                          method="phase-plane", grid=h.size, mvc_s=s, mvc_x=x_mvc,
-                          velocity_curve=constraints.velocity_curve if
-                          np.isfinite(constraints.velocity_max).any() else None,
-                          sddot_limits=constraints.sddot_limits,
-                          near_velocity=np.maximum(XA_, XB_) >= NEAR_VELOCITY * np.minimum(
-                              xv_a, xv_b),
-                          mvc_limit=lambda q: max_velocity_curve_c(constraints.rows(q), eps),
-                          near_mvc=np.maximum(XA_, XB_) >= NEAR_VELOCITY * np.minimum(
-                              x_mvc[node_of], x_mvc[np.minimum(node_of + 1, s.size - 1)]))
+    profile = PathProfile(S, XA, XB, DA, DB, method="phase-plane", grid=h.size,
+                          mvc_s=s, mvc_x=x_mvc)
     profile.info["cell_kind"] = KIND.tolist()
-    profile.switch_points = _switch_points(s, x, x_mvc, touch, rows, eps, path)
+    profile.switch_points = _switch_points(s, x, x_mvc, touch, rows, eps, breaks)
     u_node = np.clip(0.5 * np.concatenate([da, db[-1:]]), umin, np.maximum(umax, umin))
     profile.binding = binding_labels(rows, x, np.where(np.isfinite(u_node), u_node, 0.0))
     return profile
+
+
+def _stiff_bounds(rows: ConstraintRows, x: np.ndarray, eps: np.ndarray, h: np.ndarray):
+    """Per node, whether the active upper (lower) bound on ``s''`` is stiff in ``x``:
+    ``h |d(2 u_r)/dx| > STIFF_STEP`` for its row ``r``, ``u_r = (lim - B x - C sqrt(x) - D)/A``."""
+    xx = np.maximum(x, 1e-300)[:, None]
+    rest = rows.B * xx + rows.C * np.sqrt(xx) + rows.D
+    pos, neg = rows.A > eps, rows.A < -eps
+    safe = np.where(pos | neg, rows.A, 1.0)
+    upper = np.where(pos, (rows.hi - rest) / safe, np.where(neg, (rows.lo - rest) / safe, np.inf))
+    lower = np.where(pos, (rows.lo - rest) / safe, np.where(neg, (rows.hi - rest) / safe, -np.inf))
+    slope = np.abs(2 * (rows.B + rows.C / (2 * np.sqrt(xx))) / safe)
+    k = np.arange(x.size)
+    up, dn = np.argmin(upper, axis=1), np.argmax(lower, axis=1)
+    return h * slope[k, up] > STIFF_STEP, h * slope[k, dn] > STIFF_STEP
+
+
+def _mvc_slope(s, x_mvc, rows: ConstraintRows, constraints: PathConstraints) -> np.ndarray:
+    """``d x_mvc / ds`` at the nodes: analytic where the joint-velocity limit sets the MVC
+    (``d/ds (v_i / f'_i)^2``, scaled as the rows' velocity limit is), else differences."""
+    slope = np.gradient(x_mvc, s)
+    on_velocity = x_mvc >= rows.x_velocity * (1 - 1e-9)
+    if on_velocity.any():
+        x_vel, dx_vel = constraints.velocity_curve(s[on_velocity])
+        scale = rows.x_velocity[on_velocity] / x_vel
+        slope[on_velocity] = dx_vel * scale
+    return slope
 
 
 def _losing_rows(A: np.ndarray, eps: np.ndarray) -> np.ndarray:
@@ -536,39 +654,33 @@ def _losing_rows(A: np.ndarray, eps: np.ndarray) -> np.ndarray:
     return (zero & near).any(axis=1)
 
 
-def _split_crossings(s, x, x_free, K_free, umin, umax, rows, eps, idx):
-    """Where, in the cells ``idx``, the forward arc meets the backward arc.
+def _split_crossings(s, first, second, idx):
+    """Where, in the cells ``idx``, the profile passes from one arc to the next.
 
-    Both arcs are cubics over the cell (value and slope at both ends, from the
-    RK4 sweeps); their difference changes sign once; bisection finds the root.
-    Returns {cell: (s_cross, x_cross, slope on the forward arc, slope on the backward arc)}.
+    ``first`` and ``second``: the two cubics over each cell, as ``(value at start,
+    value at end, slope at start, slope at end)`` arrays (first below second at the
+    cell's start, above at its end): a forward arc, a backward arc, or the MVC.
+    Their difference changes sign once; Illinois finds the root.  Returns, per cell,
+    ``tau`` of the crossing, ``x`` there and the slopes of both arcs there.
     """
-    if idx.size == 0:
-        return {}
     h = np.diff(s)[idx]
-    end = _subset(rows, idx + 1)
-    start = _subset(rows, idx)
-    f_a, f_b = x[idx], x_free[idx]          # forward arc: from x_k to the unclamped step
-    fd_a, fd_b = 2 * umax[idx], 2 * end.sddot_bounds(f_b, eps)[1]
-    b_a, b_b = K_free[idx], x[idx + 1]      # backward arc: from its unclamped step to K
-    bd_a, bd_b = 2 * start.sddot_bounds(b_a, eps)[0], 2 * umin[idx + 1]
-    def gap(m):  # forward minus backward arc: < 0 at tau = 0, > 0 at tau = 1
-        return hermite(f_a, f_b, fd_a, fd_b, h, m)[0] - hermite(b_a, b_b, bd_a, bd_b, h, m)[0]
+
+    def gap(m):  # first minus second: <= 0 at tau = 0, > 0 at tau = 1
+        return hermite(*first, h, m)[0] - hermite(*second, h, m)[0]
 
     zeros, ones = np.zeros(idx.size), np.ones(idx.size)
-    tau = illinois(gap, zeros, ones, gap(zeros), gap(ones), CROSSING_STEPS)
-    xc, slope_b = hermite(b_a, b_b, bd_a, bd_b, h, tau)
-    _, slope_f = hermite(f_a, f_b, fd_a, fd_b, h, tau)
-    sc = s[idx] + tau * h
-    return {int(k): (float(sc[j]), float(xc[j]), float(slope_f[j]), float(slope_b[j]))
-            for j, k in enumerate(idx) if 1e-9 < tau[j] < 1 - 1e-9}
+    g0, g1 = gap(zeros), gap(ones)
+    tau = illinois(gap, zeros, ones, np.minimum(g0, 0.0), g1, CROSSING_STEPS)
+    tau = np.where(g0 >= 0, 0.0, tau)
+    xc, slope_second = hermite(*second, h, tau)
+    _, slope_first = hermite(*first, h, tau)
+    return tau, xc, slope_first, slope_second
 
 
-def _switch_points(s, x, x_mvc, touch, rows, eps, path) -> list[SwitchPoint]:
+def _switch_points(s, x, x_mvc, touch, rows, eps, breaks) -> list[SwitchPoint]:
     """Groups of consecutive nodes on the MVC, each reported at its middle node."""
     idx = np.flatnonzero(touch)
     groups = np.split(idx, np.flatnonzero(np.diff(idx) > 1) + 1) if idx.size else []
-    breaks = np.asarray(path.breakpoints)
     points = []
     for g in groups:
         k = int(g[len(g) // 2])

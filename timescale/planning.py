@@ -1,21 +1,21 @@
 """``plan()``: robot + path + limits -> a checked minimum-time nominal trajectory.
 
-It chooses the planner (phase-plane by default, or direct collocation), runs
-the dense re-check of :mod:`timescale.recheck` on the result, and wraps it as a
-:class:`~timescale.trajectory.NominalTrajectory` with its metadata.
+It chooses the planner (phase-plane by default, or direct collocation), wraps
+the profile as a :class:`~timescale.trajectory.NominalTrajectory` with its
+metadata, and re-checks that trajectory densely and independently
+(:mod:`timescale.recheck`: Pinocchio on the exported motion).
 
-A phase-plane profile keeps ``s''`` inside its exact bounds at every ``s``, so
-the re-check holds to round-off.  Should it ever find a limit exceeded by more
-than :data:`~timescale.tolerances.PLAN_DENSE_TOLERANCE` (say, a path whose
-coefficients change faster than the grid resolves), the limits are tightened
-by the excess and the plan is made again, and ``tightening`` in the result
-says by how much.
+The phase-plane profile is admissible by construction: its cubic cells are
+checked against every limit between the nodes and backed off where they
+overshoot (:mod:`timescale.admissibility`).  Anything left over the limits,
+by either planner, is reported in ``warnings`` (never silently): collocation
+enforces its limits at the nodes only.
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import Any
 
 from .collocation import plan_collocation
@@ -27,7 +27,7 @@ from .profile import PathProfile
 from .projection import ProjectedDynamics, project
 from .recheck import DenseCheck, dense_check
 from .robot import Robot
-from .tolerances import PLAN_DENSE_TOLERANCE, PLAN_MAX_TIGHTENING
+from .tolerances import DENSE_CHECK_TOLERANCE
 from .trajectory import NominalTrajectory, versions
 
 METHODS = ("phase-plane", "collocation")
@@ -39,9 +39,9 @@ class Plan:
     """A planned, re-checked trajectory.
 
     ``profile``: the planner's output; ``trajectory``: it as functions of time;
-    ``check``: the dense re-check; ``solve_time``: the planner's own time (s),
-    after robot, path and compiled functions were loaded; ``tightening``: the
-    factor applied to the limits (1 = none).
+    ``check``: the independent dense re-check of ``trajectory``; ``solve_time``: the
+    planner's own time (s), after robot, path and compiled functions were loaded;
+    ``warnings``: limits the trajectory exceeds, and anything else a user must know.
     """
 
     constraints: PathConstraints
@@ -51,7 +51,7 @@ class Plan:
     method: str
     grid: int
     solve_time: float
-    tightening: float = 1.0
+    warnings: list[str]
 
     @property
     def traversal_time(self) -> float:
@@ -71,7 +71,8 @@ class Plan:
                              "joint": self.check.worst_torque_joint},
             "dense_check_points": self.check.points,
             "switch_points": [p.as_dict() for p in self.profile.switch_points],
-            "tightening": self.tightening,
+            "backoff": self.profile.info.get("backoff"),
+            "warnings": self.warnings,
             **{k: v for k, v in self.trajectory.metadata.items() if k != "joint_table"},
         }
 
@@ -109,26 +110,15 @@ def plan(
         dynamics = project(robot, path)
     limits = limits or Limits()
     grid = DEFAULT_GRID[method] if grid is None else grid
-    factor = 1.0
-    for _ in range(PLAN_MAX_TIGHTENING + 1):
-        scaled = replace(limits, torque_scale=limits.torque_scale * factor)
-        constraints = PathConstraints(dynamics, scaled)
-        t0 = time.perf_counter()
-        if method == "phase-plane":
-            profile = plan_phase_plane(constraints, grid)
-        else:
-            start = plan_phase_plane(constraints, max(grid, 200)) if warm_start else None
-            t0 = time.perf_counter()
-            profile = plan_collocation(constraints, grid, warm_start=start)
-        solve_time = time.perf_counter() - t0
-        check = dense_check(PathConstraints(dynamics, limits), profile)
-        if method != "phase-plane" or check.max_ratio <= 1 + PLAN_DENSE_TOLERANCE:
-            break
-        factor /= check.max_ratio * (1 + PLAN_DENSE_TOLERANCE)
+    constraints = PathConstraints(dynamics, limits)
+    t0 = time.perf_counter()
+    if method == "phase-plane":
+        profile = plan_phase_plane(constraints, grid)
     else:
-        raise TimescaleError(f"the phase-plane plan exceeds its limits by "
-                             f"{check.max_ratio - 1:.3g} even after tightening them "
-                             f"{PLAN_MAX_TIGHTENING} times; try a finer grid")
+        start = plan_phase_plane(constraints, max(grid, 200)) if warm_start else None
+        t0 = time.perf_counter()
+        profile = plan_collocation(constraints, grid, warm_start=start)
+    solve_time = time.perf_counter() - t0
     robot_obj, path_obj = dynamics.robot, dynamics.path
     metadata = {
         "robot": robot_obj.name, "robot_source": robot_obj.source, "path": path_obj.name,
@@ -138,4 +128,14 @@ def plan(
         "method": method, "grid": int(grid), "versions": versions(),
     }
     trajectory = NominalTrajectory(dynamics, profile, metadata=metadata)
-    return Plan(constraints, profile, trajectory, check, method, int(grid), solve_time, factor)
+    check = dense_check(constraints, trajectory)
+    warnings = list(profile.info.get("warnings", []))
+    if check.max_ratio > 1 + DENSE_CHECK_TOLERANCE:
+        what = max((check.max_torque_ratio, f"torque {check.worst_torque_joint} "
+                    f"(at s = {check.worst_torque_s:.6g})"),
+                   (check.max_velocity_ratio, "joint velocity"),
+                   (check.max_acceleration_ratio, "joint acceleration"))
+        warnings.append(f"the {method} trajectory exceeds its {what[1]} limit by "
+                        f"{(what[0] - 1) * 100:.3g} % between grid points (dense re-check)")
+    return Plan(constraints, profile, trajectory, check, method, int(grid), solve_time,
+                warnings)

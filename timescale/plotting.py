@@ -138,8 +138,9 @@ def plot_run(result: Any, file: str | FilePath | None = None, title: str | None 
     a_err.set_title("tracking errors")
     a_err.legend(fontsize=6, ncol=2)
     a_s.plot(rec.t, rec.s, color="C0", label="s")
-    if cfg.profile.t is not None:
-        a_s.plot(cfg.profile.t, cfg.profile.ts, color="0.5", ls="--", label="s_n (nominal)")
+    if cfg.profile.timed:
+        t_law = np.linspace(0.0, cfg.profile.duration, 400)
+        a_s.plot(t_law, cfg.profile.law(t_law)[0], color="0.5", ls="--", label="s_n (nominal)")
     a_s.set_xlabel("t [s]")
     a_s.set_ylabel("s")
     a_s.set_title("path parameter")

@@ -1,14 +1,14 @@
-"""Dense re-check of a plan, independent of the planner.
+"""Dense re-check of a trajectory, independent of the planner.
 
-The robot's inverse dynamics are re-evaluated by **Pinocchio** (``pinocchio.rnea``
-plus viscous friction ``D q'``), not by the CasADi expressions the planners
-used, at the planned motion on a grid finer than the planner's:
-
-    q = f(s),  q' = f'(s) s',  q'' = f'(s) s'' + f''(s) s'^2,
-
-with ``s'(s)`` and ``s''(s)`` read from the profile itself (so between the
-planner's nodes too).  It reports the largest ``|tau_i| / tau_max_i``,
-``|q'_i| / qd_max_i`` and ``|q''_i| / qdd_max_i`` and where they occur.
+It reads what the user gets: the :class:`~timescale.trajectory.NominalTrajectory`
+evaluates ``q = f(s)``, ``q' = f'(s) s'`` and ``q'' = f'(s) s'' + f''(s) s'^2`` with
+``s' = sqrt(x(s))`` and ``s'' = (1/2) dx/ds`` of the profile's own cubic (the same
+numbers its CSV and npz files hold), and **Pinocchio** (``pinocchio.rnea`` plus
+viscous friction ``D q'``), not the CasADi expressions the planners used,
+gives the torques.  Points: ``factor`` times the planner's cells, uniform in
+``s``, and every node of the profile from both sides (where ``s''`` jumps).
+It reports the largest ``|tau_i| / tau_max_i``, ``|q'_i| / qd_max_i`` and
+``|q''_i| / qdd_max_i`` and where they occur.
 """
 
 from __future__ import annotations
@@ -21,6 +21,7 @@ import pinocchio as pin
 from .constraints import PathConstraints
 from .profile import PathProfile
 from .tolerances import DENSE_CHECK_FACTOR
+from .trajectory import NominalTrajectory
 
 
 @dataclass(frozen=True)
@@ -29,7 +30,7 @@ class DenseCheck:
 
     ``max_torque_ratio`` and ``worst_torque_s`` (where, and ``worst_torque_joint``);
     ``max_velocity_ratio`` and ``max_acceleration_ratio`` (0 where no such limit);
-    ``points``: how many values of ``s`` were checked.
+    ``points``: how many (s, side) points were checked.
     """
 
     max_torque_ratio: float
@@ -48,26 +49,37 @@ class DenseCheck:
                 for k, v in self.__dict__.items()}
 
 
-def dense_check(constraints: PathConstraints, profile: PathProfile,
-                factor: int = DENSE_CHECK_FACTOR) -> DenseCheck:
-    """Check ``profile`` against the limits on ``factor`` x the planner's cells.
+def check_points(profile: PathProfile, factor: int = DENSE_CHECK_FACTOR
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """``s`` values (uniform, ``factor`` x the planner's cells) and every node, and per
+    value the side it is read from: nodes twice (left and right), others once."""
+    uniform = np.linspace(profile.s0, profile.sf, factor * profile.grid + 1)
+    inner = uniform[~np.isin(uniform, profile.s)]
+    s = np.concatenate([inner, profile.s, profile.s])
+    left = np.concatenate([np.zeros(inner.size, bool), np.ones(profile.s.size, bool),
+                           np.zeros(profile.s.size, bool)])
+    return s, left
 
-    The grid is uniform in ``s`` and contains the profile's own nodes.
-    """
+
+def dense_check(constraints: PathConstraints, trajectory: NominalTrajectory | PathProfile,
+                factor: int = DENSE_CHECK_FACTOR) -> DenseCheck:
+    """Check a trajectory (or a profile on ``constraints``' path) against the limits."""
+    if isinstance(trajectory, PathProfile):
+        trajectory = NominalTrajectory(constraints.dynamics, trajectory)
+    profile = trajectory.profile
     robot = constraints.dynamics.robot
-    path = constraints.dynamics.path
-    s = np.unique(np.concatenate([np.linspace(path.s0, path.sf, factor * profile.grid + 1),
-                                  profile.s]))
-    f, fd, fdd = path(s)
-    x, dx = profile.x(s)
-    sd, sdd = np.sqrt(x), 0.5 * dx
-    qd = fd * sd[:, None]
-    qdd = fd * sdd[:, None] + fdd * x[:, None]
+    s, left = check_points(profile, factor)
+    right = trajectory.at_s(s[~left], side="right")
+    lft = trajectory.at_s(s[left], side="left")
+    q = np.vstack([right.q, lft.q])
+    qd = np.vstack([right.qd, lft.qd])
+    qdd = np.vstack([right.qdd, lft.qdd])
+    where = np.concatenate([s[~left], s[left]])
     model = robot.pinocchio_model
     data = model.createData()
-    qp = robot.to_pinocchio_configuration(f)
-    tau = np.empty_like(f)
-    for k in range(s.size):
+    qp = robot.to_pinocchio_configuration(q)
+    tau = np.empty_like(q)
+    for k in range(where.size):
         tau[k] = pin.rnea(model, data, qp[k], qd[k], qdd[k])
     tau += robot.damping * qd
     ratio = np.abs(tau) / constraints.torque_max
@@ -77,4 +89,5 @@ def dense_check(constraints: PathConstraints, profile: PathProfile,
         if np.isfinite(vmax).any() else 0.0
     amax = constraints.acceleration_max
     acc = float(np.max(np.abs(qdd) / amax)) if amax is not None else 0.0
-    return DenseCheck(float(ratio[k, j]), float(s[k]), robot.joint_names[j], vel, acc, s.size)
+    return DenseCheck(float(ratio[k, j]), float(where[k]), robot.joint_names[j], vel, acc,
+                      where.size)

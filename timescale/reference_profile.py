@@ -1,11 +1,15 @@
-"""The nominal velocity profile as the on-line loop reads it.
+"""The nominal velocity profile as the on-line loop reads it: the plan's own cells.
 
 The secondary loop needs ``s'_n(s)`` and ``s''_n(s)`` at any ``s`` (Algorithms
-1 and 2), and nominal execution needs the time law ``s_n(t), s'_n(t),
-s''_n(t)``.  :class:`ReferenceProfile` holds both as dense tables with linear
-interpolation, available as CasADi interpolants (compiled into the
-closed-loop step) and as ``numpy.interp`` (the plain-Python reference run):
-the two compute the same formula.
+1 and 2, and nominal execution).  :class:`ReferenceProfile` holds the planned
+:class:`~timescale.profile.PathProfile` itself, not a resampled table, and
+evaluates its cubic cells exactly, twice on purpose: in numpy (the plain-Python
+reference run) and as a CasADi function compiled into the closed-loop step.
+
+The CasADi form finds the cell in O(log M): a binary-search linear interpolant
+over the cell boundaries returns ``k + tau`` (cell index plus position in it),
+and a second one over the integers ``0..M`` returns cell ``k``'s four Hermite
+values exactly (at an integer the interpolation weight is exactly 0).
 """
 
 from __future__ import annotations
@@ -17,117 +21,82 @@ import casadi as ca
 import numpy as np
 
 from .errors import TimescaleError
+from .profile import PathProfile
 from .trajectory import NominalTrajectory
-
-#: Width (in s) of the ramp that stands for a jump in a piecewise profile.
-JUMP_WIDTH = 1e-6
 
 
 @dataclass(frozen=True)
 class ReferenceProfile:
-    """Tables of the nominal profile.
+    """A velocity profile for the on-line loop.
 
-    ``s, sdot, sddot``: ``s'_n(s)`` and ``s''_n(s)`` at increasing ``s``;
-    ``t, ts, tsdot, tsddot``: the time law at increasing ``t`` (None if the
-    profile has none, e.g. a hand-made profile that is never executed nominally).
+    ``profile``: the cells (a plan's, or a hand-made one); ``timed``: whether it is a
+    planned trajectory with a time law, which nominal execution follows.
     """
 
-    s: np.ndarray
-    sdot: np.ndarray
-    sddot: np.ndarray
-    t: np.ndarray | None = None
-    ts: np.ndarray | None = None
-    tsdot: np.ndarray | None = None
-    tsddot: np.ndarray | None = None
+    profile: PathProfile
+    timed: bool = True
 
     @property
     def s0(self) -> float:
-        return float(self.s[0])
+        return self.profile.s0
 
     @property
     def sf(self) -> float:
-        return float(self.s[-1])
+        return self.profile.sf
 
     @property
     def duration(self) -> float | None:
-        return None if self.t is None else float(self.t[-1])
+        return self.profile.traversal_time if self.timed else None
 
     @classmethod
-    def from_trajectory(cls, traj: NominalTrajectory, points: int = 8001,
-                        dt: float = 5e-4) -> ReferenceProfile:
-        """Tables from a planned trajectory: ``points`` values of ``s``, and the time law
-        every ``dt`` seconds."""
-        prof = traj.profile
-        s0, sf = (prof.s0, prof.sf) if prof is not None else (traj.table[0, 1],
-                                                             traj.table[-1, 1])
-        s = np.linspace(s0, sf, points)
-        sd, sdd = traj.velocity_profile(s)
-        t = np.arange(0.0, traj.duration, dt)
-        t = np.append(t, traj.duration)
-        ts, tsd, tsdd = traj.path_state(t)
-        return cls(s, sd, sdd, t, ts, tsd, tsdd)
+    def from_trajectory(cls, traj: NominalTrajectory) -> ReferenceProfile:
+        """The profile of a planned (or loaded ``.npz``) trajectory."""
+        if traj.profile is None:
+            raise TimescaleError("this trajectory was loaded from a CSV table, which holds no "
+                                 "profile: load the .npz file to execute it")
+        return cls(traj.profile, True)
 
     @classmethod
     def piecewise_linear(cls, knots_s, knots_sdot) -> ReferenceProfile:
-        """A hand-made profile through ``(s_j, s'_j)`` knots, linear between them.
-
-        Equal consecutive ``s_j`` make a jump (a ramp of :data:`JUMP_WIDTH`).  The
-        path acceleration is ``s''_n = s'_n d s'_n / ds`` on the linear pieces and
-        0 at the jumps (the paper, Figure 2: "let the saturation do the work").
-        """
-        s = np.asarray(knots_s, dtype=float)
-        v = np.asarray(knots_sdot, dtype=float)
-        if s.ndim != 1 or s.shape != v.shape or s.size < 2:
-            raise TimescaleError("a piecewise profile needs lists s and sdot of equal length >= 2")
-        if np.any(np.diff(s) < 0) or np.any(v < 0) or not np.all(np.isfinite(np.r_[s, v])):
-            raise TimescaleError(f"piecewise profile: s must be non-decreasing and sdot >= 0, "
-                                 f"got s = {s.tolist()}, sdot = {v.tolist()}")
-        out_s, out_v, out_a = [], [], []
-        for j in range(s.size - 1):
-            a, b = s[j], s[j + 1]
-            jump = b - a <= 0
-            if jump:
-                continue
-            slope = (v[j + 1] - v[j]) / (b - a)
-            start = a + (JUMP_WIDTH if j > 0 and s[j - 1] == a else 0.0)
-            grid = np.linspace(start, b, max(2, int(np.ceil((b - start) / 1e-3)) + 1))
-            val = v[j] + slope * (grid - a)
-            out_s.append(grid)
-            out_v.append(val)
-            out_a.append(val * slope)
-        s_all = np.concatenate(out_s)
-        keep = np.concatenate([[True], np.diff(s_all) > 0])
-        return cls(s_all[keep], np.concatenate(out_v)[keep], np.concatenate(out_a)[keep])
+        """A hand-made profile (:meth:`PathProfile.piecewise_linear`), without a time law."""
+        return cls(PathProfile.piecewise_linear(knots_s, knots_sdot), False)
 
     # -- evaluation -----------------------------------------------------------
     def at(self, s: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
-        """``s'_n(s), s''_n(s)`` by linear interpolation (``s`` clipped to the table)."""
-        s = np.clip(s, self.s0, self.sf)
-        return np.interp(s, self.s, self.sdot), np.interp(s, self.s, self.sddot)
+        """``s'_n(s), s''_n(s)`` (``s`` clipped to the profile)."""
+        x, dx = self.profile.x(s)
+        return np.sqrt(x), 0.5 * dx
 
     def law(self, t: np.ndarray | float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``s_n(t), s'_n(t), s''_n(t)`` by linear interpolation (``t`` clipped)."""
-        if self.t is None:
+        """The nominal time law ``s_n(t), s'_n(t), s''_n(t)`` (``t`` clipped)."""
+        if not self.timed:
             raise TimescaleError("this profile has no time law: nominal execution needs a "
                                  "planned trajectory")
-        t = np.clip(t, 0.0, self.duration)
-        return (np.interp(t, self.t, self.ts), np.interp(t, self.t, self.tsdot),
-                np.interp(t, self.t, self.tsddot))
+        return self.profile.state_at_time(t)
 
     @cached_property
-    def interpolants(self) -> dict[str, ca.Function]:
-        """CasADi 'linear' interpolants: ``sdot_n(s)``, ``sddot_n(s)`` and, when there is a
-        time law, ``s_n(t)``, ``sdot_n(t)``, ``sddot_n(t)``."""
-        # binary search: the default lookup scans the table linearly (O(K) per call)
+    def function(self) -> ca.Function:
+        """CasADi ``profile_n(s) -> (s'_n, s''_n)``, the cells evaluated exactly (see the
+        module docstring); ``s`` is clipped to ``[s0, sf]``."""
+        prof = self.profile
+        M = prof.cells
         opts = {"lookup_mode": ["binary"]}
-
-        def make(name, grid, values):
-            return ca.interpolant(name, "linear", [grid], values, opts)
-
-        out = {"sdot": make("sdot_n", self.s, self.sdot),
-               "sddot": make("sddot_n", self.s, self.sddot)}
-        if self.t is not None:
-            out["law_s"] = make("s_n", self.t, self.ts)
-            out["law_sdot"] = make("sdot_law", self.t, self.tsdot)
-            out["law_sddot"] = make("sddot_law", self.t, self.tsddot)
-        return out
+        position = ca.interpolant("cell_position", "linear", [prof.s],
+                                  np.arange(M + 1, dtype=float), opts)
+        data = np.column_stack([prof.xa, prof.xb, prof.da, prof.db, prof.h, prof.s[:-1]])
+        data = np.vstack([data, data[-1:]])  # row M: so that cell M - 1 is read at weight 0
+        cell = ca.interpolant("cell_data", "linear", [np.arange(M + 1, dtype=float)],
+                              data.ravel(), opts)
+        s = ca.SX.sym("s")
+        sc = ca.fmin(ca.fmax(s, prof.s0), prof.sf)
+        pos = position(sc)
+        k = ca.fmin(ca.floor(pos), M - 1)
+        xa, xb, da, db, h, start = ca.vertsplit(cell(k))
+        tau = ca.fmin(ca.fmax((sc - start) / h, 0), 1)
+        t2, t3 = tau * tau, tau * tau * tau
+        x = ((2 * t3 - 3 * t2 + 1) * xa + (t3 - 2 * t2 + tau) * h * da
+             + (-2 * t3 + 3 * t2) * xb + (t3 - t2) * h * db)
+        dx = ((6 * t2 - 6 * tau) * xa + (3 * t2 - 4 * tau + 1) * h * da
+              + (-6 * t2 + 6 * tau) * xb + (3 * t2 - 2 * tau) * h * db) / h
+        return ca.Function("profile_n", [s], [ca.sqrt(ca.fmax(x, 0)), 0.5 * dx], ["s"],
+                           ["sdot_n", "sddot_n"])

@@ -39,16 +39,31 @@ MVC_X_CAP: float = 1e12
 #: maximum velocity curve touches it (a switch point).
 MVC_TOUCH_RELATIVE: float = 1e-6
 
-#: The dense re-check of a phase-plane plan must find every limit ratio at
-#: most ``1 + PLAN_DENSE_TOLERANCE``; otherwise the planner tightens the limits
-#: by the excess and plans again.
-PLAN_DENSE_TOLERANCE: float = 1e-7
-
-#: How many times the phase-plane planner may tighten and re-plan.
-PLAN_MAX_TIGHTENING: int = 4
-
-#: The dense re-check samples the plan on this many times the planner's cells.
+#: The dense re-check samples the plan on this many times the planner's cells
+#: (uniform in ``s``), besides every node from both sides.
 DENSE_CHECK_FACTOR: int = 10
+
+#: A plan whose dense re-check finds a limit ratio above ``1 + DENSE_CHECK_TOLERANCE``
+#: carries a warning saying so.
+DENSE_CHECK_TOLERANCE: float = 1e-6
+
+#: The phase-plane planner evaluates every limit on its own cubic cells at this many
+#: points per grid cell (both ends from both sides included); even, so that the
+#: cell middles, which the RK4 sweeps read, are among them.
+CERTIFY_POINTS_PER_CELL: int = 8
+
+#: A phase-plane profile is accepted when no limit ratio at those points exceeds
+#: ``1 + CERTIFY_TOLERANCE``; elsewhere its cells are backed off.
+CERTIFY_TOLERANCE: float = 1e-10
+
+#: Back-off: a cell that exceeds a limit by ``e`` (relative) has that limit tightened
+#: by ``BACKOFF_FACTOR * e`` over itself and ``BACKOFF_WINDOW`` grid cells either side,
+#: falling to 0 over ``BACKOFF_RAMP`` more cells, and the sweeps run again, at most
+#: ``BACKOFF_ROUNDS`` times.
+BACKOFF_FACTOR: float = 2.0
+BACKOFF_WINDOW: int = 1
+BACKOFF_RAMP: int = 4
+BACKOFF_ROUNDS: int = 12
 
 #: An integration step is stiff when ``h * d(2 s''_bound)/dx < -STIFF_STEP``
 #: (explicit RK4 is stable up to about 2.8); the sweep then takes an implicit
@@ -66,11 +81,6 @@ ZERO_CROSSING_STEPS: int = 5
 #: The phase-plane grid is graded geometrically at both ends of the path
 #: (cells of h/2, h/4, ..., h/2^levels), where the path starts or stops at rest.
 END_GRADING_LEVELS: int = 12
-
-#: A profile cell whose s'^2 comes within this fraction of the velocity-limit
-#: curve (or of the maximum velocity curve) at its ends is checked against that
-#: curve between its nodes.
-NEAR_VELOCITY: float = 0.9
 
 #: Illinois steps locating where a forward arc meets a backward arc in a cell.
 CROSSING_STEPS: int = 8

@@ -1,14 +1,17 @@
-"""The nominal trajectory: a planned profile turned into functions of time.
+"""The nominal trajectory: a planned profile read as functions of time and of ``s``.
 
-:class:`NominalTrajectory` evaluates, at any ``t``, the path state
-``s, s', s''`` and the joint motion ``q, q', q''`` with the nominal torque
-``tau`` (eq. 2 through the projected dynamics); and at any ``s`` the velocity
-profile ``s'_n(s)`` with its path acceleration ``s''_n(s)`` (what the on-line
-scaler reads).  It saves to ``.npz`` (a dense table plus JSON metadata) and to
-``.csv`` (one row every ``dt``), and loads from ``.npz``.
+:class:`NominalTrajectory` reads one thing, the profile ``x(s) = s'^2``
+(:class:`~timescale.profile.PathProfile`), and derives everything from it:
 
-Time is read from a dense table ``(t_k, s_k, s'_k, s''_k)`` (4 rows per planner
-cell): ``s(t)`` is the cubic Hermite through ``(s_k, s'_k)`` in ``t``.
+    s(t)   the inverse of t(s) = integral ds / sqrt(x), solved to round-off
+    s'     = sqrt(x(s)),   s'' = (1/2) dx/ds (the cubic's own derivative)
+    q      = f(s),   q' = f'(s) s',   q'' = f'(s) s'' + f''(s) s'^2
+    tau    = a1 s'' + a2 s'^2 + a3 s' + a4                          (eq. 2)
+
+so ``q'`` and ``q''`` are the time derivatives of ``q(t)``.  It saves to ``.npz``
+(the profile bit for bit, a joint table for use without the robot, JSON
+metadata) and to ``.csv`` (one row every ``dt``, 17 significant digits, so the
+rows can be differentiated), and loads from both.
 """
 
 from __future__ import annotations
@@ -21,16 +24,19 @@ from typing import Any
 import numpy as np
 
 from .errors import TimescaleError
-from .profile import PathProfile, hermite
+from .profile import PathProfile
 from .projection import ProjectedDynamics
 
-#: Table rows per planner cell.
-TABLE_PER_CELL = 4
+#: Rows of the joint table stored in ``.npz`` files, per profile cell.
+JOINT_TABLE_PER_CELL = 4
+
+#: CSV number format: enough digits to round-trip a double.
+CSV_FORMAT = "%.17g"
 
 
 @dataclass(frozen=True)
 class TrajectorySample:
-    """The trajectory at N times: ``t, s, sdot, sddot`` (N,); ``q, qd, qdd, tau`` (N, n)."""
+    """The trajectory at N points: ``t, s, sdot, sddot`` (N,); ``q, qd, qdd, tau`` (N, n)."""
 
     t: np.ndarray
     s: np.ndarray
@@ -54,72 +60,82 @@ def versions() -> dict[str, str]:
 
 
 class NominalTrajectory:
-    """A minimum-time (or any) profile along a path, as functions of time and of ``s``.
+    """A profile along a path, as functions of time and of ``s``.
 
     Args:
-        dynamics: the projected dynamics the profile was planned on (gives ``q``
-            and ``tau``); None for a trajectory loaded without its robot.
-        profile: the planned profile (None when loaded from a table).
-        table: ``(t, s, sdot, sddot)`` rows; built from ``profile`` when not given.
+        dynamics: the projected dynamics the profile was planned on (gives ``q`` and
+            ``tau``); None for a trajectory loaded without its robot.
+        profile: the profile; None only for a trajectory loaded from a CSV table.
         metadata: JSON-serialisable facts (robot, path, limits, method, versions).
+        joint_table: without ``dynamics``, rows ``s, q, qd, qdd, tau`` to interpolate.
+        time_table: without ``profile``, rows ``t, s, sdot, sddot`` (a loaded CSV).
     """
 
     def __init__(self, dynamics: ProjectedDynamics | None, profile: PathProfile | None = None,
-                 table: np.ndarray | None = None, metadata: dict[str, Any] | None = None) -> None:
-        if profile is None and table is None:
-            raise TimescaleError("a trajectory needs a profile or a table")
+                 metadata: dict[str, Any] | None = None, joint_table: np.ndarray | None = None,
+                 time_table: np.ndarray | None = None) -> None:
+        if profile is None and time_table is None:
+            raise TimescaleError("a trajectory needs a profile (or a loaded time table)")
         self.dynamics, self.profile = dynamics, profile
-        if table is None:
-            t, s, sd = profile.time_table(TABLE_PER_CELL)
-            table = np.column_stack([t, s, sd, profile.sddot(s)])
-        self.table = np.asarray(table, dtype=float)
         self.metadata = dict(metadata or {})
-        self._joint_table: np.ndarray | None = None
+        self.joint_table = None if joint_table is None else np.asarray(joint_table, float)
+        self.time_table = None if time_table is None else np.asarray(time_table, float)
 
     @property
     def duration(self) -> float:
         """Traversal time (s)."""
-        return float(self.table[-1, 0])
+        if self.profile is not None:
+            return self.profile.traversal_time
+        return float(self.time_table[-1, 0])
 
     # -- in s ----------------------------------------------------------------
-    def velocity_profile(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def velocity_profile(self, s: np.ndarray, side: str = "right"
+                         ) -> tuple[np.ndarray, np.ndarray]:
         """``s'_n(s)`` (1/s) and ``s''_n(s)`` (1/s^2) at any ``s``."""
         s = np.asarray(s, dtype=float)
         if self.profile is not None:
-            x, dx = self.profile.x(s)
+            x, dx = self.profile.x(s, side)
             return np.sqrt(x), 0.5 * dx
-        ts, tsd, tsdd = self.table[:, 1], self.table[:, 2], self.table[:, 3]
+        _, ts, tsd, tsdd = self.time_table.T
         return np.interp(s, ts, tsd), np.interp(s, ts, tsdd)
+
+    def at_s(self, s: np.ndarray, side: str = "right") -> TrajectorySample:
+        """Everything at path parameters ``s`` (N,) (``t`` from the time law).
+
+        ``side`` picks the one-sided ``s''`` at a node where it jumps.
+        """
+        s = np.atleast_1d(np.asarray(s, dtype=float))
+        sd, sdd = self.velocity_profile(s, side)
+        t = self.profile.time_at(s) if self.profile is not None else np.interp(
+            s, self.time_table[:, 1], self.time_table[:, 0])
+        return self._joints(t, s, sd, sdd)
 
     # -- in t ----------------------------------------------------------------
     def path_state(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``s(t), s'(t), s''(t)`` at times ``t`` (clipped to ``[0, duration]``)."""
-        t = np.clip(np.asarray(t, dtype=float), 0.0, self.duration)
-        T, S, SD, SDD = self.table.T
-        k = np.clip(np.searchsorted(T, t, side="right") - 1, 0, T.size - 2)
-        h = T[k + 1] - T[k]
-        tau = np.where(h > 0, (t - T[k]) / np.where(h > 0, h, 1.0), 0.0)
-        s, _ = hermite(S[k], S[k + 1], SD[k], SD[k + 1], np.where(h > 0, h, 1.0), tau)
+        t = np.asarray(t, dtype=float)
         if self.profile is not None:
-            s = np.clip(s, self.profile.s0, self.profile.sf)
-            x, dx = self.profile.x(s)
-            return s, np.sqrt(x), 0.5 * dx
-        return s, np.interp(t, T, SD), np.interp(t, T, SDD)
+            return self.profile.state_at_time(t)
+        T, S, SD, SDD = self.time_table.T
+        t = np.clip(t, 0.0, self.duration)
+        return np.interp(t, T, S), np.interp(t, T, SD), np.interp(t, T, SDD)
 
     def sample(self, t: np.ndarray) -> TrajectorySample:
         """Everything at times ``t`` (N,), in one batched evaluation."""
         t = np.atleast_1d(np.asarray(t, dtype=float))
         s, sd, sdd = self.path_state(t)
+        return self._joints(t, s, sd, sdd)
+
+    def _joints(self, t, s, sd, sdd) -> TrajectorySample:
         if self.dynamics is not None:
             p = self.dynamics.sample(s)
             qd = p.dq * sd[:, None]
             qdd = p.dq * sdd[:, None] + p.ddq * (sd**2)[:, None]
             return TrajectorySample(t, s, sd, sdd, p.q, qd, qdd, p.torque(sd, sdd))
-        joint = self.metadata.get("joint_table")
-        if joint is None:
+        if self.joint_table is None:
             raise TimescaleError("this trajectory was loaded without its robot: only s(t), "
                                  "s'(t), s''(t) are available")
-        cols = np.array(joint)
+        cols = self.joint_table
         n = (cols.shape[1] - 1) // 4
         vals = [np.column_stack([np.interp(s, cols[:, 0], cols[:, 1 + i * n + j])
                                  for j in range(n)]) for i in range(4)]
@@ -127,22 +143,29 @@ class NominalTrajectory:
 
     # -- files ---------------------------------------------------------------------
     def save(self, file: str | FilePath, dt: float = 0.001) -> None:
-        """Write ``.npz`` (table + metadata) or ``.csv`` (one row every ``dt`` seconds,
-        header ``t,s,sdot,sddot,q1..qn,qd1..qdn,qdd1..qddn,tau1..taun``)."""
+        """Write ``.npz`` (profile + joint table + metadata) or ``.csv`` (one row every
+        ``dt`` seconds, header ``t,s,sdot,sddot,q1..qn,qd1..qdn,qdd1..qddn,tau1..taun``,
+        and the metadata beside it in ``FILE.csv.json``)."""
         file = FilePath(file)
         if file.suffix not in (".npz", ".csv"):
             raise TimescaleError(f"output file {str(file)!r}: expected a .npz or .csv name")
         if not (np.isfinite(dt) and dt > 0):
             raise TimescaleError(f"dt {dt!r}: expected a time step > 0 (s)")
+        if self.profile is None:
+            raise TimescaleError("a trajectory loaded from a CSV table cannot be saved again")
+        meta = dict(self.metadata)
         try:
             if file.suffix == ".npz":
-                meta = dict(self.metadata)
+                arrays = self.profile.arrays()
                 if self.dynamics is not None:
-                    s = self.table[:, 1]
-                    smp = self.sample(self.table[:, 0])
-                    meta["joint_table"] = np.column_stack(
-                        [s, smp.q, smp.qd, smp.qdd, smp.tau]).tolist()
-                np.savez(file, table=self.table, metadata=json.dumps(meta))
+                    prof = self.profile
+                    tau = np.linspace(0.0, 1.0, JOINT_TABLE_PER_CELL + 1)[:-1]
+                    s = np.append((prof.s[:-1, None] + tau * prof.h[:, None]).ravel(), prof.sf)
+                    smp = self.at_s(s)
+                    arrays["joint_table"] = np.column_stack([s, smp.q, smp.qd, smp.qdd, smp.tau])
+                elif self.joint_table is not None:
+                    arrays["joint_table"] = self.joint_table
+                np.savez(file, metadata=json.dumps(meta), **arrays)
             else:
                 t = np.arange(0.0, self.duration, dt)
                 t = np.append(t, self.duration) if t[-1] < self.duration else t
@@ -154,8 +177,7 @@ class NominalTrajectory:
                 data = np.column_stack([t, smp.s, smp.sdot, smp.sddot, smp.q, smp.qd,
                                         smp.qdd, smp.tau])
                 np.savetxt(file, data, delimiter=",", header=",".join(header), comments="",
-                           fmt="%.12g")
-                meta = {k: v for k, v in self.metadata.items() if k != "joint_table"}
+                           fmt=CSV_FORMAT)
                 with open(f"{file}.json", "w") as fh:  # the metadata beside the table
                     json.dump(meta, fh, indent=2)
         except OSError as exc:
@@ -164,20 +186,21 @@ class NominalTrajectory:
     @classmethod
     def load(cls, file: str | FilePath,
              dynamics: ProjectedDynamics | None = None) -> NominalTrajectory:
-        """Read a trajectory saved as ``.npz`` or ``.csv`` (with its ``.csv.json``
-        metadata when present); pass ``dynamics`` to evaluate ``q`` and ``tau`` from the
-        model instead of the stored table."""
+        """Read a trajectory saved as ``.npz`` (its profile exactly) or ``.csv`` (its time
+        table; metadata from ``FILE.csv.json`` when present).  Pass ``dynamics`` to
+        evaluate ``q`` and ``tau`` from the model instead of the stored table."""
         file = FilePath(file)
         if file.suffix == ".csv":
             return cls._load_csv(file, dynamics)
         try:
             with np.load(file) as data:
-                table = data["table"]
+                profile = PathProfile.from_arrays(data)
                 meta = json.loads(str(data["metadata"]))
-        except (OSError, KeyError, ValueError) as exc:
+                joint = np.array(data["joint_table"]) if "joint_table" in data else None
+        except (OSError, KeyError, ValueError, TypeError, TimescaleError) as exc:
             raise TimescaleError(f"{str(file)!r} is not a timescale trajectory file: "
                                  f"{exc}") from exc
-        return cls(dynamics, None, table=table, metadata=meta)
+        return cls(dynamics, profile, metadata=meta, joint_table=joint)
 
     @classmethod
     def _load_csv(cls, file: FilePath, dynamics) -> NominalTrajectory:
@@ -192,5 +215,6 @@ class NominalTrajectory:
                                  "t,s,sdot,sddot,q1..,qd1..,qdd1..,tau1..")
         meta_file = FilePath(f"{file}.json")
         meta = json.loads(meta_file.read_text()) if meta_file.is_file() else {}
-        meta["joint_table"] = np.column_stack([data[:, 1], data[:, 4:]]).tolist()
-        return cls(dynamics, None, table=data[:, :4], metadata=meta)
+        return cls(dynamics, None, metadata=meta,
+                   joint_table=np.column_stack([data[:, 1], data[:, 4:]]),
+                   time_table=data[:, :4])

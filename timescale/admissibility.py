@@ -1,0 +1,205 @@
+"""Admissibility of a profile between its nodes, and the local back-off that secures it.
+
+A planner's sweeps make the limits hold at their nodes; the profile the user
+gets is the cubic ``x(s)`` between them, with ``s'' = (1/2) dx/ds``.  This module
+evaluates every constraint row on that representation at
+:data:`~timescale.tolerances.CERTIFY_POINTS_PER_CELL` points of every cell of the
+planner's grid (both one-sided ends included, and every node the planner inserted),
+with the coefficients of the *original* limits:
+
+    ratio_r = (A_r s'' + B_r x + C_r sqrt(x) + D_r) / hi_r   (or / lo_r when negative)
+    velocity ratio = sqrt(x / x_velocity)
+
+Where a cell exceeds 1, :class:`Margins` tightens the limits the sweeps see in that
+cell and its neighbours (by scaling the row's coefficients by ``1 / (1 - mu)``, which
+is the box ``(1 - mu) [lo, hi]``), and the planner sweeps again: the profile backs off
+only where its cubic cells overshoot, and the time this costs is reported.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from .constraints import ConstraintRows
+from .profile import PathProfile
+from .tolerances import BACKOFF_FACTOR, BACKOFF_RAMP, BACKOFF_WINDOW, CERTIFY_POINTS_PER_CELL
+
+
+@dataclass(frozen=True)
+class SubGrid:
+    """The planner's grid ``s`` (N+1,) with ``m`` points per cell: ``points`` (m N + 1,)."""
+
+    s: np.ndarray
+    m: int
+    points: np.ndarray
+
+    @classmethod
+    def build(cls, s: np.ndarray, m: int = CERTIFY_POINTS_PER_CELL) -> SubGrid:
+        h = np.diff(s)
+        j = np.arange(m) / m
+        inner = (s[:-1, None] + j[None, :] * h[:, None]).reshape(-1)
+        return cls(s, m, np.concatenate([inner, s[-1:]]))
+
+    @property
+    def nodes(self) -> np.ndarray:
+        """Indices of the grid nodes in :attr:`points`."""
+        return np.arange(0, self.points.size, self.m)
+
+    @property
+    def mids(self) -> np.ndarray:
+        """Indices of the cell middles in :attr:`points`."""
+        return np.arange(self.m // 2, self.points.size - 1, self.m)
+
+
+@dataclass(frozen=True)
+class Certificate:
+    """How far a profile exceeds its limits between nodes.
+
+    ``excess`` (M, R): per profile cell and row, ``max(ratio) - 1`` where positive;
+    ``velocity_excess`` (M,): the same for the joint-velocity limit;
+    ``max_ratio``: the largest ratio found (any row), at ``worst_s``, row ``worst_row``
+    (``-1``: the velocity limit).
+    """
+
+    excess: np.ndarray
+    velocity_excess: np.ndarray
+    max_ratio: float
+    worst_s: float
+    worst_row: int
+
+    def holds(self, tol: float) -> bool:
+        return self.max_ratio <= 1 + tol
+
+
+def row_ratios(rows: ConstraintRows, x: np.ndarray, sddot: np.ndarray) -> np.ndarray:
+    """``(A s'' + B x + C sqrt(x) + D)`` over its bound on the side it lies (P, R)."""
+    x = np.maximum(x, 0.0)[:, None]
+    val = rows.A * sddot[:, None] + rows.B * x + rows.C * np.sqrt(x) + rows.D
+    return np.where(val >= 0, val / rows.hi, val / rows.lo)
+
+
+def certify(profile: PathProfile, grid: SubGrid, rows: ConstraintRows,
+            extra_rows: ConstraintRows | None = None) -> Certificate:
+    """Evaluate ``profile`` against ``rows`` (at ``grid.points``) at every sub-point.
+
+    ``extra_rows``: the rows at the profile's own nodes that are not grid nodes
+    (crossings the planner inserted), checked from both sides.
+    """
+    m, N = grid.m, grid.s.size - 1
+    b = np.repeat(np.arange(N), m + 1)
+    j = np.tile(np.arange(m + 1), N)
+    idx = b * m + j                                  # into grid.points / rows
+    s = grid.points[idx]
+    k = np.searchsorted(profile.s, s, side="right") - 1
+    ends = np.searchsorted(profile.s, grid.s)        # profile node index of each grid node
+    k = np.where(j == 0, ends[b], np.where(j == m, ends[b + 1] - 1, k))
+    k = np.clip(k, 0, profile.cells - 1)
+    tau = np.clip((s - profile.s[k]) / profile.h[k], 0.0, 1.0)
+    tau = np.where(j == m, 1.0, np.where(j == 0, 0.0, tau))
+    x, dx = profile.evaluate(k, tau)
+    sub = _take(rows, idx)
+    ratio = row_ratios(sub, x, 0.5 * dx)
+    vel = np.sqrt(np.maximum(x, 0.0) / sub.x_velocity)
+    cell_k, cell_ratio, cell_vel, where = [k], [ratio], [vel], [s]
+    if extra_rows is not None and extra_rows.s.size:
+        for side in ("left", "right"):
+            ke, te = profile.locate(extra_rows.s, side)
+            xe, dxe = profile.evaluate(ke, te)
+            cell_k.append(ke)
+            cell_ratio.append(row_ratios(extra_rows, xe, 0.5 * dxe))
+            cell_vel.append(np.sqrt(np.maximum(xe, 0.0) / extra_rows.x_velocity))
+            where.append(extra_rows.s)
+    k, ratio = np.concatenate(cell_k), np.concatenate(cell_ratio)
+    vel, where = np.concatenate(cell_vel), np.concatenate(where)
+    excess = np.zeros((profile.cells, ratio.shape[1]))
+    np.maximum.at(excess, k, np.maximum(ratio - 1.0, 0.0))
+    vexcess = np.zeros(profile.cells)
+    np.maximum.at(vexcess, k, np.maximum(vel - 1.0, 0.0))
+    worst = np.unravel_index(np.argmax(ratio), ratio.shape)
+    if vel.max() > ratio[worst]:
+        p = int(np.argmax(vel))
+        return Certificate(excess, vexcess, float(vel[p]), float(where[p]), -1)
+    return Certificate(excess, vexcess, float(ratio[worst]), float(where[worst[0]]),
+                       int(worst[1]))
+
+
+def _take(rows: ConstraintRows, idx: np.ndarray) -> ConstraintRows:
+    return replace(rows, s=rows.s[idx], A=rows.A[idx], B=rows.B[idx], C=rows.C[idx],
+                   D=rows.D[idx], x_velocity=rows.x_velocity[idx],
+                   velocity_binding=None if rows.velocity_binding is None
+                   else rows.velocity_binding[idx])
+
+
+class Margins:
+    """Relative tightening ``mu`` per row (and of the velocity limit), at the grid nodes,
+    linear in between (at the sub-grid points the sweeps read).
+
+    ``mu = 0`` everywhere to start; :meth:`widen` raises it to
+    :data:`~timescale.tolerances.BACKOFF_FACTOR` times a cell's excess over the cell and
+    :data:`~timescale.tolerances.BACKOFF_WINDOW` cells either side.
+    """
+
+    def __init__(self, grid: SubGrid, n_rows: int) -> None:
+        self.grid = grid
+        self.mu = np.zeros((grid.s.size, n_rows))
+        self.mu_velocity = np.zeros(grid.s.size)
+        self.rounds = 0
+
+    @property
+    def active(self) -> bool:
+        return bool(self.mu.any() or self.mu_velocity.any())
+
+    def _at_points(self, mu: np.ndarray) -> np.ndarray:
+        m = self.grid.m
+        frac = (np.arange(m) / m)[:, None]
+        inner = ((1 - frac)[None] * mu[:-1, None] + frac[None] * mu[1:, None])
+        return np.concatenate([inner.reshape(-1, mu.shape[1]), mu[-1:]])
+
+    def apply(self, rows: ConstraintRows) -> ConstraintRows:
+        """``rows`` (at the sub-grid points) with the margins applied."""
+        if not self.active:
+            return rows
+        scale = 1.0 / (1.0 - self._at_points(self.mu))
+        mv = self._at_points(self.mu_velocity[:, None])[:, 0]
+        return replace(rows, A=rows.A * scale, B=rows.B * scale, C=rows.C * scale,
+                       D=rows.D * scale, x_velocity=rows.x_velocity * (1.0 - mv) ** 2)
+
+    def widen(self, profile: PathProfile, cert: Certificate, tol: float) -> None:
+        """Tighten around every profile cell whose excess is above ``tol``.
+
+        A grid cell's margin rises to ``BACKOFF_FACTOR`` times its excess (on top of what
+        it has), flat over the cell and :data:`~timescale.tolerances.BACKOFF_WINDOW` cells
+        either side, then falls linearly to 0 over
+        :data:`~timescale.tolerances.BACKOFF_RAMP` more: a margin that stopped abruptly
+        would put a kink into the bound the sweeps follow, which the next cell's cubic
+        could not follow either.
+        """
+        N = self.grid.s.size - 1
+        base = np.searchsorted(self.grid.s, profile.s[:-1], side="right") - 1
+        excess = np.column_stack([cert.excess, cert.velocity_excess])
+        excess = np.where(excess > tol, excess, 0.0)
+        per_cell = np.zeros((N, excess.shape[1]))
+        np.maximum.at(per_cell, np.clip(base, 0, N - 1), excess)
+        # node j of cell b is b (start) or b + 1 (end); spread to nodes within reach
+        add = np.zeros((N + 1, excess.shape[1]))
+        reach = BACKOFF_WINDOW + BACKOFF_RAMP
+        for d in range(-reach, reach + 2):
+            # nodes j = b + d for cells b; distance outside the flat part [b - W, b + 1 + W]
+            out = max(-BACKOFF_WINDOW - d, d - 1 - BACKOFF_WINDOW, 0)
+            weight = 1.0 - out / (BACKOFF_RAMP + 1)
+            lo, hi = max(0, -d), min(N, N + 1 - d)
+            if weight > 0 and lo < hi:
+                np.maximum(add[lo + d:hi + d], weight * per_cell[lo:hi], out=add[lo + d:hi + d])
+        self.mu = np.minimum(self.mu + BACKOFF_FACTOR * add[:, :-1], 0.5)
+        self.mu_velocity = np.minimum(self.mu_velocity + BACKOFF_FACTOR * add[:, -1], 0.5)
+        self.rounds += 1
+
+    def report(self) -> dict:
+        """JSON-safe summary: rounds, grid cells backed off, largest margin."""
+        touched = (self.mu.max(axis=1) > 0) | (self.mu_velocity > 0)
+        cells = touched[:-1] | touched[1:]
+        return {"rounds": self.rounds, "cells": int(cells.sum()),
+                "max_margin": float(max(self.mu.max(initial=0.0),
+                                        self.mu_velocity.max(initial=0.0)))}
