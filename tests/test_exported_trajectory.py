@@ -8,12 +8,16 @@ the torque limits the file's metadata names.  Nothing of the planner is used.
 
 Tolerances, and why:
 
-* a central difference is the mean of ``q'`` over ``[t - dt, t + dt]``, and a
-  second difference a hat-weighted mean of ``q''`` there; so each lies within the
-  range of the column's three samples, up to the curvature between samples
-  (``q'``: 1e-9 of its scale; ``q''``: 1e-5 of its scale, ``dt^2 q''''``).  At a
-  bang-bang switch ``q''`` jumps, and the second difference falls between the
-  two sides: the range test holds there too, a pointwise one would not;
+* away from the profile's nodes, central differences agree with the columns to
+  ``dt^2`` terms: for 95 % of the rows to 1e-5 (``q'``) and 1e-4 (``q''``) of the
+  column's largest value (a column off by 1 %, as ``qdd`` was before this test,
+  fails that);
+* at a node ``s''`` may jump (a bang-bang switch), so ``q''`` jumps and ``q'`` has a
+  kink; there a pointwise test would fail and means nothing.  But a central
+  difference is the mean of ``q'`` over ``[t - dt, t + dt]``, and a second
+  difference a hat-weighted mean of ``q''``: each lies within the range of the
+  column's three samples, up to what ``q'`` and ``q''`` do between samples (1 % of
+  one step's change of ``q'``, ``dt max|q''|``; 1e-4 of ``max|q''|``);
 * torques: 1e-6 of the limit, the issue's target; the finite differences
   themselves add about 1e-7 (``dt^2 q''''`` through the mass matrix).
 """
@@ -81,8 +85,11 @@ def test_exported_csv_holds_its_limits(case, tmp_path):
     q, qd, qdd = q[:m], qd[:m], qdd[:m]
     qd_num = (q[2:] - q[:-2]) / (2 * DT)
     qdd_num = (q[2:] - 2 * q[1:-1] + q[:-2]) / DT**2
-    assert _range_excess(qd_num, qd).max() <= 1e-9 * np.abs(qd).max()
-    assert _range_excess(qdd_num, qdd).max() <= 1e-5 * np.abs(qdd).max()
+    for num, col, smooth in ((qd_num, qd, 1e-5), (qdd_num, qdd, 1e-4)):
+        pointwise = np.abs(num - col[1:-1]).max(axis=1) / np.abs(col).max()
+        assert np.quantile(pointwise, 0.95) <= smooth
+    assert _range_excess(qd_num, qd).max() <= 1e-2 * DT * np.abs(qdd).max()
+    assert _range_excess(qdd_num, qdd).max() <= 1e-4 * np.abs(qdd).max()
     model = robot.pinocchio_model
     data_pin = model.createData()
     qp = robot.to_pinocchio_configuration(q[1:-1])

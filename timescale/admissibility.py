@@ -80,12 +80,25 @@ def row_ratios(rows: ConstraintRows, x: np.ndarray, sddot: np.ndarray) -> np.nda
     return np.where(val >= 0, val / rows.hi, val / rows.lo)
 
 
+#: Points (as ``tau``) at which a cell the planner inserted is checked on its own.
+EXTRA_TAU = np.linspace(0.0, 1.0, 5)
+
+
+def extra_points(profile: PathProfile, grid: SubGrid) -> tuple[np.ndarray, np.ndarray]:
+    """The profile cells that are not whole grid cells (the two parts of a cell split at a
+    crossing), and ``s`` at :data:`EXTRA_TAU` of each (cells, (cells * 5,)): a part can be
+    far shorter than the spacing of the grid's points, and is sampled on its own."""
+    inserted = ~np.isin(profile.s, grid.s)
+    cells = np.flatnonzero(inserted[1:] | inserted[:-1])
+    s = (profile.s[cells, None] + EXTRA_TAU[None, :] * profile.h[cells, None]).reshape(-1)
+    return cells, s
+
+
 def certify(profile: PathProfile, grid: SubGrid, rows: ConstraintRows,
-            extra_rows: ConstraintRows | None = None) -> Certificate:
+            extra: tuple[np.ndarray, ConstraintRows] | None = None) -> Certificate:
     """Evaluate ``profile`` against ``rows`` (at ``grid.points``) at every sub-point.
 
-    ``extra_rows``: the rows at the profile's own nodes that are not grid nodes
-    (crossings the planner inserted), checked from both sides.
+    ``extra``: the cells of :func:`extra_points` and the rows at their points.
     """
     m, N = grid.m, grid.s.size - 1
     b = np.repeat(np.arange(N), m + 1)
@@ -98,21 +111,17 @@ def certify(profile: PathProfile, grid: SubGrid, rows: ConstraintRows,
     k = np.clip(k, 0, profile.cells - 1)
     tau = np.clip((s - profile.s[k]) / profile.h[k], 0.0, 1.0)
     tau = np.where(j == m, 1.0, np.where(j == 0, 0.0, tau))
-    x, dx = profile.evaluate(k, tau)
-    sub = _take(rows, idx)
-    ratio = row_ratios(sub, x, 0.5 * dx)
-    vel = np.sqrt(np.maximum(x, 0.0) / sub.x_velocity)
-    cell_k, cell_ratio, cell_vel, where = [k], [ratio], [vel], [s]
-    if extra_rows is not None and extra_rows.s.size:
-        for side in ("left", "right"):
-            ke, te = profile.locate(extra_rows.s, side)
-            xe, dxe = profile.evaluate(ke, te)
-            cell_k.append(ke)
-            cell_ratio.append(row_ratios(extra_rows, xe, 0.5 * dxe))
-            cell_vel.append(np.sqrt(np.maximum(xe, 0.0) / extra_rows.x_velocity))
-            where.append(extra_rows.s)
-    k, ratio = np.concatenate(cell_k), np.concatenate(cell_ratio)
-    vel, where = np.concatenate(cell_vel), np.concatenate(where)
+    parts = [_sampled(profile, _take(rows, idx), k, tau, s, N, m + 1)]
+    if extra is not None and extra[0].size:
+        cells, extra_rows = extra
+        n = EXTRA_TAU.size
+        ke = np.repeat(cells, n)
+        te = np.tile(EXTRA_TAU, cells.size)
+        parts.append(_sampled(profile, extra_rows, ke, te, extra_rows.s, cells.size, n))
+    k = np.concatenate([p[0] for p in parts])
+    ratio = np.concatenate([p[1] for p in parts])
+    vel = np.concatenate([p[2] for p in parts])
+    where = np.concatenate([p[3] for p in parts])
     excess = np.zeros((profile.cells, ratio.shape[1]))
     np.maximum.at(excess, k, np.maximum(ratio - 1.0, 0.0))
     vexcess = np.zeros(profile.cells)
@@ -123,6 +132,37 @@ def certify(profile: PathProfile, grid: SubGrid, rows: ConstraintRows,
         return Certificate(excess, vexcess, float(vel[p]), float(where[p]), -1)
     return Certificate(excess, vexcess, float(ratio[worst]), float(where[worst[0]]),
                        int(worst[1]))
+
+
+def _sampled(profile, rows, k, tau, s, groups, per_group):
+    """Ratios at ``(k, tau)``, in ``groups`` runs of ``per_group`` equally spaced points,
+    each raised to the peak of the parabola through its neighbours (the ratios are
+    smooth inside a cell; a narrow bump next to a node, where the active row changes,
+    can fall between two points)."""
+    x, dx = profile.evaluate(k, tau)
+    ratio = row_ratios(rows, x, 0.5 * dx)
+    vel = np.sqrt(np.maximum(x, 0.0) / rows.x_velocity)
+    peaks = _parabola_peaks(np.column_stack([ratio, vel]).reshape(groups, per_group, -1),
+                            k.reshape(groups, per_group))
+    ratio = np.maximum(ratio, peaks[..., :-1].reshape(-1, ratio.shape[1]))
+    vel = np.maximum(vel, peaks[..., -1].reshape(-1))
+    return k, ratio, vel, s
+
+
+def _parabola_peaks(values: np.ndarray, cell: np.ndarray) -> np.ndarray:
+    """Per sample (N, m + 1, R): the largest value of the parabola through it and its two
+    neighbours, on their interval (the sample itself at the ends, and where the three lie
+    in different profile cells: across a node the values may have a kink)."""
+    a, b, c = values[:, :-2], values[:, 1:-1], values[:, 2:]
+    curv = a - 2 * b + c                      # second difference (< 0 at a peak)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        offset = np.clip(0.5 * (a - c) / curv, -1.0, 1.0)      # vertex, in samples
+        top = b + 0.25 * (c - a) * offset
+    same = (cell[:, :-2] == cell[:, 1:-1]) & (cell[:, 1:-1] == cell[:, 2:])
+    inner = np.where(same[..., None] & (curv < 0) & np.isfinite(top), top, b)
+    out = values.copy()
+    out[:, 1:-1] = np.maximum(b, inner)
+    return out
 
 
 def _take(rows: ConstraintRows, idx: np.ndarray) -> ConstraintRows:
@@ -146,6 +186,7 @@ class Margins:
         self.mu = np.zeros((grid.s.size, n_rows))
         self.mu_velocity = np.zeros(grid.s.size)
         self.rounds = 0
+        self._last = np.full(grid.s.size - 1, np.inf)  # last round's torque excess per cell
 
     @property
     def active(self) -> bool:
@@ -166,8 +207,33 @@ class Margins:
         return replace(rows, A=rows.A * scale, B=rows.B * scale, C=rows.C * scale,
                        D=rows.D * scale, x_velocity=rows.x_velocity * (1.0 - mv) ** 2)
 
-    def widen(self, profile: PathProfile, cert: Certificate, tol: float) -> None:
-        """Tighten around every profile cell whose excess is above ``tol``.
+    def _per_grid_cell(self, profile: PathProfile, values: np.ndarray) -> np.ndarray:
+        N = self.grid.s.size - 1
+        base = np.clip(np.searchsorted(self.grid.s, profile.s[:-1], side="right") - 1, 0, N - 1)
+        out = np.zeros((N,) + values.shape[1:])
+        np.maximum.at(out, base, values)
+        return out
+
+    def cells_above(self, profile: PathProfile, cert: Certificate, level: float) -> np.ndarray:
+        """Grid cells (N,) where some profile cell exceeds a limit by more than ``level``."""
+        worst = np.maximum(cert.excess.max(axis=1, initial=0.0), cert.velocity_excess)
+        return self._per_grid_cell(profile, worst) > level
+
+    def remapped(self, grid: SubGrid) -> Margins:
+        """The margins on a refined grid (linear in ``s`` between the old nodes)."""
+        out = Margins(grid, self.mu.shape[1])
+        out.mu = np.column_stack([np.interp(grid.s, self.grid.s, m) for m in self.mu.T])
+        out.mu_velocity = np.interp(grid.s, self.grid.s, self.mu_velocity)
+        old = np.clip(np.searchsorted(self.grid.s, grid.s[:-1], side="right") - 1, 0,
+                      self.grid.s.size - 2)
+        out._last = self._last[old]
+        out.rounds = self.rounds
+        return out
+
+    def widen(self, profile: PathProfile, cert: Certificate, tol: float,
+              skip: np.ndarray | None = None) -> None:
+        """Tighten around every profile cell whose excess is above ``tol`` (except in the
+        grid cells ``skip``).
 
         A grid cell's margin rises to ``BACKOFF_FACTOR`` times its excess (on top of what
         it has), flat over the cell and :data:`~timescale.tolerances.BACKOFF_WINDOW` cells
@@ -178,10 +244,22 @@ class Margins:
         """
         N = self.grid.s.size - 1
         base = np.searchsorted(self.grid.s, profile.s[:-1], side="right") - 1
-        excess = np.column_stack([cert.excess, cert.velocity_excess])
+        base = np.clip(base, 0, N - 1)
+        # On a slide along the velocity limit the profile is that curve, whatever the
+        # torque rows' margins: a torque excess there that the torque margin of the
+        # last round did not shrink (by half) lowers the curve itself.
+        on_curve = np.asarray(profile.info.get("on_mvc", np.zeros(profile.cells, bool)))
+        torque = cert.excess.max(axis=1, initial=0.0)
+        stuck = on_curve & (torque > tol) & (torque > 0.5 * self._last[base])
+        self._last = np.zeros(N)
+        np.maximum.at(self._last, base, torque)
+        velocity = np.maximum(cert.velocity_excess, np.where(stuck, torque, 0.0))
+        excess = np.column_stack([cert.excess, velocity])
         excess = np.where(excess > tol, excess, 0.0)
         per_cell = np.zeros((N, excess.shape[1]))
-        np.maximum.at(per_cell, np.clip(base, 0, N - 1), excess)
+        np.maximum.at(per_cell, base, excess)
+        if skip is not None:
+            per_cell[skip] = 0.0  # these cells are refined instead
         # node j of cell b is b (start) or b + 1 (end); spread to nodes within reach
         add = np.zeros((N + 1, excess.shape[1]))
         reach = BACKOFF_WINDOW + BACKOFF_RAMP

@@ -66,15 +66,23 @@ def plan_collocation(constraints: PathConstraints, grid: int = 400,
     lim = constraints.limits
     c_hi = np.sqrt(np.minimum(rows.x_velocity, 1e12))
     c_lo = np.zeros(N + 1)
-    if not free[0]:
-        c_lo[0] = c_hi[0] = lim.start_speed
-    if not free[1]:
-        c_lo[-1] = c_hi[-1] = lim.end_speed
+    # Given end speeds are equality constraints, not fixed bounds: IPOPT would take a
+    # fixed variable out of the problem, and a row that depends on it alone (a
+    # zero-inertia point at an end speed on the limit curve) becomes a constant that
+    # IPOPT reports as an infeasible problem.
+    for k, fixed, speed in ((0, not free[0], lim.start_speed), (N, not free[1], lim.end_speed)):
+        if fixed:
+            g.append(c[k] - speed)
+            lbg.append(np.zeros(1))
+            ubg.append(np.zeros(1))
     if warm_start is not None:
         c_init = np.minimum(warm_start.sdot(s), c_hi)
     else:
         c_init = np.minimum(0.5 * c_hi, 1.0)
     c_init = np.clip(c_init, c_lo, c_hi)
+    for k, fixed, speed in ((0, not free[0], lim.start_speed), (N, not free[1], lim.end_speed)):
+        if fixed:
+            c_init[k] = speed
     a_init = (c_init[1:] ** 2 - c_init[:-1] ** 2) / (2 * h)
     nlp = {"x": ca.vertcat(c, a), "f": T, "g": ca.vertcat(*g)}
     opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.tol": tol,

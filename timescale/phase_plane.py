@@ -32,7 +32,7 @@ from dataclasses import replace
 import casadi as ca
 import numpy as np
 
-from .admissibility import Margins, SubGrid, certify
+from .admissibility import Margins, SubGrid, certify, extra_points
 from .compile import compile_functions, native_batch
 from .constraints import ConstraintRows, PathConstraints
 from .errors import TimescaleError
@@ -42,9 +42,11 @@ from .tolerances import (
     CERTIFY_TOLERANCE,
     CROSSING_STEPS,
     END_GRADING_LEVELS,
-    IMPLICIT_NEWTON_STEPS,
+    IMPLICIT_SOLVE_STEPS,
     MVC_TOUCH_RELATIVE,
     MVC_X_CAP,
+    REFINE_ABOVE,
+    REFINE_MAX_FACTOR,
     STIFF_STEP,
     ZERO_CROSSING_STEPS,
 )
@@ -209,6 +211,18 @@ def _step_functions(R: int):
                 out.append(ca.if_else(pos, dn[r] / safe, ca.if_else(neg, up[r] / safe, -big)))
         return ca.mmin(ca.vertcat(*out)) if upper else ca.mmax(ca.vertcat(*out))
 
+    def admissible(xv, point):
+        """Whether some s'' satisfies every row at ``(point, xv)``: below the MVC."""
+        A, B, C, D = (coef[(4 * point + j) * R:(4 * point + j + 1) * R] for j in range(4))
+        rest = B * ca.fmax(xv, 0) + C * ca.sqrt(ca.fmax(xv, 0)) + D
+        ok = xv >= 0
+        for r in range(R):
+            moving = (A[r] > eps[r]) + (A[r] < -eps[r]) > 0
+            slack = 1e-12 * ca.fabs(hi[r])
+            ok = ok * (moving + (lo[r] - rest[r] <= slack) * (hi[r] - rest[r] >= -slack) > 0)
+        lower, upper_ = bound(xv, point, False), bound(xv, point, True)
+        return ok * (lower <= upper_ + 1e-12 * (1 + ca.fabs(lower) + ca.fabs(upper_)))
+
     fns = []
     args = [x, coef, lo, hi, eps, h]
     names = ["x", "coef", "lo", "hi", "eps", "h"]
@@ -217,7 +231,12 @@ def _step_functions(R: int):
         k2 = 2 * bound(x + 0.5 * h * k1, 1, upper)
         k3 = 2 * bound(x + 0.5 * h * k2, 1, upper)
         k4 = 2 * bound(x + h * k3, 2, upper)
-        explicit = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        # A stage above the MVC reads bounds that mean nothing there (the lower bound
+        # above the upper, one of them huge): the step falls back to explicit Euler from
+        # its start, which lies under the MVC; the clamp then puts it back on the MVC.
+        stages_ok = (admissible(x + 0.5 * h * k1, 1) * admissible(x + 0.5 * h * k2, 1)
+                     * admissible(x + h * k3, 2))
+        explicit = ca.if_else(stages_ok, x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4), x + h * k1)
         # Near a zero-inertia point the bound is stiff in x (d u / d x ~ 1/a1).
         # There the step is implicit Euler with Richardson extrapolation (two half
         # steps against one full step): second order, L-stable, and it never
@@ -229,28 +248,53 @@ def _step_functions(R: int):
             stiff = stiff + (h * ca.substitute(slope, y, xv) < -STIFF_STEP)
         stiff = stiff > 0
 
-        def implicit_euler(x0, point, step, y=y, upper=upper):
-            g_expr = 2 * bound(y, point, upper)
-            g = ca.Function("g", [y, coef, lo, hi, eps], [g_expr, ca.jacobian(g_expr, y)])
-            yk = ca.fmax(x0 + step * 2 * bound(x0, point, upper), 0)
-            for _ in range(IMPLICIT_NEWTON_STEPS):
-                val, der = g(yk, coef, lo, hi, eps)
-                jac = 1 - step * der
-                yk = ca.fmax(yk - (yk - x0 - step * val) / ca.if_else(
-                    ca.fabs(jac) > 1e-12, jac, 1e-12), 0)
-            return yk
+        def implicit_euler(x0, point, step, top, upper=upper):
+            """Solve ``y = x0 + step 2 u(point, y)`` for ``y`` in ``[0, top]``.
 
-        full = implicit_euler(x, 2, h)
-        halves = implicit_euler(implicit_euler(x, 1, 0.5 * h), 2, 0.5 * h)
+            The residual ``g(y) = y - x0 - step 2 u(y)`` is increasing where the step is
+            stiff (that is what stiff means here), but ``u`` is a minimum of rows with
+            kinks and huge slopes: Newton can jump out of range, so this brackets the root
+            and narrows it by Illinois steps (regula falsi, halving a twice-kept end).
+            """
+            def g(v):
+                return v - x0 - step * 2 * bound(v, point, upper)
+
+            a, b = ca.SX(0.0), top
+            ga, gb = g(a), g(b)
+            side = ca.SX(0.0)
+            for _ in range(IMPLICIT_SOLVE_STEPS):
+                m = ca.fmin(ca.fmax((a * gb - b * ga) / ca.if_else(gb != ga, gb - ga, 1), a), b)
+                gm = g(m)
+                left = (gm < 0) == (ga < 0)          # the root lies in [m, b]
+                gb = ca.if_else(left * (side < 0), 0.5 * gb, gb)
+                ga = ca.if_else((1 - left) * (side > 0), 0.5 * ga, ga)
+                a, ga = ca.if_else(left, m, a), ca.if_else(left, gm, ga)
+                b, gb = ca.if_else(left, b, m), ca.if_else(left, gb, gm)
+                side = ca.if_else(left, -1, 1)
+            root = ca.if_else(ca.fabs(ga) <= ca.fabs(gb), a, b)
+            # no sign change: the root lies beyond an end of the bracket
+            return ca.if_else(g(ca.SX(0.0)) >= 0, 0.0, ca.if_else(g(top) <= 0, top, root))
+
+        cap = ca.SX.sym("cap")
+        top = 2 * ca.fmax(ca.fmax(x, cap), 1e-300)
+        full = implicit_euler(x, 2, h, top)
+        half = implicit_euler(x, 1, 0.5 * h, top)
+        halves = implicit_euler(half, 2, 0.5 * h, top)
+        implicit_ok = admissible(full, 2) * admissible(half, 1) * admissible(halves, 2)
+        # extrapolate only where the two estimates agree (to 10 %); where the bound
+        # changes too fast in the cell for that, the two half steps are the estimate
+        agree = ca.fabs(halves - full) <= 0.1 * ca.fmax(halves, 1e-300)
+        extrapolated = ca.if_else(agree, 2 * halves - full, halves)
+        richardson = ca.if_else(implicit_ok, extrapolated, x + h * 2 * bound(x, 0, upper))
         f_explicit = ca.Function(f"{name}_rk4_{R}", args, [explicit, stiff], names,
                                  ["x_next", "stiff"])
-        f_implicit = ca.Function(f"{name}_implicit_{R}", args, [2 * halves - full], names,
-                                 ["x_next"])
+        f_implicit = ca.Function(f"{name}_implicit_{R}", [*args, cap], [richardson],
+                                 [*names, "cap"], ["x_next"])
         # the implicit step runs only where the explicit one is flagged stiff
         mx = [ca.MX.sym(n_, a.shape[0]) for n_, a in zip(names, args)]
         mcap = ca.MX.sym("cap")
         rk, st = f_explicit(*mx)
-        free = ca.fmax(ca.if_else(st, f_implicit(*mx), rk, True), 0)
+        free = ca.fmax(ca.if_else(st, f_implicit(*mx, mcap), rk, True), 0)
         fns.append(ca.Function(f"{name}_{R}", [*mx, mcap], [ca.fmin(free, mcap), free, st],
                                [*names, "cap"], ["x_next", "x_free", "stiff"]))
     compiled = compile_functions(fns, f"phase_plane_{R}")
@@ -379,10 +423,13 @@ def plan_phase_plane(constraints: PathConstraints, grid: int = 1000) -> PathProf
     """The minimum-time profile by the phase-plane method (see the module docstring).
 
     The sweeps run on the grid; the profile's cubic cells are then checked against
-    every limit between the nodes (:func:`timescale.admissibility.certify`) and, where
-    they overshoot, the limits are tightened in those cells only and the sweeps run
-    again.  ``info["backoff"]`` says how many rounds, cells and how much time it took;
-    ``info["certified_ratio"]`` is the largest limit ratio left on the profile.
+    every limit between the nodes (:func:`timescale.admissibility.certify`).  Where a
+    cell overshoots by more than :data:`~timescale.tolerances.REFINE_ABOVE` it is split
+    in two (up to :data:`~timescale.tolerances.REFINE_MAX_FACTOR` times the grid's cells
+    in all); where it overshoots by less, its limits are tightened there only; and the
+    sweeps run again.  ``info["backoff"]`` says how many rounds, cells refined and backed
+    off, and how the time changed from the first sweep; ``info["certified_ratio"]`` is
+    the largest limit ratio left on the profile.
 
     Args:
         constraints: robot, path and limits.
@@ -402,8 +449,11 @@ def plan_phase_plane(constraints: PathConstraints, grid: int = 1000) -> PathProf
     rows_all = constraints.rows(sub.points)
     eps = constraints.zero_inertia_eps
     margins = Margins(sub, rows_all.n_rows)
+    max_cells = REFINE_MAX_FACTOR * (sub.s.size - 1)
+    min_width = (path.sf - path.s0) / (REFINE_MAX_FACTOR * grid)
     first_time = None
     warnings: list[str] = []
+    refined = 0
     for _ in range(BACKOFF_ROUNDS + 1):
         try:
             profile = _solve(sub, margins.apply(rows_all), eps, constraints)
@@ -414,16 +464,25 @@ def plan_phase_plane(constraints: PathConstraints, grid: int = 1000) -> PathProf
             warnings.append("backing off further would put a requested end speed above "
                             "the limits; the profile keeps its last back-off")
             break
-        crossings = profile.s[~np.isin(profile.s, sub.s)]
+        cells, s_extra = extra_points(profile, sub)
         cert = certify(profile, sub, rows_all,
-                       constraints.rows(crossings) if crossings.size else None)
+                       (cells, constraints.rows(s_extra)) if cells.size else None)
         if first_time is None:
             first_time = profile.traversal_time
-        if cert.holds(CERTIFY_TOLERANCE):
+        if cert.holds(CERTIFY_TOLERANCE) or margins.rounds == BACKOFF_ROUNDS:
             break
-        if margins.rounds == BACKOFF_ROUNDS:
-            break
-        margins.widen(profile, cert, CERTIFY_TOLERANCE)
+        split = margins.cells_above(profile, cert, REFINE_ABOVE) & (np.diff(sub.s) > min_width)
+        if split.sum() > max_cells - (sub.s.size - 1):
+            split[:] = False  # the grid has grown as far as it may: back off instead
+        if not split.any():
+            margins.widen(profile, cert, CERTIFY_TOLERANCE)
+        else:  # refine first; back off only what refining leaves
+            margins.rounds += 1
+            s_new = np.sort(np.concatenate([sub.s, 0.5 * (sub.s[:-1] + sub.s[1:])[split]]))
+            sub = SubGrid.build(s_new)
+            rows_all = constraints.rows(sub.points)
+            margins = margins.remapped(sub)
+            refined += int(split.sum())
     if not cert.holds(CERTIFY_TOLERANCE):
         label = "velocity" if cert.worst_row < 0 else rows_all.labels[cert.worst_row]
         warnings.append(f"the profile exceeds {label} by {cert.max_ratio - 1:.3g} (relative) "
@@ -431,7 +490,7 @@ def plan_phase_plane(constraints: PathConstraints, grid: int = 1000) -> PathProf
                         "a finer grid will do better")
     profile.info["solve_time"] = time.perf_counter() - t_start
     profile.info["certified_ratio"] = cert.max_ratio
-    profile.info["backoff"] = {**margins.report(),
+    profile.info["backoff"] = {**margins.report(), "refined_cells": refined,
                                "time_cost": profile.traversal_time - first_time,
                                "relative_time_cost": profile.traversal_time / first_time - 1}
     profile.info["warnings"] = warnings
@@ -555,7 +614,7 @@ def _assemble(s, x, x_free, K, K_free, x_mvc, rows, eps, breaks, stiff,
     db = np.where(clamped, 2 * umin[1:], db)
     # slides along the MVC (both ends on it): the MVC's own slope, exact where the
     # joint-velocity limit sets it
-    slide = clamped & touch[:-1] & touch[1:]
+    slide = touch[:-1] & touch[1:]  # (clamped or not: a forward arc that just reaches it)
     mvc_slope = _mvc_slope(s, x_mvc, rows, constraints)
     da = np.where(slide, mvc_slope[:-1], da)
     db = np.where(slide, mvc_slope[1:], db)
@@ -566,7 +625,6 @@ def _assemble(s, x, x_free, K, K_free, x_mvc, rows, eps, breaks, stiff,
     # (at a zero-inertia node below the MVC the row that loses s'' does not bind, and
     # the bound of the other rows is exact there)
     degenerate = _losing_rows(rows.A, eps) & touch
-    chord = (xb - xa) / h
     # a node's slope comes from the bound that is active there; only where that
     # bound is itself stiff does its value at the node amplify the node's error
     stiff_up, stiff_dn = _stiff_bounds(rows, x, eps, np.minimum(np.r_[h, h[-1]],
@@ -574,7 +632,7 @@ def _assemble(s, x, x_free, K, K_free, x_mvc, rows, eps, breaks, stiff,
     stiff_a = np.where(on_b, stiff_dn[:-1], stiff_up[:-1]) & ~slide
     stiff_b = np.where(clamped, stiff_dn[1:], stiff_up[1:]) & ~slide
     cross = clamped & ~on_b & ~slide
-    kind = np.where(clamped, np.where(slide, "S", np.where(on_b, "B", "X")), "F").astype(object)
+    kind = np.where(slide, "S", np.where(clamped, np.where(on_b, "B", "X"), "F")).astype(object)
     # In a crossing cell the profile passes from the arc it enters on to the one it
     # leaves on: forward arc -> backward arc, forward arc -> MVC (it reaches the
     # velocity limit, say), or MVC -> backward arc (it leaves it).
@@ -592,9 +650,12 @@ def _assemble(s, x, x_free, K, K_free, x_mvc, rows, eps, breaks, stiff,
     at_start, at_end = tau <= 1e-9, tau >= 1 - 1e-9
     da[idx] = np.where(at_start, second[2], first[2])
     db[idx] = np.where(at_end, first[3], second[3])
-    da = np.where(degenerate[:-1] | ~np.isfinite(da) | (stiff & stiff_a), chord, da)
-    db = np.where(degenerate[1:] | ~np.isfinite(db) | (stiff & stiff_b), chord, db)
+    chord_a = degenerate[:-1] | (stiff & stiff_a)
+    chord_b = degenerate[1:] | (stiff & stiff_b)
     kind = kind + np.where(stiff, "s", "") + np.where(degenerate[:-1] | degenerate[1:], "d", "")
+    # cells that follow the MVC (slides, and the MVC part of a crossing cell)
+    on_mvc = slide.copy()
+    on_mvc[idx] = np.where(at_start, ends_on, np.where(at_end, starts_on, False))
     inside = ~at_start & ~at_end
     split, sc = idx[inside], s[idx[inside]] + tau[inside] * h[idx[inside]]
     xc, slope_f, slope_b = xc[inside], slope_f[inside], slope_b[inside]
@@ -605,11 +666,21 @@ def _assemble(s, x, x_free, K, K_free, x_mvc, rows, eps, breaks, stiff,
     XB = np.insert(xb, split, xc)
     DA = np.insert(da, pos, slope_b)
     DB = np.insert(db, split, slope_f)
+    # the chord where a node's slope is not to be trusted: of the cell it ends up in
+    # (a crossing node's slopes are the arcs' own)
+    CA = np.insert(chord_a, pos, False)
+    CB = np.insert(chord_b, split, False)
+    chord = (XB - XA) / np.diff(S)
+    DA = np.where(CA | ~np.isfinite(DA), chord, DA)
+    DB = np.where(CB | ~np.isfinite(DB), chord, DB)
     KIND = np.insert(kind, pos, kind[split] + ">")
     KIND[pos + np.arange(split.size) - 1] = kind[split] + "<"
+    ON_MVC = np.insert(on_mvc, pos, ends_on[inside])
+    ON_MVC[pos + np.arange(split.size) - 1] = starts_on[inside]
     profile = PathProfile(S, XA, XB, DA, DB, method="phase-plane", grid=h.size,
                           mvc_s=s, mvc_x=x_mvc)
     profile.info["cell_kind"] = KIND.tolist()
+    profile.info["on_mvc"] = ON_MVC
     profile.switch_points = _switch_points(s, x, x_mvc, touch, rows, eps, breaks)
     u_node = np.clip(0.5 * np.concatenate([da, db[-1:]]), umin, np.maximum(umax, umin))
     profile.binding = binding_labels(rows, x, np.where(np.isfinite(u_node), u_node, 0.0))
@@ -633,13 +704,17 @@ def _stiff_bounds(rows: ConstraintRows, x: np.ndarray, eps: np.ndarray, h: np.nd
 
 def _mvc_slope(s, x_mvc, rows: ConstraintRows, constraints: PathConstraints) -> np.ndarray:
     """``d x_mvc / ds`` at the nodes: analytic where the joint-velocity limit sets the MVC
-    (``d/ds (v_i / f'_i)^2``, scaled as the rows' velocity limit is), else differences."""
+    (``d/ds (v_i / f'_i)^2``, times the back-off factor on it, and that factor's own
+    slope), else differences."""
     slope = np.gradient(x_mvc, s)
     on_velocity = x_mvc >= rows.x_velocity * (1 - 1e-9)
     if on_velocity.any():
-        x_vel, dx_vel = constraints.velocity_curve(s[on_velocity])
-        scale = rows.x_velocity[on_velocity] / x_vel
-        slope[on_velocity] = dx_vel * scale
+        x_vel, dx_vel = constraints.velocity_curve(s)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            scale = np.where(np.isfinite(x_vel), rows.x_velocity / x_vel, 1.0)
+        # the rows' curve is the velocity limit times a back-off factor that varies in s
+        exact = dx_vel * scale + x_vel * np.gradient(scale, s)
+        slope[on_velocity] = exact[on_velocity]
     return slope
 
 

@@ -6,7 +6,8 @@ evaluates ``q = f(s)``, ``q' = f'(s) s'`` and ``q'' = f'(s) s'' + f''(s) s'^2`` 
 numbers its CSV and npz files hold), and **Pinocchio** (``pinocchio.rnea`` plus
 viscous friction ``D q'``), not the CasADi expressions the planners used,
 gives the torques.  Points: ``factor`` times the planner's cells, uniform in
-``s``, and every node of the profile from both sides (where ``s''`` jumps).
+``s``, three inside every cell of the profile (however short), and every node of
+the profile from both sides (where ``s''`` jumps).
 It reports the largest ``|tau_i| / tau_max_i``, ``|q'_i| / qd_max_i`` and
 ``|q''_i| / qdd_max_i`` and where they occur.
 """
@@ -51,10 +52,14 @@ class DenseCheck:
 
 def check_points(profile: PathProfile, factor: int = DENSE_CHECK_FACTOR
                  ) -> tuple[np.ndarray, np.ndarray]:
-    """``s`` values (uniform, ``factor`` x the planner's cells) and every node, and per
-    value the side it is read from: nodes twice (left and right), others once."""
+    """``s`` values (uniform, ``factor`` x the planner's cells; a quarter, half and three
+    quarters into every cell) and every node, and per value the side it is read from:
+    nodes twice (left and right), others once."""
     uniform = np.linspace(profile.s0, profile.sf, factor * profile.grid + 1)
-    inner = uniform[~np.isin(uniform, profile.s)]
+    # and inside every cell, however short (the planner inserts cells at crossings)
+    own = (profile.s[:-1, None] + np.array([0.25, 0.5, 0.75]) * profile.h[:, None]).ravel()
+    inner = np.unique(np.concatenate([uniform, own]))
+    inner = inner[~np.isin(inner, profile.s)]
     s = np.concatenate([inner, profile.s, profile.s])
     left = np.concatenate([np.zeros(inner.size, bool), np.ones(profile.s.size, bool),
                            np.zeros(profile.s.size, bool)])

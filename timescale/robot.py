@@ -222,6 +222,15 @@ class Robot:
         model.inertias[last] = model.inertias[last] + pin.Inertia(mass, com, inertia)
         return self._derived(model, name=name or f"{self.name}+payload")
 
+    def with_gravity(self, gravity: Sequence[float], name: str | None = None) -> Robot:
+        """Replace the gravity acceleration (3,), m/s^2 in the base frame (zeros: none)."""
+        g = np.asarray(gravity, dtype=float).reshape(-1)
+        if g.shape != (3,) or not np.all(np.isfinite(g)):
+            raise RobotModelError(f"gravity must be 3 finite numbers, got {g.tolist()}")
+        model = pin.Model(self._model)
+        model.gravity = pin.Motion(g, np.zeros(3))
+        return self._derived(model, name=name or f"{self.name}@gravity")
+
     def with_friction(self, damping: float | Sequence[float] | Mapping[str, float]) -> Robot:
         """Replace the viscous friction coefficients (N m s/rad or N s/m), one per joint."""
         return self._derived(damping=self._per_joint(damping, "damping"))

@@ -63,6 +63,13 @@ CERTIFY_TOLERANCE: float = 1e-10
 BACKOFF_FACTOR: float = 2.0
 BACKOFF_WINDOW: int = 1
 BACKOFF_RAMP: int = 4
+
+#: A grid cell whose cubic overshoots a limit by more than this (relative) is split in
+#: two rather than backed off (a finer cell follows the exact profile better: the
+#: overshoot falls as h^3 on smooth arcs), while the grid stays within
+#: ``REFINE_MAX_FACTOR`` times its first number of cells.
+REFINE_ABOVE: float = 1e-4
+REFINE_MAX_FACTOR: int = 8
 BACKOFF_ROUNDS: int = 12
 
 #: An integration step is stiff when ``h * d(2 s''_bound)/dx < -STIFF_STEP``
@@ -70,8 +77,9 @@ BACKOFF_ROUNDS: int = 12
 #: Euler step instead.
 STIFF_STEP: float = 0.5
 
-#: Newton iterations of an implicit Euler step (scalar; from the explicit predictor).
-IMPLICIT_NEWTON_STEPS: int = 8
+#: Illinois steps solving an implicit Euler step on its bracket ``[0, 2 max(x, cap)]``
+#: (superlinear: 30 reach round-off from any bracket of the phase plane's scales).
+IMPLICIT_SOLVE_STEPS: int = 30
 
 #: Illinois (regula falsi) steps locating a zero-inertia point inside one
 #: planner cell; it converges superlinearly: 5 steps agree with 30 to 1e-9 in s
