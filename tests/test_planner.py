@@ -176,7 +176,8 @@ def test_bad_planner_options():
         plan(proj, grid=2)
     with pytest.raises(TimescaleError, match=r"method 'fast'"):
         plan(proj, method="fast")
-    with pytest.raises(TimescaleError, match=r"acceleration limits \[1.0\]: expected 2 values"):
+    with pytest.raises(TimescaleError,
+                       match=r"acceleration limits \[1.0\]: expected 2 finite values"):
         plan(proj, limits=Limits(acceleration=[1.0]))
     with pytest.raises(TimescaleError, match=r"torque scale -1"):
         Limits(torque_scale=-1)
@@ -249,3 +250,37 @@ def test_a_plan_never_stands_still_inside_the_path():
     g = np.array([pin.computeGeneralizedGravity(model, data, q)[j] for q in path(s)[0]])
     assert np.all(np.abs(g) > limit) and np.abs(g).max() == pytest.approx(need, rel=1e-3)
     assert 0 < s_hi - s_lo < 0.1
+
+
+def test_end_speed_that_cannot_be_reached():
+    """lab2 on the ellipse can arrive at most at about s' = 3.099 (at full torque from
+    s = 3 pi / 2); asking for 3.1 is an error, not a plan that arrives slower."""
+    with pytest.raises(InfeasiblePathError, match=r"end speed 3.1 1/s cannot be reached: .* "
+                                                  r"at most 3.09\d* 1/s at s = 6.28319"):
+        plan(load_robot("lab2"), load_path("paper-ellipse"), Limits(end_speed=3.1))
+
+
+@pytest.mark.parametrize("which", ["start", "end"])
+def test_end_speed_exactly_on_the_limit_curve(which):
+    """A natural spline (f' != 0 at its ends) starting or ending exactly on the joint-
+    velocity limit curve: both planners solve it (collocation used to report
+    Infeasible_Problem_Detected), and agree on the time."""
+    from timescale.data import models_dir
+    from timescale.paths import read_waypoints_csv, spline_path
+
+    robot = load_robot("ur5")
+    path = spline_path(read_waypoints_csv(models_dir() / "paths" / "ur5-demo.csv"),
+                       end_condition="natural", name="ur5-natural")
+    dyn = project(robot, path)
+    at = 0.0 if which == "start" else 1.0
+    x_vel, _ = PathConstraints(dyn).velocity_curve(np.array([at]))
+    speed = float(np.sqrt(x_vel[0]))
+    limits = Limits(start_speed=speed) if which == "start" else Limits(end_speed=speed)
+    pp = plan(dyn, limits=limits)
+    col = plan(dyn, limits=limits, method="collocation", grid=400)
+    assert pp.profile.sdot(np.array([at]))[0] == pytest.approx(speed, rel=1e-12)
+    assert col.profile.sdot(np.array([at]))[0] == pytest.approx(speed, rel=1e-6)
+    assert pp.check.max_ratio <= DENSE
+    # collocation (limits at its nodes only) is slower by O(1/N), never faster than the
+    # admissible phase-plane plan by more than its between-node excess
+    assert -1e-3 < col.traversal_time / pp.traversal_time - 1 < 2e-3

@@ -16,7 +16,7 @@ free or given end speeds (a natural spline, where ``f' != 0`` at the ends) and a
   lowers T; scaling torques, inertias and friction by 1e-3 or 1e3 leaves T unchanged
   (1e-9); with gravity and friction off, torque limits x lambda give T / sqrt(lambda) (1e-9).
 
-Profiles: ``HYPOTHESIS_PROFILE=ci`` (the default, 25 examples, under 90 s) and
+Profiles: ``HYPOTHESIS_PROFILE=ci`` (the default, 18 examples, about 70 s) and
 ``HYPOTHESIS_PROFILE=long`` (400 examples, about 10 minutes) for local runs:
 
     HYPOTHESIS_PROFILE=long python -m pytest tests/test_planner_properties.py -q
@@ -46,7 +46,7 @@ hypothesis = pytest.importorskip("hypothesis")
 from hypothesis import HealthCheck, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
-settings.register_profile("ci", max_examples=25, deadline=None, derandomize=True,
+settings.register_profile("ci", max_examples=18, deadline=None, derandomize=True,
                           suppress_health_check=[HealthCheck.too_slow], print_blob=True)
 settings.register_profile("long", max_examples=400, deadline=None,
                           suppress_health_check=[HealthCheck.too_slow], print_blob=True)

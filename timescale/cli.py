@@ -34,8 +34,19 @@ velocity limits unless --no-velocity-limits; acceleration limits only if given.
 Every plan is re-checked densely through Pinocchio (max_torque_ratio)."""
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse, with its errors as one ``error:`` line like every other bad input."""
+
+    def error(self, message: str):  # noqa: D102 - argparse's hook
+        hint = ""
+        if "expected one argument" in message:
+            hint = " (a value that starts with '-' goes after '=', e.g. --option=-1,1)"
+        self.exit(2, f"error: {message}{hint}; see 'timescale {self.prog.split()[-1]} --help'\n"
+                  if " " in self.prog else f"error: {message}{hint}; see 'timescale --help'\n")
+
+
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+    p = _Parser(
         prog="timescale",
         description="Torque-limited path following by on-line trajectory time scaling "
                     "(Dahl & Nielsen): robot dynamics projected onto a path, compiled to C.",

@@ -119,10 +119,10 @@ class PathConstraints:
         acc = self.limits.acceleration
         if acc is not None:
             acc = np.asarray(acc, dtype=float).reshape(-1)
-            if acc.shape != (n,) or np.any(~(acc > 0)):
+            if acc.shape != (n,) or np.any(~(acc > 0)) or not np.all(np.isfinite(acc)):
                 raise TimescaleError(
-                    f"acceleration limits {acc.tolist()}: expected {n} values > 0 "
-                    f"(one per joint of {robot.name!r})")
+                    f"acceleration limits {acc.tolist()}: expected {n} finite values > 0 "
+                    f"(one per joint of {robot.name!r}; a large value leaves a joint free)")
         self.acceleration_max = acc
         vel = robot.limits.velocity if self.limits.velocity else np.full(n, np.inf)
         self.velocity_max = np.asarray(vel, dtype=float)

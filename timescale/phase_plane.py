@@ -553,6 +553,11 @@ def _solve(sub: SubGrid, rows_all: ConstraintRows, eps: np.ndarray,
     x_next, x_free, stiff_f = _scan(fwd, x_start, coef_f, rows, eps, h,
                                     np.ascontiguousarray(K[1:]))
     x = np.concatenate([[x_start], x_next])
+    if not free_ends[1] and x[-1] < x_end * (1 - 1e-9):
+        raise InfeasiblePathError(
+            f"end speed {lim.end_speed:.6g} 1/s cannot be reached: from s = {s[0]:.6g} at "
+            f"{np.sqrt(x_start):.6g} 1/s the limits allow at most {np.sqrt(x[-1]):.6g} 1/s at "
+            f"s = {s[-1]:.6g}")
     _check_no_standstill(s, x, rows, constraints)
     stiff = stiff_f | stiff_rev[::-1]
     profile = _assemble(s, x, x_free, K, K_free, x_mvc, rows, eps,
