@@ -230,6 +230,17 @@ class Margins:
         out.rounds = self.rounds
         return out
 
+    def apply_at(self, rows: ConstraintRows) -> ConstraintRows:
+        """``rows`` at any ``s`` (``rows.s``) with the margins there (linear in ``s``
+        between the grid nodes, as at the sub-grid points)."""
+        if not self.active:
+            return rows
+        mu = np.column_stack([np.interp(rows.s, self.grid.s, m) for m in self.mu.T])
+        mv = np.interp(rows.s, self.grid.s, self.mu_velocity)
+        scale = 1.0 / (1.0 - mu)
+        return replace(rows, A=rows.A * scale, B=rows.B * scale, C=rows.C * scale,
+                       D=rows.D * scale, x_velocity=rows.x_velocity * (1.0 - mv) ** 2)
+
     def widen(self, profile: PathProfile, cert: Certificate, tol: float,
               skip: np.ndarray | None = None) -> None:
         """Tighten around every profile cell whose excess is above ``tol`` (except in the
@@ -237,10 +248,10 @@ class Margins:
 
         A grid cell's margin rises to ``BACKOFF_FACTOR`` times its excess (on top of what
         it has), flat over the cell and :data:`~timescale.tolerances.BACKOFF_WINDOW` cells
-        either side, then falls linearly to 0 over
+        either side, then falls to 0 along half a cosine over
         :data:`~timescale.tolerances.BACKOFF_RAMP` more: a margin that stopped abruptly
-        would put a kink into the bound the sweeps follow, which the next cell's cubic
-        could not follow either.
+        (or bent sharply) would put a kink into the bound the sweeps follow, which the
+        next cell's cubic could not follow either.
         """
         N = self.grid.s.size - 1
         base = np.searchsorted(self.grid.s, profile.s[:-1], side="right") - 1
@@ -266,7 +277,7 @@ class Margins:
         for d in range(-reach, reach + 2):
             # nodes j = b + d for cells b; distance outside the flat part [b - W, b + 1 + W]
             out = max(-BACKOFF_WINDOW - d, d - 1 - BACKOFF_WINDOW, 0)
-            weight = 1.0 - out / (BACKOFF_RAMP + 1)
+            weight = 0.5 * (1.0 + np.cos(np.pi * out / (BACKOFF_RAMP + 1)))
             lo, hi = max(0, -d), min(N, N + 1 - d)
             if weight > 0 and lo < hi:
                 np.maximum(add[lo + d:hi + d], weight * per_cell[lo:hi], out=add[lo + d:hi + d])

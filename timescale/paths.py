@@ -48,6 +48,10 @@ class Path:
         breakpoints: interior values of ``s`` where a derivative of ``f`` may
             jump (spline knots); planners treat them as candidate switch points.
         waypoints: the waypoints the path was made from (K, n), if any.
+        numeric: optional ``s (N,) -> (f, f', f'')`` each (N, n) in numpy, the same
+            function as ``expression`` (a spline evaluates its own pieces); without
+            it numbers come from CasADi.  The symbolic form is then built only when
+            something symbolic asks for it.
     """
 
     def __init__(
@@ -59,6 +63,7 @@ class Path:
         breakpoints: Sequence[float] = (),
         waypoints: np.ndarray | None = None,
         description: str = "",
+        numeric: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]] | None = None,
     ) -> None:
         if not (np.isfinite(s0) and np.isfinite(sf) and s0 < sf):
             raise PathError(f"path {name!r}: interval [{s0}, {sf}] is not finite with s0 < sf")
@@ -67,19 +72,32 @@ class Path:
         self.breakpoints = np.asarray(sorted(b for b in breakpoints if s0 < b < sf), float)
         self.waypoints = None if waypoints is None else np.asarray(waypoints, float)
         self.description = description
-        s = ca.SX.sym("s")
-        f = ca.vec(ca.SX(expression(s)))
-        self.dim = f.shape[0]
-        fd = ca.jacobian(f, s)
-        fdd = ca.jacobian(fd, s)
-        self._symbols = (s, f, fd, fdd)
-        self.function = dense_function("path", [s], [f, fd, fdd], ["s"], ["q", "dq_ds", "d2q_ds2"])
-        self._vm = BatchFunction(self.function)
+        self._expression = expression
+        self._numeric = numeric
         self._compiled: BatchFunction | None = None
+        self.dim = int(self(np.array([self.s0]))[0].shape[1])
         self._check_finite_and_moving()
 
     def __repr__(self) -> str:
         return f"Path({self.name!r}, dim={self.dim}, s in [{self.s0:g}, {self.sf:g}])"
+
+    @cached_property
+    def _symbols(self):
+        s = ca.SX.sym("s")
+        f = ca.vec(ca.SX(self._expression(s)))
+        fd = ca.jacobian(f, s)
+        fdd = ca.jacobian(fd, s)
+        return s, f, fd, fdd
+
+    @cached_property
+    def function(self) -> ca.Function:
+        """``s -> f, f', f''`` as a CasADi function (SX)."""
+        s, f, fd, fdd = self._symbols
+        return dense_function("path", [s], [f, fd, fdd], ["s"], ["q", "dq_ds", "d2q_ds2"])
+
+    @cached_property
+    def _vm(self) -> BatchFunction:
+        return BatchFunction(self.function)
 
     def symbolic(self, s: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:
         """``f(s), f'(s), f''(s)`` as SX expressions of the given symbol ``s``."""
@@ -89,6 +107,9 @@ class Path:
     def __call__(self, s: float | np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``f, f', f''`` at ``s``: each (n,) for a scalar ``s``, (N, n) for N values."""
         s = np.asarray(s, dtype=float)
+        if self._numeric is not None:
+            values = self._numeric(s.reshape(-1))
+            return tuple(v[0] for v in values) if s.ndim == 0 else values
         batch = self._vm if s.size < COMPILE_PATH_ABOVE_POINTS else self._compiled_batch()
         if s.ndim == 0:
             return batch(s.reshape(1))
@@ -226,9 +247,18 @@ def spline_path(
         h = s - start
         return c[0] + h * (c[1] + h * (c[2] + h * c[3]))
 
+    def numeric(s: np.ndarray):
+        # the same pieces in numpy: the segment by binary search (the SX form's
+        # ``s < knot`` tests pick the same one), Horner for f and its derivatives
+        k = np.clip(np.searchsorted(knots, s, side="right") - 1, 0, K - 2)
+        h = (s - knots[k])[:, None]
+        c0, c1, c2, c3 = (coef[k, i] for i in range(4))
+        return (c0 + h * (c1 + h * (c2 + h * c3)), c1 + h * (2 * c2 + 3 * h * c3),
+                2 * c2 + 6 * h * c3)
+
     return Path(name, expression, 0.0, 1.0, breakpoints=knots[1:-1], waypoints=wp,
                 description=f"C2 cubic spline through {K} waypoints ({end_condition}, "
-                            f"{parameterization} knots)")
+                            f"{parameterization} knots)", numeric=numeric)
 
 
 def _checked_waypoints(waypoints: Any, name: str) -> np.ndarray:

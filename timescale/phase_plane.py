@@ -456,7 +456,8 @@ def plan_phase_plane(constraints: PathConstraints, grid: int = 1000) -> PathProf
     refined = 0
     for _ in range(BACKOFF_ROUNDS + 1):
         try:
-            profile = _solve(sub, margins.apply(rows_all), eps, constraints)
+            profile = _solve(sub, margins.apply(rows_all), eps, constraints,
+                             lambda q, m=margins: m.apply_at(constraints.rows(q)))
         except InfeasiblePathError:
             if not margins.active:
                 raise
@@ -501,7 +502,7 @@ def plan_phase_plane(constraints: PathConstraints, grid: int = 1000) -> PathProf
 
 
 def _solve(sub: SubGrid, rows_all: ConstraintRows, eps: np.ndarray,
-           constraints: PathConstraints) -> PathProfile:
+           constraints: PathConstraints, rows_at=None) -> PathProfile:
     """Sweeps and assembly on ``sub``'s grid with the (possibly tightened) rows."""
     s = sub.s
     rows = _subset(rows_all, sub.nodes)
@@ -561,7 +562,8 @@ def _solve(sub: SubGrid, rows_all: ConstraintRows, eps: np.ndarray,
     _check_no_standstill(s, x, rows, constraints)
     stiff = stiff_f | stiff_rev[::-1]
     profile = _assemble(s, x, x_free, K, K_free, x_mvc, rows, eps,
-                        np.asarray(constraints.dynamics.path.breakpoints), stiff, constraints)
+                        np.asarray(constraints.dynamics.path.breakpoints), stiff, constraints,
+                        rows_at or constraints.rows)
     profile.info["free_ends"] = free_ends
     return profile
 
@@ -605,8 +607,11 @@ def _subset(rows: ConstraintRows, idx: np.ndarray) -> ConstraintRows:
 
 
 def _assemble(s, x, x_free, K, K_free, x_mvc, rows, eps, breaks, stiff,
-              constraints: PathConstraints) -> PathProfile:
-    """Cells from the two sweeps: forward arcs, backward arcs, crossings, MVC slides."""
+              constraints: PathConstraints, rows_at) -> PathProfile:
+    """Cells from the two sweeps: forward arcs, backward arcs, crossings, MVC slides.
+
+    ``rows_at(s)``: the (tightened) rows at any ``s``, for the crossing nodes.
+    """
     h = np.diff(s)
     umin, umax, _ = rows.sddot_bounds(x, eps)
     touch = x >= x_mvc * (1 - MVC_TOUCH_RELATIVE)
@@ -664,6 +669,12 @@ def _assemble(s, x, x_free, K, K_free, x_mvc, rows, eps, breaks, stiff,
     inside = ~at_start & ~at_end
     split, sc = idx[inside], s[idx[inside]] + tau[inside] * h[idx[inside]]
     xc, slope_f, slope_b = xc[inside], slope_f[inside], slope_b[inside]
+    if split.size:
+        # at a crossing node, as at every other node, an arc's slope is the bound there
+        # (the arcs' cubics locate the node; their slopes inside a cell are O(h^3) off)
+        lower, upper, _ = rows_at(sc).sddot_bounds(xc, eps)
+        slope_f = np.where(starts_on[inside] | ~np.isfinite(upper), slope_f, 2 * upper)
+        slope_b = np.where(ends_on[inside] | ~np.isfinite(lower), slope_b, 2 * lower)
     # insert the crossing nodes: cell k becomes [s_k, s_c] (first arc) and [s_c, s_k+1]
     pos = split + 1
     S = np.insert(s, pos, sc)

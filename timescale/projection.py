@@ -12,7 +12,9 @@ Along ``q = f(s)``, with ``q' = f'(s) s'`` and ``q'' = f'(s) s'' + f''(s) s'^2``
 The rigid-body terms come from inverse dynamics alone (toppra's trick, done
 symbolically, with gravity dropped where it would cancel): ``a4 = ID(f, 0, 0)``,
 ``a1 = ID_0(f, 0, f')``, ``a2 = ID_0(f, f', f'')`` with ``ID_0`` inverse dynamics
-without gravity; common subexpressions are shared (``casadi.cse``).
+without gravity; common subexpressions are shared (``casadi.cse``).  Compiled, they
+are a function of the robot alone, ``(f, f', f'') -> a1..a4``: the path enters as
+numbers.
 
 :class:`ProjectedDynamics` is the one seam between the robot and everything
 after it: planners, the on-line scaler and the generated C read it.
@@ -26,9 +28,6 @@ from pathlib import Path as FilePath
 import casadi as ca
 import numpy as np
 
-from .batch import BatchFunction, dense_function
-from .compile import c_identifier as _c_name
-from .compile import compile_function
 from .errors import TimescaleError
 from .paths import Path
 from .robot import Robot
@@ -61,6 +60,11 @@ class PathSample:
 class ProjectedDynamics:
     """``a1..a4(s)`` of a robot along a path, symbolic and compiled.
 
+    The compiled part depends on the robot alone: ``(q, q', q'') -> a1..a4`` with
+    ``q' = f'`` and ``q'' = f''`` (:meth:`timescale.robot.Robot.projection`); the path
+    enters as numbers, ``f, f', f''`` at the sampled ``s`` (a spline evaluates itself
+    from its knots and coefficients).  So a new path compiles nothing.
+
     Args:
         robot: the robot (its model gives M, c, g, D and the torque limits).
         path: the path; it must fit the robot (dimension, position limits).
@@ -73,16 +77,8 @@ class ProjectedDynamics:
                  cache_dir: str | FilePath | None = None) -> None:
         path.check_fits(robot)
         self.robot, self.path, self.n = robot, path, robot.n
-        s = ca.SX.sym("s")
-        f, fd, fdd = path.symbolic(s)
-        a1, a2, a3, a4 = self.symbolic(s)
-        name = f"projection_{_c_name(robot.name)}_{_c_name(path.name)}"
-        self.function = dense_function(
-            name, [s], [f, fd, fdd, a1, a2, a3, a4],
-            ["s"], ["q", "dq_ds", "d2q_ds2", "a1", "a2", "a3", "a4"])
-        fn = compile_function(self.function, directory=cache_dir) if compiled else self.function
         self.compiled = compiled
-        self._batch = BatchFunction(fn)
+        self._batch = robot.projection(compiled=compiled, cache_dir=cache_dir)
 
     def __repr__(self) -> str:
         return f"ProjectedDynamics(robot={self.robot.name!r}, path={self.path.name!r})"
@@ -98,13 +94,7 @@ class ProjectedDynamics:
     def symbolic(self, s: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
         """``a1, a2, a3, a4`` as SX expressions (n,) of the symbol ``s``."""
         f, fd, fdd = self.path.symbolic(s)
-        zero = ca.SX.zeros(self.n)
-        tree = self.robot.tree
-        a4 = tree.rnea(f, zero, zero)
-        a1 = tree.rnea(f, zero, fd, gravity=False)
-        a2 = tree.rnea(f, fd, fdd, gravity=False)
-        a3 = ca.DM(self.robot.damping) * fd
-        return tuple(ca.cse([a1, a2, a3, a4]))
+        return tuple(self.robot.projection_function()(f, fd, fdd))
 
     def sample(self, s: np.ndarray | float) -> PathSample:
         """Path and coefficients at the values ``s`` (N,), in one batched call."""
@@ -115,8 +105,10 @@ class ProjectedDynamics:
         if np.any(~np.isfinite(s)) or s.min() < lo - 1e-12 or s.max() > hi + 1e-12:
             raise TimescaleError(
                 f"s must lie in [{lo:g}, {hi:g}], got values in [{s.min():g}, {s.max():g}]")
-        out = self._batch(s.reshape(-1, 1))
-        return PathSample(s, *out)
+        q, dq, ddq = (np.ascontiguousarray(v.reshape(s.size, self.n)) for v in self.path(s))
+        a1, a2, a3, a4 = self._batch(q, dq, ddq)
+        return PathSample(s, q, dq, ddq, *(np.reshape(a, (s.size, self.n))
+                                           for a in (a1, a2, a3, a4)))
 
 
 def project(robot: Robot, path: Path, *, compiled: bool = True,

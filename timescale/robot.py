@@ -79,6 +79,7 @@ class Robot:
             raise RobotModelError(f"robot {name!r}: negative damping {self.damping.tolist()}")
         self.description = description
         self.source = source
+        self._projections: dict = {}
         self._check_inertias()
 
     # -- identity ------------------------------------------------------------
@@ -135,6 +136,36 @@ class Robot:
                 f"{tag}_forward_dynamics", [q, v, tau],
                 [ca.cse(self.tree.aba(q, v, tau - friction))], ["q", "v", "tau"], ["a"]),
         }
+
+    def projection_function(self) -> ca.Function:
+        """``(q, q', q'') -> a1, a2, a3, a4`` (each (n,)): the coefficients of paper eq. (2)
+        at a path point with ``f = q``, ``f' = q'``, ``f'' = q''`` (SX, dense)."""
+        return self._projection_sx
+
+    @cached_property
+    def _projection_sx(self) -> ca.Function:
+        n = self.n
+        f, fd, fdd = (ca.SX.sym(name, n) for name in ("f", "fd", "fdd"))
+        zero = ca.SX.zeros(n)
+        a4 = self.tree.rnea(f, zero, zero)
+        a1 = self.tree.rnea(f, zero, fd, gravity=False)
+        a2 = self.tree.rnea(f, fd, fdd, gravity=False)
+        a3 = ca.DM(self.damping) * fd
+        return dense_function(f"{_c_name(self.name)}_projection", [f, fd, fdd],
+                              list(ca.cse([a1, a2, a3, a4])), ["f", "df_ds", "d2f_ds2"],
+                              ["a1", "a2", "a3", "a4"])
+
+    def projection(self, compiled: bool = True, cache_dir=None) -> BatchFunction:
+        """:meth:`projection_function` as a numeric evaluator: generated C (compiled once
+        per robot, cached on disk) or CasADi's virtual machine."""
+        key = (compiled, None if cache_dir is None else str(cache_dir))
+        if key not in self._projections:
+            fn = self._projection_sx
+            if compiled:
+                fn = compile_functions([fn], f"projection_{_c_name(self.name)}",
+                                       directory=cache_dir)[0]
+            self._projections[key] = BatchFunction(fn)
+        return self._projections[key]
 
     @cached_property
     def _batch(self) -> dict[str, BatchFunction]:
