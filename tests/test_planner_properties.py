@@ -10,8 +10,8 @@ free or given end speeds (a natural spline, where ``f' != 0`` at the ends) and a
 * the independent dense re-check (Pinocchio on the exported trajectory, both sides of
   every node) finds every limit ratio <= 1 + 1e-6;
 * the plan is never faster than the optimum: not below toppra's time extrapolated in N
-  (toppra with its "interpolation" discretisation and constant-acceleration
-  parametriser converges as 1/N from above; 2 T(2N) - T(N)) by more than 0.05 %;
+  (toppra with its constant-acceleration parametriser converges as 1/N from above;
+  2 T(2N) - T(N), the lower of N = 1000 and 2000) by more than 0.05 %;
 * one metamorphic relation, drawn per example: tightening a torque limit by 10 % never
   lowers T; scaling torques, inertias and friction by 1e-3 or 1e3 leaves T unchanged
   (1e-9); with gravity and friction off, torque limits x lambda give T / sqrt(lambda) (1e-9).
@@ -130,14 +130,19 @@ def cases(draw) -> Case:
 
 
 def _toppra_optimum(case: Case, dynamics) -> float:
-    """toppra's time at N and 2N (N = 1000), extrapolated to N -> infinity."""
+    """toppra's time at N = 1000, 2000, 4000, extrapolated to N -> infinity as 1/N:
+    the lower of ``2 T(2N) - T(N)`` for the two pairs.  (Where toppra is not yet in its
+    1/N regime, e.g. a spline with two close waypoints, the first pair alone lands above
+    the optimum: planar2, 0.71456 s, while toppra itself still reads 0.71420 s at
+    N = 16000 and the optimum is about 0.71400 s.)"""
     from timescale.toppra_reference import solve_toppra
 
     robot, path = dynamics.robot, dynamics.path
     limits = case.plan_limits()
-    t1 = solve_toppra(robot, path, limits, grid=1000, parametrizer="ParametrizeConstAccel")
-    t2 = solve_toppra(robot, path, limits, grid=2000, parametrizer="ParametrizeConstAccel")
-    return 2 * t2.traversal_time - t1.traversal_time
+    t = [solve_toppra(robot, path, limits, grid=n,
+                      parametrizer="ParametrizeConstAccel").traversal_time
+         for n in (1000, 2000, 4000)]
+    return min(2 * t[1] - t[0], 2 * t[2] - t[1])
 
 
 def check_case(case: Case) -> None:
