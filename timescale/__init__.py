@@ -32,6 +32,8 @@ _EXPORTS = {
     "RobotModelError": "timescale.errors",
     "PathError": "timescale.errors",
     "CompilationError": "timescale.errors",
+    "NotAdmissibleError": "timescale.errors",
+    "InfeasiblePathError": "timescale.phase_plane",
 }
 
 __all__ = sorted(_EXPORTS) + ["__version__"]

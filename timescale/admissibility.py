@@ -181,8 +181,9 @@ class Margins:
     :data:`~timescale.tolerances.BACKOFF_WINDOW` cells either side.
     """
 
-    def __init__(self, grid: SubGrid, n_rows: int) -> None:
+    def __init__(self, grid: SubGrid, n_rows: int, spacing: float | None = None) -> None:
         self.grid = grid
+        self.spacing = float(np.diff(grid.s).max()) if spacing is None else spacing
         self.mu = np.zeros((grid.s.size, n_rows))
         self.mu_velocity = np.zeros(grid.s.size)
         self.rounds = 0
@@ -214,14 +215,14 @@ class Margins:
         np.maximum.at(out, base, values)
         return out
 
-    def cells_above(self, profile: PathProfile, cert: Certificate, level: float) -> np.ndarray:
-        """Grid cells (N,) where some profile cell exceeds a limit by more than ``level``."""
+    def worst_excess(self, profile: PathProfile, cert: Certificate) -> np.ndarray:
+        """Per grid cell (N,), the largest excess of any profile cell in it, any limit."""
         worst = np.maximum(cert.excess.max(axis=1, initial=0.0), cert.velocity_excess)
-        return self._per_grid_cell(profile, worst) > level
+        return self._per_grid_cell(profile, worst)
 
     def remapped(self, grid: SubGrid) -> Margins:
         """The margins on a refined grid (linear in ``s`` between the old nodes)."""
-        out = Margins(grid, self.mu.shape[1])
+        out = Margins(grid, self.mu.shape[1], self.spacing)
         out.mu = np.column_stack([np.interp(grid.s, self.grid.s, m) for m in self.mu.T])
         out.mu_velocity = np.interp(grid.s, self.grid.s, self.mu_velocity)
         old = np.clip(np.searchsorted(self.grid.s, grid.s[:-1], side="right") - 1, 0,
@@ -247,8 +248,8 @@ class Margins:
         grid cells ``skip``).
 
         A grid cell's margin rises to ``BACKOFF_FACTOR`` times its excess (on top of what
-        it has), flat over the cell and :data:`~timescale.tolerances.BACKOFF_WINDOW` cells
-        either side, then falls to 0 along half a cosine over
+        it has), flat over the cell and :data:`~timescale.tolerances.BACKOFF_WINDOW` first
+        cell widths either side, then falls to 0 along half a cosine over
         :data:`~timescale.tolerances.BACKOFF_RAMP` more: a margin that stopped abruptly
         (or bent sharply) would put a kink into the bound the sweeps follow, which the
         next cell's cubic could not follow either.
@@ -259,7 +260,7 @@ class Margins:
         # On a slide along the velocity limit the profile is that curve, whatever the
         # torque rows' margins: a torque excess there that the torque margin of the
         # last round did not shrink (by half) lowers the curve itself.
-        on_curve = np.asarray(profile.info.get("on_mvc", np.zeros(profile.cells, bool)))
+        on_curve = np.asarray(profile.info.get("on_velocity_limit", np.zeros(profile.cells, bool)))
         torque = cert.excess.max(axis=1, initial=0.0)
         stuck = on_curve & (torque > tol) & (torque > 0.5 * self._last[base])
         self._last = np.zeros(N)
@@ -271,16 +272,18 @@ class Margins:
         np.maximum.at(per_cell, base, excess)
         if skip is not None:
             per_cell[skip] = 0.0  # these cells are refined instead
-        # node j of cell b is b (start) or b + 1 (end); spread to nodes within reach
+        # spread to the nodes within reach, measured in the planner's first cell width
+        # (``spacing``): over refined cells a reach counted in cells would be so short
+        # that the margin's own slope would dominate the bound
+        s = self.grid.s
         add = np.zeros((N + 1, excess.shape[1]))
-        reach = BACKOFF_WINDOW + BACKOFF_RAMP
-        for d in range(-reach, reach + 2):
-            # nodes j = b + d for cells b; distance outside the flat part [b - W, b + 1 + W]
-            out = max(-BACKOFF_WINDOW - d, d - 1 - BACKOFF_WINDOW, 0)
-            weight = 0.5 * (1.0 + np.cos(np.pi * out / (BACKOFF_RAMP + 1)))
-            lo, hi = max(0, -d), min(N, N + 1 - d)
-            if weight > 0 and lo < hi:
-                np.maximum(add[lo + d:hi + d], weight * per_cell[lo:hi], out=add[lo + d:hi + d])
+        flat, ramp = BACKOFF_WINDOW * self.spacing, (BACKOFF_RAMP + 1) * self.spacing
+        for b in np.flatnonzero(per_cell.max(axis=1) > 0):
+            lo = np.searchsorted(s, s[b] - flat - ramp)
+            hi = np.searchsorted(s, s[b + 1] + flat + ramp, side="right")
+            out = np.maximum(np.maximum((s[b] - flat) - s[lo:hi], s[lo:hi] - (s[b + 1] + flat)), 0)
+            weight = 0.5 * (1.0 + np.cos(np.pi * np.minimum(out / ramp, 1.0)))
+            np.maximum(add[lo:hi], weight[:, None] * per_cell[b][None, :], out=add[lo:hi])
         self.mu = np.minimum(self.mu + BACKOFF_FACTOR * add[:, :-1], 0.5)
         self.mu_velocity = np.minimum(self.mu_velocity + BACKOFF_FACTOR * add[:, -1], 0.5)
         self.rounds += 1

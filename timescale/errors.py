@@ -22,3 +22,8 @@ class PathError(TimescaleError):
 
 class CompilationError(TimescaleError):
     """Generated C code could not be built or loaded."""
+
+
+class NotAdmissibleError(TimescaleError):
+    """The planner could not make its profile hold the limits between grid points (a path
+    whose derivatives change faster than the grid can follow); the message says where."""

@@ -32,10 +32,10 @@ from dataclasses import replace
 import casadi as ca
 import numpy as np
 
-from .admissibility import Margins, SubGrid, certify, extra_points
+from .admissibility import Certificate, Margins, SubGrid, certify, extra_points
 from .compile import compile_functions, native_batch
 from .constraints import ConstraintRows, PathConstraints
-from .errors import TimescaleError
+from .errors import NotAdmissibleError, TimescaleError
 from .profile import PathProfile, SwitchPoint, hermite
 from .tolerances import (
     BACKOFF_ROUNDS,
@@ -45,8 +45,12 @@ from .tolerances import (
     IMPLICIT_SOLVE_STEPS,
     MVC_TOUCH_RELATIVE,
     MVC_X_CAP,
+    NOT_ADMISSIBLE_ABOVE,
     REFINE_ABOVE,
+    REFINE_MAX_DEPTH,
     REFINE_MAX_FACTOR,
+    REFINE_MAX_LEVELS,
+    REFINE_SLIDE_DEPTH,
     STIFF_STEP,
     ZERO_CROSSING_STEPS,
 )
@@ -285,16 +289,29 @@ def _step_functions(R: int):
         # changes too fast in the cell for that, the two half steps are the estimate
         agree = ca.fabs(halves - full) <= 0.1 * ca.fmax(halves, 1e-300)
         extrapolated = ca.if_else(agree, 2 * halves - full, halves)
-        richardson = ca.if_else(implicit_ok, extrapolated, x + h * 2 * bound(x, 0, upper))
-        f_explicit = ca.Function(f"{name}_rk4_{R}", args, [explicit, stiff], names,
-                                 ["x_next", "stiff"])
+        # (an implicit solution above the MVC at the cell's middle makes the half steps
+        # meaningless; the full step is then the estimate, clamped to the cap after)
+        richardson = ca.if_else(implicit_ok, extrapolated, ca.if_else(
+            full > 0, full, x + h * 2 * bound(x, 0, upper)))
+        # One Euler step with the bound at the node that decides the transition: the
+        # start for the forward sweep (reachability), the target for the backward one
+        # (controllability: from x at s_k, braking as hard as s_k allows).  Where the
+        # integrated step collapses to under half of it, the step started on a
+        # degenerate point of the MVC (there u_min = u_max may force an acceleration the
+        # backward extremal cannot carry through a whole cell) and this one is used;
+        # the certification of the cells then checks whatever results.
+        euler = x + h * 2 * bound(x, 0 if upper else 2, upper)
+        f_explicit = ca.Function(f"{name}_rk4_{R}", args, [explicit, stiff, euler], names,
+                                 ["x_next", "stiff", "euler"])
         f_implicit = ca.Function(f"{name}_implicit_{R}", [*args, cap], [richardson],
                                  [*names, "cap"], ["x_next"])
         # the implicit step runs only where the explicit one is flagged stiff
         mx = [ca.MX.sym(n_, a.shape[0]) for n_, a in zip(names, args)]
         mcap = ca.MX.sym("cap")
-        rk, st = f_explicit(*mx)
+        rk, st, eu = f_explicit(*mx)
         free = ca.fmax(ca.if_else(st, f_implicit(*mx, mcap), rk, True), 0)
+        plausible = (eu > 0) * (eu <= 1e3 * ca.fmax(mcap, mx[0]))  # (not a row's 1e300)
+        free = ca.if_else(plausible * (free < 0.5 * eu), eu, free)
         fns.append(ca.Function(f"{name}_{R}", [*mx, mcap], [ca.fmin(free, mcap), free, st],
                                [*names, "cap"], ["x_next", "x_free", "stiff"]))
     compiled = compile_functions(fns, f"phase_plane_{R}")
@@ -425,8 +442,9 @@ def plan_phase_plane(constraints: PathConstraints, grid: int = 1000) -> PathProf
     The sweeps run on the grid; the profile's cubic cells are then checked against
     every limit between the nodes (:func:`timescale.admissibility.certify`).  Where a
     cell overshoots by more than :data:`~timescale.tolerances.REFINE_ABOVE` it is split
-    in two (up to :data:`~timescale.tolerances.REFINE_MAX_FACTOR` times the grid's cells
-    in all); where it overshoots by less, its limits are tightened there only; and the
+    in two (each cell at most :data:`~timescale.tolerances.REFINE_MAX_DEPTH` times, and up
+    to :data:`~timescale.tolerances.REFINE_MAX_FACTOR` times the grid's cells in all);
+    where it overshoots by less, its limits are tightened there only; and the
     sweeps run again.  ``info["backoff"]`` says how many rounds, cells refined and backed
     off, and how the time changed from the first sweep; ``info["certified_ratio"]`` is
     the largest limit ratio left on the profile.
@@ -448,9 +466,9 @@ def plan_phase_plane(constraints: PathConstraints, grid: int = 1000) -> PathProf
     sub = SubGrid.build(_grid(path, int(grid), singular))
     rows_all = constraints.rows(sub.points)
     eps = constraints.zero_inertia_eps
-    margins = Margins(sub, rows_all.n_rows)
+    margins = Margins(sub, rows_all.n_rows, (path.sf - path.s0) / grid)
     max_cells = REFINE_MAX_FACTOR * (sub.s.size - 1)
-    min_width = (path.sf - path.s0) / (REFINE_MAX_FACTOR * grid)
+    depth = np.zeros(sub.s.size - 1, dtype=int)  # how often each cell has been halved
     first_time = None
     warnings: list[str] = []
     refined = 0
@@ -472,20 +490,51 @@ def plan_phase_plane(constraints: PathConstraints, grid: int = 1000) -> PathProf
             first_time = profile.traversal_time
         if cert.holds(CERTIFY_TOLERANCE) or margins.rounds == BACKOFF_ROUNDS:
             break
-        split = margins.cells_above(profile, cert, REFINE_ABOVE) & (np.diff(sub.s) > min_width)
-        if split.sum() > max_cells - (sub.s.size - 1):
-            split[:] = False  # the grid has grown as far as it may: back off instead
+        # A torque (or acceleration) excess on a slide along the joint-velocity limit is
+        # mostly the slide being inadmissible between two nodes: a few halvings let the
+        # sweeps see where it must end; past that, refining does not help and backing
+        # off does.  Everything else is refined first.
+        grid_cell = np.clip(np.searchsorted(sub.s, profile.s[:-1], side="right") - 1, 0,
+                            depth.size - 1)
+        settled = np.asarray(profile.info["on_velocity_limit"]) & (
+            depth[grid_cell] >= REFINE_SLIDE_DEPTH)
+        cut = Certificate(np.where(settled[:, None], 0.0, cert.excess), cert.velocity_excess,
+                          cert.max_ratio, cert.worst_s, cert.worst_row)
+        excess = margins.worst_excess(profile, cut)
+        # levels of halving: the overshoot of a smooth cell falls as h^3, so a cell that
+        # overshoots by e is split into 2^k, k = log_8(e / REFINE_ABOVE) (1 to 3)
+        levels = np.where(excess > REFINE_ABOVE, np.clip(np.ceil(
+            np.log(np.maximum(excess, REFINE_ABOVE) / REFINE_ABOVE) / np.log(8.0)), 1,
+            REFINE_MAX_LEVELS), 0)
+        levels = np.minimum(levels, REFINE_MAX_DEPTH - depth).astype(int)
+        pieces = 2 ** levels
+        if (pieces - 1).sum() > max_cells - (sub.s.size - 1):
+            levels[:], pieces[:] = 0, 1  # the grid has grown as far as it may: back off
+        split = levels > 0
         if not split.any():
             margins.widen(profile, cert, CERTIFY_TOLERANCE)
         else:  # refine first; back off only what refining leaves
             margins.rounds += 1
-            s_new = np.sort(np.concatenate([sub.s, 0.5 * (sub.s[:-1] + sub.s[1:])[split]]))
+            frac = [np.arange(1, p) / p for p in pieces[split]]
+            h = np.diff(sub.s)[split]
+            inserted = np.concatenate([sub.s[:-1][split][i] + f * h[i] for i, f in
+                                       enumerate(frac)])
+            s_new = np.sort(np.concatenate([sub.s, inserted]))
+            depth = np.repeat(depth + levels, pieces)
             sub = SubGrid.build(s_new)
             rows_all = constraints.rows(sub.points)
             margins = margins.remapped(sub)
             refined += int(split.sum())
     if not cert.holds(CERTIFY_TOLERANCE):
         label = "velocity" if cert.worst_row < 0 else rows_all.labels[cert.worst_row]
+        if cert.max_ratio > 1 + NOT_ADMISSIBLE_ABOVE:
+            bend = float(np.abs(path(sub.points)[2]).max())
+            raise NotAdmissibleError(
+                f"the plan cannot be made to hold {label} between grid points: it exceeds "
+                f"it by {(cert.max_ratio - 1) * 100:.3g} % at s = {cert.worst_s:.6g} after "
+                f"{margins.rounds} rounds of refining and backing off {sub.s.size - 1} cells; "
+                f"the path bends too sharply for the grid (|f''| up to {bend:.3g}): smooth "
+                f"the waypoints or plan with a finer grid")
         warnings.append(f"the profile exceeds {label} by {cert.max_ratio - 1:.3g} (relative) "
                         f"at s = {cert.worst_s:.6g} after {margins.rounds} back-off rounds; "
                         "a finer grid will do better")
@@ -663,9 +712,12 @@ def _assemble(s, x, x_free, K, K_free, x_mvc, rows, eps, breaks, stiff,
     chord_a = degenerate[:-1] | (stiff & stiff_a)
     chord_b = degenerate[1:] | (stiff & stiff_b)
     kind = kind + np.where(stiff, "s", "") + np.where(degenerate[:-1] | degenerate[1:], "d", "")
-    # cells that follow the MVC (slides, and the MVC part of a crossing cell)
-    on_mvc = slide.copy()
-    on_mvc[idx] = np.where(at_start, ends_on, np.where(at_end, starts_on, False))
+    # cells that follow the MVC (slides, and the MVC part of a crossing cell) ...
+    # ... and of those, the ones on the joint-velocity limit curve (both ends set by it)
+    velocity = x_mvc >= rows.x_velocity * (1 - 1e-9)
+    on_curve = velocity[:-1] & velocity[1:]
+    on_mvc = slide & on_curve
+    on_mvc[idx] = np.where(at_start, ends_on, np.where(at_end, starts_on, False)) & on_curve[idx]
     inside = ~at_start & ~at_end
     split, sc = idx[inside], s[idx[inside]] + tau[inside] * h[idx[inside]]
     xc, slope_f, slope_b = xc[inside], slope_f[inside], slope_b[inside]
@@ -691,12 +743,12 @@ def _assemble(s, x, x_free, K, K_free, x_mvc, rows, eps, breaks, stiff,
     DB = np.where(CB | ~np.isfinite(DB), chord, DB)
     KIND = np.insert(kind, pos, kind[split] + ">")
     KIND[pos + np.arange(split.size) - 1] = kind[split] + "<"
-    ON_MVC = np.insert(on_mvc, pos, ends_on[inside])
-    ON_MVC[pos + np.arange(split.size) - 1] = starts_on[inside]
+    ON_MVC = np.insert(on_mvc, pos, ends_on[inside] & on_curve[split])
+    ON_MVC[pos + np.arange(split.size) - 1] = starts_on[inside] & on_curve[split]
     profile = PathProfile(S, XA, XB, DA, DB, method="phase-plane", grid=h.size,
                           mvc_s=s, mvc_x=x_mvc)
     profile.info["cell_kind"] = KIND.tolist()
-    profile.info["on_mvc"] = ON_MVC
+    profile.info["on_velocity_limit"] = ON_MVC
     profile.switch_points = _switch_points(s, x, x_mvc, touch, rows, eps, breaks)
     u_node = np.clip(0.5 * np.concatenate([da, db[-1:]]), umin, np.maximum(umax, umin))
     profile.binding = binding_labels(rows, x, np.where(np.isfinite(u_node), u_node, 0.0))

@@ -61,16 +61,29 @@ CERTIFY_TOLERANCE: float = 1e-10
 #: falling to 0 over ``BACKOFF_RAMP`` more cells, and the sweeps run again, at most
 #: ``BACKOFF_ROUNDS`` times.
 BACKOFF_FACTOR: float = 2.0
+
+#: A phase-plane profile still over a limit by more than this (relative) when the rounds
+#: run out is refused (:class:`~timescale.errors.NotAdmissibleError`); below it, the
+#: plan carries a warning with the excess.
+NOT_ADMISSIBLE_ABOVE: float = 1e-3
 BACKOFF_WINDOW: int = 1
 BACKOFF_RAMP: int = 4
 
-#: A grid cell whose cubic overshoots a limit by more than this (relative) is split in
-#: two rather than backed off (a finer cell follows the exact profile better: the
-#: overshoot falls as h^3 on smooth arcs), while the grid stays within
-#: ``REFINE_MAX_FACTOR`` times its first number of cells.
+#: A grid cell whose cubic overshoots a limit by more than this (relative) is split
+#: rather than backed off (a finer cell follows the exact profile better: the overshoot
+#: falls as h^3 on smooth arcs), into 2, 4 or 8 by the size of the overshoot (log_8 of
+#: its ratio to this), while the
+#: grid stays within ``REFINE_MAX_FACTOR`` times its first number of cells.
 REFINE_ABOVE: float = 1e-4
 REFINE_MAX_FACTOR: int = 8
-BACKOFF_ROUNDS: int = 12
+
+#: A cell is halved at most this many times (a graded end cell already starts 2^-12
+#: of a regular one), at most ``REFINE_MAX_LEVELS`` times in one round, and a slide
+#: along the joint-velocity limit at most ``REFINE_SLIDE_DEPTH`` times (then backed off).
+REFINE_MAX_DEPTH: int = 10
+REFINE_MAX_LEVELS: int = 3
+REFINE_SLIDE_DEPTH: int = 3
+BACKOFF_ROUNDS: int = 16
 
 #: An integration step is stiff when ``h * d(2 s''_bound)/dx < -STIFF_STEP``
 #: (explicit RK4 is stable up to about 2.8); the sweep then takes an implicit
