@@ -153,11 +153,14 @@ def check_case(case: Case) -> None:
         dynamics = project(robot, path, compiled=False)
         result = plan(dynamics, limits=case.plan_limits(), grid=case.grid)
     except InfeasiblePathError:
+        hypothesis.event("no plan exists (InfeasiblePathError)")
         return  # ours, and a correct answer: e.g. an end speed the limits cannot reach
     except TimescaleError as exc:
         if "position limits" in str(exc) or "waypoint" in str(exc):
+            hypothesis.event("spline leaves the joint limits")
             return  # a spline that leaves the joint limits between waypoints
         raise
+    hypothesis.event(f"planned, relation {case.relation}")
     prof = result.profile
     for name in ("s", "xa", "xb", "da", "db", "t"):
         assert np.all(np.isfinite(getattr(prof, name))), name

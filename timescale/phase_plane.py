@@ -778,10 +778,11 @@ def _mvc_slope(s, x_mvc, rows: ConstraintRows, constraints: PathConstraints) -> 
     on_velocity = x_mvc >= rows.x_velocity * (1 - 1e-9)
     if on_velocity.any():
         x_vel, dx_vel = constraints.velocity_curve(s)
+        finite = np.isfinite(x_vel)
         with np.errstate(invalid="ignore", divide="ignore"):
-            scale = np.where(np.isfinite(x_vel), rows.x_velocity / x_vel, 1.0)
+            scale = np.where(finite, rows.x_velocity / np.where(finite, x_vel, 1.0), 1.0)
         # the rows' curve is the velocity limit times a back-off factor that varies in s
-        exact = dx_vel * scale + x_vel * np.gradient(scale, s)
+        exact = dx_vel * scale + np.where(finite, x_vel, 0.0) * np.gradient(scale, s)
         slope[on_velocity] = exact[on_velocity]
     return slope
 
