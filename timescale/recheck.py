@@ -74,8 +74,8 @@ def dense_check(constraints: PathConstraints, trajectory: NominalTrajectory | Pa
     profile = trajectory.profile
     robot = constraints.dynamics.robot
     s, left = check_points(profile, factor)
-    right = trajectory.at_s(s[~left], side="right")
-    lft = trajectory.at_s(s[left], side="left")
+    right = trajectory.at_s(s[~left], side="right", with_time=False)
+    lft = trajectory.at_s(s[left], side="left", with_time=False)
     q = np.vstack([right.q, lft.q])
     qd = np.vstack([right.qd, lft.qd])
     qdd = np.vstack([right.qdd, lft.qdd])

@@ -99,15 +99,21 @@ class NominalTrajectory:
         _, ts, tsd, tsdd = self.time_table.T
         return np.interp(s, ts, tsd), np.interp(s, ts, tsdd)
 
-    def at_s(self, s: np.ndarray, side: str = "right") -> TrajectorySample:
-        """Everything at path parameters ``s`` (N,) (``t`` from the time law).
+    def at_s(self, s: np.ndarray, side: str = "right", with_time: bool = True
+             ) -> TrajectorySample:
+        """Everything at path parameters ``s`` (N,) (``t`` from the time law; NaN with
+        ``with_time=False``, which saves its quadrature).
 
         ``side`` picks the one-sided ``s''`` at a node where it jumps.
         """
         s = np.atleast_1d(np.asarray(s, dtype=float))
         sd, sdd = self.velocity_profile(s, side)
-        t = self.profile.time_at(s) if self.profile is not None else np.interp(
-            s, self.time_table[:, 1], self.time_table[:, 0])
+        if not with_time:
+            t = np.full(s.size, np.nan)
+        elif self.profile is not None:
+            t = self.profile.time_at(s)
+        else:
+            t = np.interp(s, self.time_table[:, 1], self.time_table[:, 0])
         return self._joints(t, s, sd, sdd)
 
     # -- in t ----------------------------------------------------------------
