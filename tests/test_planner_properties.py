@@ -145,22 +145,30 @@ def _toppra_optimum(case: Case, dynamics) -> float:
     return min(2 * t[1] - t[0], 2 * t[2] - t[1])
 
 
+def _event(text: str) -> None:
+    """Count the outcome in hypothesis' statistics (outside a hypothesis test: nothing)."""
+    try:
+        hypothesis.event(text)
+    except hypothesis.errors.InvalidArgument:
+        pass
+
+
 def check_case(case: Case) -> None:
     """Plan ``case`` and check every property (raises AssertionError on a violation)."""
     robot = case.robot_model()
     try:
         path = case.path()
-        dynamics = project(robot, path, compiled=False)
+        dynamics = project(robot, path)  # compiled once per robot (the path is data)
         result = plan(dynamics, limits=case.plan_limits(), grid=case.grid)
     except InfeasiblePathError:
-        hypothesis.event("no plan exists (InfeasiblePathError)")
+        _event("no plan exists (InfeasiblePathError)")
         return  # ours, and a correct answer: e.g. an end speed the limits cannot reach
     except TimescaleError as exc:
         if "position limits" in str(exc) or "waypoint" in str(exc):
-            hypothesis.event("spline leaves the joint limits")
+            _event("spline leaves the joint limits")
             return  # a spline that leaves the joint limits between waypoints
         raise
-    hypothesis.event(f"planned, relation {case.relation}")
+    _event(f"planned, relation {case.relation}")
     prof = result.profile
     for name in ("s", "xa", "xb", "da", "db", "t"):
         assert np.all(np.isfinite(getattr(prof, name))), name

@@ -24,7 +24,14 @@ import numpy as np
 
 from .constraints import ConstraintRows
 from .profile import PathProfile
-from .tolerances import BACKOFF_FACTOR, BACKOFF_RAMP, BACKOFF_WINDOW, CERTIFY_POINTS_PER_CELL
+from .tolerances import (
+    BACKOFF_CUSHION,
+    BACKOFF_FACTOR,
+    BACKOFF_MAX,
+    BACKOFF_RAMP,
+    BACKOFF_WINDOW,
+    CERTIFY_POINTS_PER_CELL,
+)
 
 
 @dataclass(frozen=True)
@@ -81,12 +88,15 @@ def row_ratios(rows: ConstraintRows, x: np.ndarray, sddot: np.ndarray) -> np.nda
 
 
 #: Points (as ``tau``) at which a cell the planner inserted is checked on its own.
-EXTRA_TAU = np.linspace(0.0, 1.0, 5)
+#: Closer at the ends, where a cubic that meets a curve at a node can overshoot it
+#: just before.
+EXTRA_TAU = np.array([0.0, 0.02, 0.06, 0.125, 0.25, 0.375, 0.5, 0.625, 0.75, 0.875, 0.94,
+                      0.98, 1.0])
 
 
 def extra_points(profile: PathProfile, grid: SubGrid) -> tuple[np.ndarray, np.ndarray]:
     """The profile cells that are not whole grid cells (the two parts of a cell split at a
-    crossing), and ``s`` at :data:`EXTRA_TAU` of each (cells, (cells * 5,)): a part can be
+    crossing), and ``s`` at :data:`EXTRA_TAU` of each (cells, (cells * 13,)): a part can be
     far shorter than the spacing of the grid's points, and is sampled on its own."""
     inserted = ~np.isin(profile.s, grid.s)
     cells = np.flatnonzero(inserted[1:] | inserted[:-1])
@@ -141,23 +151,33 @@ def _sampled(profile, rows, k, tau, s, groups, per_group):
     can fall between two points)."""
     x, dx = profile.evaluate(k, tau)
     ratio = row_ratios(rows, x, 0.5 * dx)
-    vel = np.sqrt(np.maximum(x, 0.0) / rows.x_velocity)
-    peaks = _parabola_peaks(np.column_stack([ratio, vel]).reshape(groups, per_group, -1),
-                            k.reshape(groups, per_group))
-    ratio = np.maximum(ratio, peaks[..., :-1].reshape(-1, ratio.shape[1]))
-    vel = np.maximum(vel, peaks[..., -1].reshape(-1))
+    # the velocity limit joint by joint: each ratio is smooth, their minimum over the
+    # joints (the curve x_velocity) has corners a parabola would round off
+    xv = rows.x_velocity[:, None] if rows.x_velocity_joints is None else rows.x_velocity_joints
+    joints = np.sqrt(np.maximum(x, 0.0)[:, None] / xv)
+    n_rows = ratio.shape[1]
+    peaks = _parabola_peaks(np.column_stack([ratio, joints]).reshape(groups, per_group, -1),
+                            k.reshape(groups, per_group), tau.reshape(groups, per_group)
+                            ).reshape(-1, n_rows + xv.shape[1])
+    ratio = np.maximum(ratio, peaks[:, :n_rows])
+    vel = np.maximum(joints, peaks[:, n_rows:]).max(axis=1)
     return k, ratio, vel, s
 
 
-def _parabola_peaks(values: np.ndarray, cell: np.ndarray) -> np.ndarray:
-    """Per sample (N, m + 1, R): the largest value of the parabola through it and its two
-    neighbours, on their interval (the sample itself at the ends, and where the three lie
-    in different profile cells: across a node the values may have a kink)."""
+def _parabola_peaks(values: np.ndarray, cell: np.ndarray, tau: np.ndarray) -> np.ndarray:
+    """Per sample (N, P, R): the largest value of the parabola through it and its two
+    neighbours (at positions ``tau`` (N, P)), on their interval (the sample itself at the
+    ends, and where the three lie in different profile cells: across a node the values
+    may have a kink)."""
     a, b, c = values[:, :-2], values[:, 1:-1], values[:, 2:]
-    curv = a - 2 * b + c                      # second difference (< 0 at a peak)
+    d1 = (tau[:, 1:-1] - tau[:, :-2])[..., None]
+    d2 = (tau[:, 2:] - tau[:, 1:-1])[..., None]
     with np.errstate(divide="ignore", invalid="ignore"):
-        offset = np.clip(0.5 * (a - c) / curv, -1.0, 1.0)      # vertex, in samples
-        top = b + 0.25 * (c - a) * offset
+        s1, s2 = (b - a) / d1, (c - b) / d2
+        curv = (s2 - s1) / (d1 + d2)           # f = b + slope (t - t1) + curv (t - t1)^2
+        slope = s2 - curv * d2
+        at = np.clip(-slope / (2 * curv), -d1, d2)
+        top = b + slope * at + curv * at * at
     same = (cell[:, :-2] == cell[:, 1:-1]) & (cell[:, 1:-1] == cell[:, 2:])
     inner = np.where(same[..., None] & (curv < 0) & np.isfinite(top), top, b)
     out = values.copy()
@@ -169,7 +189,20 @@ def _take(rows: ConstraintRows, idx: np.ndarray) -> ConstraintRows:
     return replace(rows, s=rows.s[idx], A=rows.A[idx], B=rows.B[idx], C=rows.C[idx],
                    D=rows.D[idx], x_velocity=rows.x_velocity[idx],
                    velocity_binding=None if rows.velocity_binding is None
-                   else rows.velocity_binding[idx])
+                   else rows.velocity_binding[idx],
+                   x_velocity_joints=None if rows.x_velocity_joints is None
+                   else rows.x_velocity_joints[idx])
+
+
+def _tightened(rows: ConstraintRows, mu: np.ndarray, mu_velocity: np.ndarray) -> ConstraintRows:
+    """``rows`` with each box shrunk to ``(1 - mu) [lo, hi]`` (the coefficients scaled by
+    ``1 / (1 - mu)``), but never so far that the row's value at rest (gravity, ``D``)
+    falls outside: ``mu`` stops at 90 % of the room ``D`` leaves."""
+    at_rest = np.maximum(rows.D / rows.hi, rows.D / rows.lo)      # |D| over its bound
+    mu = np.minimum(mu, 0.9 * np.maximum(1.0 - at_rest, 0.0))
+    scale = 1.0 / (1.0 - mu)
+    return replace(rows, A=rows.A * scale, B=rows.B * scale, C=rows.C * scale,
+                   D=rows.D * scale, x_velocity=rows.x_velocity * (1.0 - mu_velocity) ** 2)
 
 
 class Margins:
@@ -203,10 +236,8 @@ class Margins:
         """``rows`` (at the sub-grid points) with the margins applied."""
         if not self.active:
             return rows
-        scale = 1.0 / (1.0 - self._at_points(self.mu))
-        mv = self._at_points(self.mu_velocity[:, None])[:, 0]
-        return replace(rows, A=rows.A * scale, B=rows.B * scale, C=rows.C * scale,
-                       D=rows.D * scale, x_velocity=rows.x_velocity * (1.0 - mv) ** 2)
+        return _tightened(rows, self._at_points(self.mu),
+                          self._at_points(self.mu_velocity[:, None])[:, 0])
 
     def _per_grid_cell(self, profile: PathProfile, values: np.ndarray) -> np.ndarray:
         N = self.grid.s.size - 1
@@ -237,10 +268,7 @@ class Margins:
         if not self.active:
             return rows
         mu = np.column_stack([np.interp(rows.s, self.grid.s, m) for m in self.mu.T])
-        mv = np.interp(rows.s, self.grid.s, self.mu_velocity)
-        scale = 1.0 / (1.0 - mu)
-        return replace(rows, A=rows.A * scale, B=rows.B * scale, C=rows.C * scale,
-                       D=rows.D * scale, x_velocity=rows.x_velocity * (1.0 - mv) ** 2)
+        return _tightened(rows, mu, np.interp(rows.s, self.grid.s, self.mu_velocity))
 
     def widen(self, profile: PathProfile, cert: Certificate, tol: float,
               skip: np.ndarray | None = None) -> None:
@@ -267,7 +295,11 @@ class Margins:
         np.maximum.at(self._last, base, torque)
         velocity = np.maximum(cert.velocity_excess, np.where(stuck, torque, 0.0))
         excess = np.column_stack([cert.excess, velocity])
-        excess = np.where(excess > tol, excess, 0.0)
+        # (plus a cushion on the rows: the margin's own slope makes new errors of about a
+        # hundredth of it, which would otherwise take another round each; none on the
+        # velocity limit, whose slides follow the curve exactly)
+        cushion = np.r_[np.full(cert.excess.shape[1], BACKOFF_CUSHION), 0.0]
+        excess = np.where(excess > tol, excess + cushion, 0.0)
         per_cell = np.zeros((N, excess.shape[1]))
         np.maximum.at(per_cell, base, excess)
         if skip is not None:
@@ -284,8 +316,9 @@ class Margins:
             out = np.maximum(np.maximum((s[b] - flat) - s[lo:hi], s[lo:hi] - (s[b + 1] + flat)), 0)
             weight = 0.5 * (1.0 + np.cos(np.pi * np.minimum(out / ramp, 1.0)))
             np.maximum(add[lo:hi], weight[:, None] * per_cell[b][None, :], out=add[lo:hi])
-        self.mu = np.minimum(self.mu + BACKOFF_FACTOR * add[:, :-1], 0.5)
-        self.mu_velocity = np.minimum(self.mu_velocity + BACKOFF_FACTOR * add[:, -1], 0.5)
+        self.mu = np.minimum(self.mu + BACKOFF_FACTOR * add[:, :-1], BACKOFF_MAX)
+        self.mu_velocity = np.minimum(self.mu_velocity + BACKOFF_FACTOR * add[:, -1],
+                                      BACKOFF_MAX)
         self.rounds += 1
 
     def report(self) -> dict:

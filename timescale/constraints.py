@@ -78,6 +78,7 @@ class ConstraintRows:
     labels: tuple[str, ...] = field(default=())
     velocity_labels: tuple[str, ...] = field(default=())
     velocity_binding: np.ndarray | None = None
+    x_velocity_joints: np.ndarray | None = None
 
     @property
     def n_rows(self) -> int:
@@ -185,4 +186,4 @@ class PathConstraints:
             lo=np.concatenate(lo), hi=np.concatenate(hi), x_velocity=xv.min(axis=1),
             labels=self.labels,
             velocity_labels=tuple(f"velocity {j}" for j in self.dynamics.robot.joint_names),
-            velocity_binding=np.argmin(xv, axis=1))
+            velocity_binding=np.argmin(xv, axis=1), x_velocity_joints=xv)

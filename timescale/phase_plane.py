@@ -51,6 +51,7 @@ from .tolerances import (
     REFINE_MAX_FACTOR,
     REFINE_MAX_LEVELS,
     REFINE_SLIDE_DEPTH,
+    REFINE_VELOCITY_ABOVE,
     STIFF_STEP,
     ZERO_CROSSING_STEPS,
 )
@@ -189,6 +190,84 @@ def max_velocity_curve_c(rows: ConstraintRows, eps: np.ndarray) -> np.ndarray:
 _STEP_CACHE: dict[int, tuple] = {}
 
 
+def _bound_expr(xv, c4, lo, hi, eps, R: int, upper: bool):
+    """``u_max`` (``upper``) or ``u_min`` at ``s'^2 = xv`` from one point's coefficients
+    ``c4 = (A, B, C, D)`` (4R,), as SX; rows with ``|A| <= eps`` give -+1e300."""
+    A, B, C, D = (c4[j * R:(j + 1) * R] for j in range(4))
+    xv = ca.fmax(xv, 0)
+    rest = B * xv + C * ca.sqrt(xv) + D
+    up, dn = hi - rest, lo - rest
+    big = 1e300
+    out = []
+    for r in range(R):
+        pos, neg = A[r] > eps[r], A[r] < -eps[r]
+        safe = ca.if_else(pos + neg, A[r], 1)
+        if upper:
+            out.append(ca.if_else(pos, up[r] / safe, ca.if_else(neg, dn[r] / safe, big)))
+        else:
+            out.append(ca.if_else(pos, dn[r] / safe, ca.if_else(neg, up[r] / safe, -big)))
+    return ca.mmin(ca.vertcat(*out)) if upper else ca.mmax(ca.vertcat(*out))
+
+
+def _admissible_expr(xv, c4, lo, hi, eps, R: int):
+    """Whether some s'' satisfies every row at ``s'^2 = xv`` (below the MVC), as SX."""
+    A, B, C, D = (c4[j * R:(j + 1) * R] for j in range(4))
+    rest = B * ca.fmax(xv, 0) + C * ca.sqrt(ca.fmax(xv, 0)) + D
+    ok = xv >= 0
+    for r in range(R):
+        moving = (A[r] > eps[r]) + (A[r] < -eps[r]) > 0
+        slack = 1e-12 * ca.fabs(hi[r])
+        ok = ok * (moving + (lo[r] - rest[r] <= slack) * (hi[r] - rest[r] >= -slack) > 0)
+    lower = _bound_expr(xv, c4, lo, hi, eps, R, False)
+    upper = _bound_expr(xv, c4, lo, hi, eps, R, True)
+    return ok * (lower <= upper + 1e-12 * (1 + ca.fabs(lower) + ca.fabs(upper)))
+
+
+def _implicit_solver(R: int, upper: bool) -> ca.Function:
+    """``(x0, step, top, c4, lo, hi, eps) -> (y, admissible)``: the implicit Euler step
+    ``y = x0 + step 2 u(y)`` solved for ``y`` in ``[0, top]`` (MX, calls compact SX).
+
+    The residual ``g(y) = y - x0 - step 2 u(y)`` is increasing where the step is stiff
+    (that is what stiff means here), but ``u`` is a minimum of rows with kinks and huge
+    slopes: Newton can jump out of range, so this brackets the root and narrows it by
+    :data:`~timescale.tolerances.IMPLICIT_SOLVE_STEPS` Illinois steps (regula falsi,
+    halving a twice-kept end), generated as one loop rather than unrolled.
+    """
+    v = ca.SX.sym("v")
+    c4, lo, hi, eps = ca.SX.sym("c4", 4 * R), ca.SX.sym("lo", R), ca.SX.sym("hi", R), \
+        ca.SX.sym("eps", R)
+    x0, step = ca.SX.sym("x0"), ca.SX.sym("step")
+    params = ca.vertcat(x0, step, c4, lo, hi, eps)
+    residual = ca.Function("g", [v, params],
+                           [v - x0 - step * 2 * _bound_expr(v, c4, lo, hi, eps, R, upper)])
+    state = ca.SX.sym("state", 5)
+    a, b, ga, gb, side = ca.vertsplit(state)
+    m = ca.fmin(ca.fmax((a * gb - b * ga) / ca.if_else(gb != ga, gb - ga, 1), a), b)
+    gm = residual(m, params)
+    left = (gm < 0) == (ga < 0)          # the root lies in [m, b]
+    gb = ca.if_else(left * (side < 0), 0.5 * gb, gb)
+    ga = ca.if_else((1 - left) * (side > 0), 0.5 * ga, ga)
+    nxt = ca.vertcat(ca.if_else(left, m, a), ca.if_else(left, b, m),
+                     ca.if_else(left, gm, ga), ca.if_else(left, gb, gm),
+                     ca.if_else(left, -1, 1))
+    steps = ca.Function("illinois_step", [state, params], [nxt]).mapaccum(
+        "illinois", IMPLICIT_SOLVE_STEPS)
+    admissible = ca.Function("admissible", [v, params],
+                             [_admissible_expr(v, c4, lo, hi, eps, R)])
+    X0, STEP, TOP = ca.MX.sym("x0"), ca.MX.sym("step"), ca.MX.sym("top")
+    C4, LO, HI, EPS = ca.MX.sym("c4", 4 * R), ca.MX.sym("lo", R), ca.MX.sym("hi", R), \
+        ca.MX.sym("eps", R)
+    P = ca.vertcat(X0, STEP, C4, LO, HI, EPS)
+    g0, g_top = residual(0, P), residual(TOP, P)
+    states = steps(ca.vertcat(0, TOP, g0, g_top, 0), ca.repmat(P, 1, IMPLICIT_SOLVE_STEPS))
+    last = states[:, -1]
+    root = ca.if_else(ca.fabs(last[2]) <= ca.fabs(last[3]), last[0], last[1])
+    # no sign change: the root lies beyond an end of the bracket
+    y = ca.if_else(g0 >= 0, 0.0, ca.if_else(g_top <= 0, TOP, root))
+    return ca.Function(f"implicit_{'up' if upper else 'dn'}_{R}",
+                       [X0, STEP, TOP, C4, LO, HI, EPS], [y, admissible(y, P)])
+
+
 def _step_functions(R: int):
     """RK4 steps of ``dx/ds = 2 u_max`` (forward) and ``2 u_min`` (backward), clamped."""
     if R in _STEP_CACHE:
@@ -200,32 +279,10 @@ def _step_functions(R: int):
 
 
     def bound(xv, point, upper):
-        A, B, C, D = (coef[(4 * point + j) * R:(4 * point + j + 1) * R] for j in range(4))
-        xv = ca.fmax(xv, 0)
-        rest = B * xv + C * ca.sqrt(xv) + D
-        up, dn = hi - rest, lo - rest
-        big = 1e300
-        out = []
-        for r in range(R):
-            pos, neg = A[r] > eps[r], A[r] < -eps[r]
-            safe = ca.if_else(pos + neg, A[r], 1)
-            if upper:
-                out.append(ca.if_else(pos, up[r] / safe, ca.if_else(neg, dn[r] / safe, big)))
-            else:
-                out.append(ca.if_else(pos, dn[r] / safe, ca.if_else(neg, up[r] / safe, -big)))
-        return ca.mmin(ca.vertcat(*out)) if upper else ca.mmax(ca.vertcat(*out))
+        return _bound_expr(xv, coef[4 * point * R:4 * (point + 1) * R], lo, hi, eps, R, upper)
 
     def admissible(xv, point):
-        """Whether some s'' satisfies every row at ``(point, xv)``: below the MVC."""
-        A, B, C, D = (coef[(4 * point + j) * R:(4 * point + j + 1) * R] for j in range(4))
-        rest = B * ca.fmax(xv, 0) + C * ca.sqrt(ca.fmax(xv, 0)) + D
-        ok = xv >= 0
-        for r in range(R):
-            moving = (A[r] > eps[r]) + (A[r] < -eps[r]) > 0
-            slack = 1e-12 * ca.fabs(hi[r])
-            ok = ok * (moving + (lo[r] - rest[r] <= slack) * (hi[r] - rest[r] >= -slack) > 0)
-        lower, upper_ = bound(xv, point, False), bound(xv, point, True)
-        return ok * (lower <= upper_ + 1e-12 * (1 + ca.fabs(lower) + ca.fabs(upper_)))
+        return _admissible_expr(xv, coef[4 * point * R:4 * (point + 1) * R], lo, hi, eps, R)
 
     fns = []
     args = [x, coef, lo, hi, eps, h]
@@ -252,47 +309,6 @@ def _step_functions(R: int):
             stiff = stiff + (h * ca.substitute(slope, y, xv) < -STIFF_STEP)
         stiff = stiff > 0
 
-        def implicit_euler(x0, point, step, top, upper=upper):
-            """Solve ``y = x0 + step 2 u(point, y)`` for ``y`` in ``[0, top]``.
-
-            The residual ``g(y) = y - x0 - step 2 u(y)`` is increasing where the step is
-            stiff (that is what stiff means here), but ``u`` is a minimum of rows with
-            kinks and huge slopes: Newton can jump out of range, so this brackets the root
-            and narrows it by Illinois steps (regula falsi, halving a twice-kept end).
-            """
-            def g(v):
-                return v - x0 - step * 2 * bound(v, point, upper)
-
-            a, b = ca.SX(0.0), top
-            ga, gb = g(a), g(b)
-            side = ca.SX(0.0)
-            for _ in range(IMPLICIT_SOLVE_STEPS):
-                m = ca.fmin(ca.fmax((a * gb - b * ga) / ca.if_else(gb != ga, gb - ga, 1), a), b)
-                gm = g(m)
-                left = (gm < 0) == (ga < 0)          # the root lies in [m, b]
-                gb = ca.if_else(left * (side < 0), 0.5 * gb, gb)
-                ga = ca.if_else((1 - left) * (side > 0), 0.5 * ga, ga)
-                a, ga = ca.if_else(left, m, a), ca.if_else(left, gm, ga)
-                b, gb = ca.if_else(left, b, m), ca.if_else(left, gb, gm)
-                side = ca.if_else(left, -1, 1)
-            root = ca.if_else(ca.fabs(ga) <= ca.fabs(gb), a, b)
-            # no sign change: the root lies beyond an end of the bracket
-            return ca.if_else(g(ca.SX(0.0)) >= 0, 0.0, ca.if_else(g(top) <= 0, top, root))
-
-        cap = ca.SX.sym("cap")
-        top = 2 * ca.fmax(ca.fmax(x, cap), 1e-300)
-        full = implicit_euler(x, 2, h, top)
-        half = implicit_euler(x, 1, 0.5 * h, top)
-        halves = implicit_euler(half, 2, 0.5 * h, top)
-        implicit_ok = admissible(full, 2) * admissible(half, 1) * admissible(halves, 2)
-        # extrapolate only where the two estimates agree (to 10 %); where the bound
-        # changes too fast in the cell for that, the two half steps are the estimate
-        agree = ca.fabs(halves - full) <= 0.1 * ca.fmax(halves, 1e-300)
-        extrapolated = ca.if_else(agree, 2 * halves - full, halves)
-        # (an implicit solution above the MVC at the cell's middle makes the half steps
-        # meaningless; the full step is then the estimate, clamped to the cap after)
-        richardson = ca.if_else(implicit_ok, extrapolated, ca.if_else(
-            full > 0, full, x + h * 2 * bound(x, 0, upper)))
         # One Euler step with the bound at the node that decides the transition: the
         # start for the forward sweep (reachability), the target for the backward one
         # (controllability: from x at s_k, braking as hard as s_k allows).  Where the
@@ -303,11 +319,29 @@ def _step_functions(R: int):
         euler = x + h * 2 * bound(x, 0 if upper else 2, upper)
         f_explicit = ca.Function(f"{name}_rk4_{R}", args, [explicit, stiff, euler], names,
                                  ["x_next", "stiff", "euler"])
-        f_implicit = ca.Function(f"{name}_implicit_{R}", [*args, cap], [richardson],
-                                 [*names, "cap"], ["x_next"])
-        # the implicit step runs only where the explicit one is flagged stiff
+        # the implicit step (MX: its solver is a loop, not unrolled), run only where the
+        # explicit one is flagged stiff
         mx = [ca.MX.sym(n_, a.shape[0]) for n_, a in zip(names, args)]
         mcap = ca.MX.sym("cap")
+        X, COEF, LO, HI, EPS, H = mx
+        point = {p: COEF[4 * p * R:4 * (p + 1) * R] for p in range(3)}
+        solve = _implicit_solver(R, upper)
+        start = ca.Function(f"bound_{name}_{R}", [x, coef, lo, hi, eps],
+                            [bound(x, 0, upper)])
+        top = 2 * ca.fmax(ca.fmax(X, mcap), 1e-300)
+        full, ok_full = solve(X, H, top, point[2], LO, HI, EPS)
+        half, ok_half = solve(X, 0.5 * H, top, point[1], LO, HI, EPS)
+        halves, ok_halves = solve(half, 0.5 * H, top, point[2], LO, HI, EPS)
+        # extrapolate only where the two estimates agree (to 10 %); where the bound
+        # changes too fast in the cell for that, the two half steps are the estimate;
+        # an implicit solution above the MVC at the cell's middle makes the half steps
+        # meaningless: the full step is then the estimate, clamped to the cap after
+        agree = ca.fabs(halves - full) <= 0.1 * ca.fmax(halves, 1e-300)
+        extrapolated = ca.if_else(agree, 2 * halves - full, halves)
+        richardson = ca.if_else(ok_full * ok_half * ok_halves, extrapolated, ca.if_else(
+            full > 0, full, X + H * 2 * start(X, COEF, LO, HI, EPS)))
+        f_implicit = ca.Function(f"{name}_implicit_{R}", [*mx, mcap], [richardson],
+                                 [*names, "cap"], ["x_next"])
         rk, st, eu = f_explicit(*mx)
         free = ca.fmax(ca.if_else(st, f_implicit(*mx, mcap), rk, True), 0)
         plausible = (eu > 0) * (eu <= 1e3 * ca.fmax(mcap, mx[0]))  # (not a row's 1e300)
@@ -506,15 +540,21 @@ def plan_phase_plane(constraints: PathConstraints, grid: int = 1000) -> PathProf
         levels = np.where(excess > REFINE_ABOVE, np.clip(np.ceil(
             np.log(np.maximum(excess, REFINE_ABOVE) / REFINE_ABOVE) / np.log(8.0)), 1,
             REFINE_MAX_LEVELS), 0)
+        # over the joint-velocity limit curve (a cubic across a smooth curve: the error
+        # falls as h^4) one halving per round, from far smaller overshoots: backing the
+        # curve off instead would dip the profile under it, which a requested end speed
+        # on the curve may not allow
+        vel_excess = np.zeros(depth.size)
+        np.maximum.at(vel_excess, grid_cell, cert.velocity_excess)
+        levels = np.where((levels == 0) & (vel_excess > REFINE_VELOCITY_ABOVE), 1, levels)
         levels = np.minimum(levels, REFINE_MAX_DEPTH - depth).astype(int)
         pieces = 2 ** levels
         if (pieces - 1).sum() > max_cells - (sub.s.size - 1):
             levels[:], pieces[:] = 0, 1  # the grid has grown as far as it may: back off
         split = levels > 0
-        if not split.any():
-            margins.widen(profile, cert, CERTIFY_TOLERANCE)
-        else:  # refine first; back off only what refining leaves
-            margins.rounds += 1
+        # cells refined this round are not backed off; the others are, at once
+        margins.widen(profile, cert, CERTIFY_TOLERANCE, skip=split)
+        if split.any():
             frac = [np.arange(1, p) / p for p in pieces[split]]
             h = np.diff(sub.s)[split]
             inserted = np.concatenate([sub.s[:-1][split][i] + f * h[i] for i, f in
@@ -652,7 +692,9 @@ def _check_no_standstill(s, x, rows: ConstraintRows, constraints: PathConstraint
 def _subset(rows: ConstraintRows, idx: np.ndarray) -> ConstraintRows:
     return replace(rows, s=rows.s[idx], A=rows.A[idx], B=rows.B[idx], C=rows.C[idx],
                    D=rows.D[idx], x_velocity=rows.x_velocity[idx],
-                   velocity_binding=rows.velocity_binding[idx])
+                   velocity_binding=rows.velocity_binding[idx],
+                   x_velocity_joints=None if rows.x_velocity_joints is None
+                   else rows.x_velocity_joints[idx])
 
 
 def _assemble(s, x, x_free, K, K_free, x_mvc, rows, eps, breaks, stiff,

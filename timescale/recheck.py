@@ -57,7 +57,8 @@ def check_points(profile: PathProfile, factor: int = DENSE_CHECK_FACTOR
     nodes twice (left and right), others once."""
     uniform = np.linspace(profile.s0, profile.sf, factor * profile.grid + 1)
     # and inside every cell, however short (the planner inserts cells at crossings)
-    own = (profile.s[:-1, None] + np.array([0.25, 0.5, 0.75]) * profile.h[:, None]).ravel()
+    own = (profile.s[:-1, None] + np.array([0.05, 0.25, 0.5, 0.75, 0.95])
+           * profile.h[:, None]).ravel()
     inner = np.unique(np.concatenate([uniform, own]))
     inner = inner[~np.isin(inner, profile.s)]
     s = np.concatenate([inner, profile.s, profile.s])

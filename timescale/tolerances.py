@@ -54,7 +54,7 @@ CERTIFY_POINTS_PER_CELL: int = 8
 
 #: A phase-plane profile is accepted when no limit ratio at those points exceeds
 #: ``1 + CERTIFY_TOLERANCE``; elsewhere its cells are backed off.
-CERTIFY_TOLERANCE: float = 1e-10
+CERTIFY_TOLERANCE: float = 1e-9
 
 #: Back-off: a cell that exceeds a limit by ``e`` (relative) has that limit tightened
 #: by ``BACKOFF_FACTOR * e`` over itself and ``BACKOFF_WINDOW`` grid cells either side,
@@ -62,12 +62,21 @@ CERTIFY_TOLERANCE: float = 1e-10
 #: ``BACKOFF_ROUNDS`` times.
 BACKOFF_FACTOR: float = 2.0
 
+#: The largest back-off (relative): a stretch the cubic cells cannot follow at full
+#: speed may be planned down to 5 % of its limits, which slows it to a crawl; crawling
+#: (``s'' ~ 0``, ``s'^2`` small) holds every limit that gravity alone does not exceed.
+BACKOFF_MAX: float = 0.95
+
 #: A phase-plane profile still over a limit by more than this (relative) when the rounds
-#: run out is refused (:class:`~timescale.errors.NotAdmissibleError`); below it, the
-#: plan carries a warning with the excess.
-NOT_ADMISSIBLE_ABOVE: float = 1e-3
+#: run out is refused (:class:`~timescale.errors.NotAdmissibleError`): the issue's bound
+#: on the exported trajectory; below it, the plan carries a warning with the excess.
+NOT_ADMISSIBLE_ABOVE: float = 1e-6
 BACKOFF_WINDOW: int = 1
 BACKOFF_RAMP: int = 4
+
+#: Added to every excess that is backed off (relative): the margin's own slope makes
+#: new errors of about a hundredth of it, which the cushion covers in the same round.
+BACKOFF_CUSHION: float = 1e-7
 
 #: A grid cell whose cubic overshoots a limit by more than this (relative) is split
 #: rather than backed off (a finer cell follows the exact profile better: the overshoot
@@ -77,13 +86,16 @@ BACKOFF_RAMP: int = 4
 REFINE_ABOVE: float = 1e-4
 REFINE_MAX_FACTOR: int = 8
 
+#: An overshoot of the joint-velocity limit itself is refined from this size on.
+REFINE_VELOCITY_ABOVE: float = 1e-7
+
 #: A cell is halved at most this many times (a graded end cell already starts 2^-12
 #: of a regular one), at most ``REFINE_MAX_LEVELS`` times in one round, and a slide
 #: along the joint-velocity limit at most ``REFINE_SLIDE_DEPTH`` times (then backed off).
 REFINE_MAX_DEPTH: int = 10
 REFINE_MAX_LEVELS: int = 3
 REFINE_SLIDE_DEPTH: int = 3
-BACKOFF_ROUNDS: int = 16
+BACKOFF_ROUNDS: int = 24
 
 #: An integration step is stiff when ``h * d(2 s''_bound)/dx < -STIFF_STEP``
 #: (explicit RK4 is stable up to about 2.8); the sweep then takes an implicit
