@@ -15,7 +15,8 @@ is planned once by each tool, so nothing is re-used but what a process keeps
 * ``toppra``: ``TOPPRA`` + ``ParametrizeConstAccel`` on the same path (instance
   built each call), at N = 1000, and at "equal accuracy": the first N in 1000,
   2000, 4000, ... whose time is within 0.1 % of ours (ours holds its limits at every
-  instant; toppra's are checked at its grid points only).
+  instant; toppra's are checked at its grid points only: the last column re-checks
+  its exported motion the same way as ours).
 
 The first plan() in a fresh process (``python -c``, libraries already on disk) is
 timed separately: it includes importing timescale and loading the compiled code.
@@ -35,6 +36,8 @@ import numpy as np
 from timescale import load_robot, spline_path
 from timescale.constraints import Limits
 from timescale.planning import plan
+from timescale.profile import PathProfile
+from timescale.recheck import dense_check
 from timescale.toppra_reference import solve_toppra
 
 ROBOTS = {"ur5": [12.0] * 6, "panda": [10.0] * 7}
@@ -71,6 +74,15 @@ def first_call_seconds(robot_name: str, waypoints: int) -> float:
     return float(out.stdout.strip().splitlines()[-1])
 
 
+def toppra_check(constraints, result) -> float:
+    """The same independent re-check as ours (Pinocchio on the exported motion, densely)
+    of toppra's parameterisation: constant s'' per grid cell, as its parametriser has."""
+    x = result.sdot**2
+    chord = np.diff(x) / np.diff(result.grid)
+    profile = PathProfile(result.grid, x[:-1], x[1:], chord, chord, "toppra", result.grid.size - 1)
+    return dense_check(constraints, profile).max_ratio
+
+
 def equal_accuracy(robot, path, limits, target: float) -> tuple[int, float, float]:
     """toppra at N = 1000, 2000, ... until within 0.1 % of ``target``: (N, time, T)."""
     n = 1000
@@ -89,22 +101,25 @@ def main() -> None:
     counts = [int(k) for k in args.waypoints.split(",")]
     print("| robot | waypoints | timescale plan(), new path | toppra N=1000 | ratio "
           "| toppra at equal accuracy (N) | ratio | timescale first call, fresh process "
-          "| max ratio (ours, dense) |")
-    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|")
+          "| T toppra(1000) / T ours | max ratio, dense: ours | toppra(1000) |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for name, acc in ROBOTS.items():
         robot = load_robot(name, damping=0.0)
         limits = Limits(acceleration=acc)
         rng = np.random.default_rng(20261214)
         plan(robot, random_path(robot, 5, rng), limits)  # load the robot's libraries once
         for k in counts:
-            ours, theirs, equal, ns, worst = [], [], [], [], 0.0
+            ours, theirs, equal, ns, worst, rel, worst_top = [], [], [], [], 0.0, [], 0.0
             for _ in range(args.repeat):
                 path = random_path(robot, k, rng)
                 t0 = time.perf_counter()
                 result = plan(robot, path, limits)
                 ours.append(time.perf_counter() - t0)
                 worst = max(worst, result.check.max_ratio)
-                theirs.append(solve_toppra(robot, path, limits, grid=1000).solve_time)
+                top = solve_toppra(robot, path, limits, grid=1000)
+                theirs.append(top.solve_time)
+                rel.append(top.traversal_time / result.traversal_time)
+                worst_top = max(worst_top, toppra_check(result.constraints, top))
                 n, t_eq, _ = equal_accuracy(robot, path, limits, result.traversal_time)
                 equal.append(t_eq)
                 ns.append(n)
@@ -112,7 +127,8 @@ def main() -> None:
             first = first_call_seconds(name, k)
             print(f"| {name} | {k} | {t_ours * 1e3:.1f} ms | {t_top * 1e3:.1f} ms | "
                   f"{t_top / t_ours:.2f}× | {t_eq * 1e3:.1f} ms ({int(np.median(ns))}) | "
-                  f"{t_eq / t_ours:.2f}× | {first:.2f} s | {worst:.9f} |", flush=True)
+                  f"{t_eq / t_ours:.2f}× | {first:.2f} s | {np.median(rel):.5f} | "
+                  f"{worst:.9f} | {worst_top:.4f} |", flush=True)
 
 
 if __name__ == "__main__":
