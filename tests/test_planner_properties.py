@@ -6,7 +6,10 @@ URDF velocity limits; + random acceleration limits), a torque scale in [0.3, 2],
 free or given end speeds (a natural spline, where ``f' != 0`` at the ends) and a grid
 (100 or 1000 cells), and checks what holds for every plan:
 
-* no exception but ours (:class:`timescale.TimescaleError`); no NaN anywhere;
+* no exception but :class:`~timescale.phase_plane.InfeasiblePathError` (a correct "no
+  plan exists") and :class:`~timescale.errors.PathError` for a spline that leaves the
+  joint limits between its waypoints - a refusal of a feasible path
+  (``NotAdmissibleError``) fails the test; no NaN anywhere;
 * the independent dense re-check (Pinocchio on the exported trajectory, both sides of
   every node) finds every limit ratio <= 1 + 1e-6;
 * the plan is never faster than the optimum: not below toppra's time extrapolated in N
@@ -38,6 +41,7 @@ import pytest
 
 from timescale import TimescaleError, load_robot, spline_path
 from timescale.constraints import Limits
+from timescale.errors import PathError
 from timescale.phase_plane import InfeasiblePathError
 from timescale.planning import plan
 from timescale.projection import project
@@ -112,8 +116,11 @@ def cases(draw) -> Case:
                                      min_size=k, max_size=k)))
     # waypoints around a centre in the middle of the range, inside 80 % of it
     mid, span = 0.5 * (lo + hi), hi - lo
-    wp = mid + span * (0.4 * (centre - 0.5) + 0.5 * (offsets - 0.5))
-    wp = np.clip(wp, lo + 0.1 * span, hi - 0.1 * span)
+    wp = mid + span * (0.4 * (centre - 0.5) + 0.45 * (offsets - 0.5))
+    # (plus a ramp of 5 % of the range along the path, so that no two waypoints
+    # coincide when hypothesis draws equal offsets)
+    wp = wp + span * 0.05 * (np.arange(k)[:, None] / (k - 1) - 0.5)
+    wp = np.clip(wp, lo + 0.05 * span, hi - 0.05 * span)
     kind = draw(st.sampled_from(["torque", "velocity", "acceleration"]))
     acc = None
     if kind == "acceleration":
@@ -163,10 +170,13 @@ def check_case(case: Case) -> None:
     except InfeasiblePathError:
         _event("no plan exists (InfeasiblePathError)")
         return  # ours, and a correct answer: e.g. an end speed the limits cannot reach
-    except TimescaleError as exc:
-        if "position limits" in str(exc) or "waypoint" in str(exc):
+    except PathError as exc:
+        if "position limits" in str(exc) or "outside its limits" in str(exc):
             _event("spline leaves the joint limits")
             return  # a spline that leaves the joint limits between waypoints
+        if "same point" in str(exc):
+            _event("two waypoints clipped to the same point")
+            return  # the generator's clipping made a degenerate path
         raise
     _event(f"planned, relation {case.relation}")
     prof = result.profile
@@ -178,8 +188,12 @@ def check_case(case: Case) -> None:
     assert check.max_ratio <= DENSE, (check, prof.info.get("backoff"))
     T = result.traversal_time
     if not case.friction and case.start_speed == 0 and case.end_speed == 0:
-        optimum = _toppra_optimum(case, dynamics)
-        assert T >= optimum * (1 - 5e-4), (T, optimum)
+        try:
+            optimum = _toppra_optimum(case, dynamics)
+        except TimescaleError:  # toppra found no parameterisation: nothing to compare
+            _event("toppra found no parameterisation (ours did)")
+        else:
+            assert T >= optimum * (1 - 5e-4), (T, optimum)
     if case.relation == "tighten":
         j = int(np.argmax(np.abs(result.trajectory.at_s(prof.s).tau).max(axis=0)
                           / result.constraints.torque_max))
