@@ -36,8 +36,11 @@ from dataclasses import dataclass, field
 from functools import cache
 from pathlib import Path
 
+import hypothesis  # noqa: E402  (a test dependency: pip install ".[test]")
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
 
 from timescale import TimescaleError, load_robot, spline_path
 from timescale.constraints import Limits
@@ -45,10 +48,6 @@ from timescale.errors import PathError
 from timescale.phase_plane import InfeasiblePathError
 from timescale.planning import plan
 from timescale.projection import project
-
-hypothesis = pytest.importorskip("hypothesis")
-from hypothesis import HealthCheck, given, settings  # noqa: E402
-from hypothesis import strategies as st  # noqa: E402
 
 settings.register_profile("ci", max_examples=18, deadline=None, derandomize=True,
                           suppress_health_check=[HealthCheck.too_slow], print_blob=True)
