@@ -246,6 +246,12 @@ class Margins:
         np.maximum.at(out, base, values)
         return out
 
+    @property
+    def last_excess(self) -> np.ndarray:
+        """Per grid cell (N,), the largest row excess the last back-off round saw (inf
+        before any)."""
+        return self._last
+
     def worst_excess(self, profile: PathProfile, cert: Certificate) -> np.ndarray:
         """Per grid cell (N,), the largest excess of any profile cell in it, any limit."""
         worst = np.maximum(cert.excess.max(axis=1, initial=0.0), cert.velocity_excess)

@@ -547,6 +547,11 @@ def plan_phase_plane(constraints: PathConstraints, grid: int = 1000) -> PathProf
         vel_excess = np.zeros(depth.size)
         np.maximum.at(vel_excess, grid_cell, cert.velocity_excess)
         levels = np.where((levels == 0) & (vel_excess > REFINE_VELOCITY_ABOVE), 1, levels)
+        # a cell whose overshoot the last round's back-off did not halve is refined too:
+        # backing off more would only move the profile further from what its cubic can
+        # follow there (seen: an overshoot growing by a quarter each round)
+        stuck = (excess > 1e2 * CERTIFY_TOLERANCE) & (excess > 0.5 * margins.last_excess)
+        levels = np.where((levels == 0) & stuck, 1, levels)
         levels = np.minimum(levels, REFINE_MAX_DEPTH - depth).astype(int)
         pieces = 2 ** levels
         if (pieces - 1).sum() > max_cells - (sub.s.size - 1):
