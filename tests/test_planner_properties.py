@@ -14,12 +14,13 @@ free or given end speeds (a natural spline, where ``f' != 0`` at the ends) and a
   every node) finds every limit ratio <= 1 + 1e-6;
 * the plan is never faster than the optimum: not below toppra's time extrapolated in N
   (toppra with its constant-acceleration parametriser converges as 1/N from above;
-  2 T(2N) - T(N), the lower of N = 1000 and 2000) by more than 0.05 %;
+  2 T(2N) - T(N), the lowest of N = 1000, 2000, 4000) by more than 0.05 %;
 * one metamorphic relation, drawn per example: tightening a torque limit by 10 % never
-  lowers T; scaling torques, inertias and friction by 1e-3 or 1e3 leaves T unchanged
-  (1e-9); with gravity and friction off, torque limits x lambda give T / sqrt(lambda) (1e-9).
+  lowers T (below what the base plan reports it lost to backing off); scaling torques,
+  inertias and friction by 1e-3 or 1e3 leaves T unchanged (1e-9); with gravity and
+  friction off, torque limits x lambda give T / sqrt(lambda) (1e-9).
 
-Profiles: ``HYPOTHESIS_PROFILE=ci`` (the default, 18 examples, about 70 s) and
+Profiles: ``HYPOTHESIS_PROFILE=ci`` (the default, 18 examples, about 40 s) and
 ``HYPOTHESIS_PROFILE=long`` (400 examples, about 10 minutes) for local runs:
 
     HYPOTHESIS_PROFILE=long python -m pytest tests/test_planner_properties.py -q
@@ -136,8 +137,8 @@ def cases(draw) -> Case:
 
 
 def _toppra_optimum(case: Case, dynamics) -> float:
-    """toppra's time at N = 1000, 2000, 4000, extrapolated to N -> infinity as 1/N:
-    the lower of ``2 T(2N) - T(N)`` for the two pairs.  (Where toppra is not yet in its
+    """toppra's time at N = 1000, 2000, 4000, 8000, extrapolated to N -> infinity as 1/N:
+    the lowest of ``2 T(2N) - T(N)`` for the three pairs.  (Where toppra is not yet in its
     1/N regime, e.g. a spline with two close waypoints, the first pair alone lands above
     the optimum: planar2, 0.71456 s, while toppra itself still reads 0.71420 s at
     N = 16000 and the optimum is about 0.71400 s.)"""
@@ -147,8 +148,8 @@ def _toppra_optimum(case: Case, dynamics) -> float:
     limits = case.plan_limits()
     t = [solve_toppra(robot, path, limits, grid=n,
                       parametrizer="ParametrizeConstAccel").traversal_time
-         for n in (1000, 2000, 4000)]
-    return min(2 * t[1] - t[0], 2 * t[2] - t[1])
+         for n in (1000, 2000, 4000, 8000)]
+    return min(2 * t[k + 1] - t[k] for k in range(3))
 
 
 def _event(text: str) -> None:
@@ -203,7 +204,10 @@ def check_case(case: Case) -> None:
                       grid=case.grid).traversal_time
         except InfeasiblePathError:
             return  # tighter limits may leave no plan: "never faster" holds trivially
-        assert t2 >= T * (1 - 1e-6), (T, t2)
+        # (the base plan may have lost time backing off where its cells could not follow
+        # the optimum: what the tighter plan may not beat is the base plan less that loss)
+        lost = max(result.profile.info["backoff"]["relative_time_cost"], 0.0)
+        assert t2 >= T / (1 + lost) * (1 - 1e-6), (T, t2, lost)
     elif case.relation == "units":
         for lam in (1e-3, 1e3):
             scaled = (robot.with_scaled_inertia(lam).with_friction(robot.damping * lam)

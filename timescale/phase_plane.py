@@ -50,6 +50,7 @@ from .tolerances import (
     REFINE_MAX_DEPTH,
     REFINE_MAX_FACTOR,
     REFINE_MAX_LEVELS,
+    REFINE_MIN_BUDGET,
     REFINE_SLIDE_DEPTH,
     REFINE_VELOCITY_ABOVE,
     STIFF_STEP,
@@ -501,7 +502,7 @@ def plan_phase_plane(constraints: PathConstraints, grid: int = 1000) -> PathProf
     rows_all = constraints.rows(sub.points)
     eps = constraints.zero_inertia_eps
     margins = Margins(sub, rows_all.n_rows, (path.sf - path.s0) / grid)
-    max_cells = REFINE_MAX_FACTOR * (sub.s.size - 1)
+    max_cells = REFINE_MAX_FACTOR * max(sub.s.size - 1, REFINE_MIN_BUDGET)
     depth = np.zeros(sub.s.size - 1, dtype=int)  # how often each cell has been halved
     first_time = None
     warnings: list[str] = []

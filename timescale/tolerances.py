@@ -86,6 +86,10 @@ BACKOFF_CUSHION: float = 1e-7
 REFINE_ABOVE: float = 1e-4
 REFINE_MAX_FACTOR: int = 8
 
+#: ... counted from at least this many cells, so that a coarse grid (say 100) may still
+#: refine where it must rather than back off whole stretches.
+REFINE_MIN_BUDGET: int = 1000
+
 #: An overshoot of the joint-velocity limit itself is refined from this size on.
 REFINE_VELOCITY_ABOVE: float = 1e-7
 
