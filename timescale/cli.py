@@ -84,6 +84,12 @@ def _parser() -> argparse.ArgumentParser:
                     help="ignore the joint velocity limits")
     pl.add_argument("--acceleration-limits", metavar="A1,...,An",
                     help="joint acceleration limits, one per joint (rad/s^2 or m/s^2)")
+    pl.add_argument("--tool-speed", type=float, metavar="V",
+                    help="also limit the Cartesian speed of a tool point to V m/s "
+                         "(the last joint's frame origin, or --tool-joint/--tool-offset)")
+    pl.add_argument("--tool-joint", metavar="JOINT", help="the tool point's joint frame")
+    pl.add_argument("--tool-offset", metavar="X,Y,Z", default="0,0,0",
+                    help="the tool point in that frame, m (default 0,0,0)")
     pl.add_argument("--out", metavar="FILE.npz|FILE.csv", help="write the trajectory")
     pl.add_argument("--dt", type=float, default=0.001,
                     help="time step of --out FILE.csv rows, s (default 0.001)")
@@ -235,7 +241,14 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     _check_outputs(args, (".npz", ".csv"))
     robot, path = load_robot(args.robot), load_path(args.path)
     limits = Limits(torque_scale=args.torque_scale, velocity=args.velocity, acceleration=acc)
-    result = plan(robot, path, limits, method=args.method, grid=args.grid)
+    extra = []
+    if args.tool_speed is not None:
+        from .constraint_kinds import ToolSpeed
+
+        offset = _parse_floats(args.tool_offset, "--tool-offset")
+        extra.append(ToolSpeed(robot, args.tool_speed, joint=args.tool_joint, offset=offset))
+    result = plan(robot, path, limits, method=args.method, grid=args.grid,
+                  extra_constraints=extra)
     if args.out:
         result.trajectory.save(args.out, dt=args.dt)
     if args.plot:
@@ -250,6 +263,7 @@ def _cmd_plan(args: argparse.Namespace) -> int:
              f"at s = {result.check.worst_torque_s:.4g}), joint velocity "
              f"{result.check.max_velocity_ratio:.9f}, acceleration "
              f"{result.check.max_acceleration_ratio:.9f}"]
+    lines += [f"  {label}: max ratio {value:.9f}" for label, value in result.check.others.items()]
     backoff = result.profile.info.get("backoff")
     if backoff and backoff["rounds"]:
         lines.append(f"admissible between grid points: {backoff['cells']} cells backed off in "

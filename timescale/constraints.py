@@ -1,6 +1,7 @@
 """Limits along a path in one coefficient form, for every planner.
 
-Each constraint row ``r`` reads
+The kinds of limit are objects (:mod:`timescale.constraint_kinds`); this module
+stacks them.  Each constraint row ``r`` reads
 
     lo_r <= A_r(s) s'' + B_r(s) s'^2 + C_r(s) s' + D_r(s) <= hi_r
 
@@ -8,7 +9,8 @@ Each constraint row ``r`` reads
 * joint accelerations (optional): ``q'' = f' s'' + f'' s'^2``, so
   ``(f', f'', 0, 0)``, ``[-qdd_max, qdd_max]``;
 
-and joint velocities (optional) bound ``s'`` alone: ``|f'_i(s)| s' <= qd_max_i``.
+and joint velocities (optional) bound ``s'`` alone: ``|f'_i(s)| s' <= qd_max_i``, as
+does a tool speed ``|J(f) f'| s' <= v_max`` (an extra constraint).
 This is toppra's single coefficient form, with the viscous term ``C s'`` kept
 explicit (toppra has no room for it).
 """
@@ -21,6 +23,7 @@ from functools import cached_property
 
 import numpy as np
 
+from .constraint_kinds import Constraint, JointAcceleration, JointTorque, JointVelocity
 from .errors import TimescaleError
 from .projection import PathSample, ProjectedDynamics
 from .tolerances import PATH_LIMIT_CHECK_POINTS, ZERO_INERTIA_RELATIVE
@@ -106,32 +109,44 @@ class ConstraintRows:
 class PathConstraints:
     """The constraint rows of a robot along a path under :class:`Limits`.
 
+    The limits are constraint objects (:mod:`timescale.constraint_kinds`): joint
+    torques always, joint velocities and accelerations as :class:`Limits` says, and any
+    ``extra`` ones (a :class:`~timescale.constraint_kinds.ToolSpeed`, or a constraint of
+    your own); their rows and speed bounds are stacked into one
+    :class:`ConstraintRows` for the planners.
+
     Args:
         dynamics: the projected dynamics (robot and path).
         limits: torque scale, velocity and acceleration limits, end speeds.
+        extra: more constraints.
     """
 
-    def __init__(self, dynamics: ProjectedDynamics, limits: Limits | None = None) -> None:
+    def __init__(self, dynamics: ProjectedDynamics, limits: Limits | None = None,
+                 extra: Sequence[Constraint] = ()) -> None:
         self.dynamics = dynamics
         self.limits = limits or Limits()
         robot = dynamics.robot
-        n = robot.n
+        n, names = robot.n, robot.joint_names
         self.torque_max = robot.torque_limits * self.limits.torque_scale
-        acc = self.limits.acceleration
-        if acc is not None:
-            acc = np.asarray(acc, dtype=float).reshape(-1)
-            if acc.shape != (n,) or np.any(~(acc > 0)) or not np.all(np.isfinite(acc)):
-                raise TimescaleError(
-                    f"acceleration limits {acc.tolist()}: expected {n} finite values > 0 "
-                    f"(one per joint of {robot.name!r}; a large value leaves a joint free)")
-        self.acceleration_max = acc
+        self.kinds: list[Constraint] = [JointTorque(self.torque_max, names)]
         vel = robot.limits.velocity if self.limits.velocity else np.full(n, np.inf)
         self.velocity_max = np.asarray(vel, dtype=float)
-        names = robot.joint_names
-        labels = [f"torque {j}" for j in names]
-        if acc is not None:
-            labels += [f"acceleration {j}" for j in names]
-        self.labels = tuple(labels)
+        if np.isfinite(self.velocity_max).any():
+            self.kinds.append(JointVelocity(self.velocity_max, names))
+        self.acceleration_max = None
+        if self.limits.acceleration is not None:
+            acc = JointAcceleration(self.limits.acceleration, names, robot.name)
+            self.acceleration_max = acc.limits
+            self.kinds.append(acc)
+        for c in extra:
+            if not isinstance(c, Constraint):
+                raise TimescaleError(f"constraint {c!r}: expected a timescale "
+                                     "constraint_kinds.Constraint")
+            self.kinds.append(c)
+        self.extra = tuple(extra)
+        self.labels = tuple(lab for c in self.kinds if c.form == "rows" for lab in c.labels)
+        self.velocity_labels = tuple(lab for c in self.kinds if c.form == "speeds"
+                                     for lab in c.labels)
 
     def rows(self, s: np.ndarray) -> ConstraintRows:
         """The coefficients at the values ``s`` (N,), in one batched evaluation."""
@@ -145,22 +160,29 @@ class PathConstraints:
         A = np.abs(self.rows(path.grid(PATH_LIMIT_CHECK_POINTS)).A).max(axis=0)
         return ZERO_INERTIA_RELATIVE * np.maximum(A, 1e-300)
 
-    def velocity_curve(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The joint-velocity limit on ``s'^2`` at ``s`` (N,), ``min_i (qd_max_i / |f'_i|)^2``,
-        and its slope ``d/ds`` (inf and 0 where no joint velocity is limited)."""
-        s = np.asarray(s, dtype=float).reshape(-1)
-        if not np.isfinite(self.velocity_max).any():
-            return np.full(s.size, np.inf), np.zeros(s.size)
-        _, fd, fdd = self.dynamics.path(s)
+    def _speed_columns(self, p: PathSample) -> tuple[np.ndarray, np.ndarray]:
+        """Per speed bound: ``x <= v^2 / g`` (N, K) and its slope ``-v^2 dg / g^2``."""
+        blocks = [b for b in (c.speeds(p) for c in self.kinds if c.form == "speeds")
+                  if b is not None]
+        if not blocks:
+            return np.full((p.s.size, 1), np.inf), np.zeros((p.s.size, 1))
+        g = np.hstack([b.g for b in blocks])
+        dg = np.hstack([b.dg for b in blocks])
+        v2 = np.concatenate([b.v for b in blocks]) ** 2
         with np.errstate(divide="ignore", invalid="ignore"):
-            xv = (self.velocity_max[None, :] / np.abs(fd)) ** 2
-            xv = np.where(np.isfinite(self.velocity_max)[None, :], xv, np.inf)
-            j = np.argmin(xv, axis=1)
-            k = np.arange(s.size)
-            vmax, f1, f2 = self.velocity_max[j], fd[k, j], fdd[k, j]
-            x = xv[k, j]
-            slope = np.where(np.isfinite(x), -2 * vmax**2 * f2 / f1**3, 0.0)
+            x = np.where(g > 0, v2 / np.where(g > 0, g, 1.0), np.inf)
+            slope = np.where(g > 0, -v2 * dg / np.where(g > 0, g, 1.0) ** 2, 0.0)
         return x, slope
+
+    def velocity_curve(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The speed limit on ``s'^2`` at ``s`` (N,) - the lowest of every bound on ``s'``
+        alone (joint velocities, a tool speed, ...) - and its slope ``d/ds`` (inf and 0
+        where there is none)."""
+        s = np.asarray(s, dtype=float).reshape(-1)
+        x, slope = self._speed_columns(self.dynamics.sample(s))
+        j = np.argmin(x, axis=1)
+        k = np.arange(s.size)
+        return x[k, j], np.where(np.isfinite(x[k, j]), slope[k, j], 0.0)
 
     def sddot_limits(self, s: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``u_min, u_max`` (N,) on ``s''`` at the points ``(s, s'^2 = x)``."""
@@ -168,22 +190,12 @@ class PathConstraints:
         return rows.sddot_bounds(x, self.zero_inertia_eps)[:2]
 
     def rows_from_sample(self, p: PathSample) -> ConstraintRows:
-        A, B, C, D = [p.a1], [p.a2], [p.a3], [p.a4]
-        lo, hi = [-self.torque_max], [self.torque_max]
-        if self.acceleration_max is not None:
-            zero = np.zeros_like(p.dq)
-            A.append(p.dq)
-            B.append(p.ddq)
-            C.append(zero)
-            D.append(zero)
-            lo.append(-self.acceleration_max)
-            hi.append(self.acceleration_max)
-        with np.errstate(divide="ignore"):
-            xv = (self.velocity_max[None, :] / np.abs(p.dq)) ** 2
-        xv = np.where(np.isfinite(self.velocity_max)[None, :], xv, np.inf)
+        blocks = [c.rows(p) for c in self.kinds if c.form == "rows"]
+        xv, _ = self._speed_columns(p)
         return ConstraintRows(
-            s=p.s, A=np.hstack(A), B=np.hstack(B), C=np.hstack(C), D=np.hstack(D),
-            lo=np.concatenate(lo), hi=np.concatenate(hi), x_velocity=xv.min(axis=1),
-            labels=self.labels,
-            velocity_labels=tuple(f"velocity {j}" for j in self.dynamics.robot.joint_names),
+            s=p.s, A=np.hstack([b.A for b in blocks]), B=np.hstack([b.B for b in blocks]),
+            C=np.hstack([b.C for b in blocks]), D=np.hstack([b.D for b in blocks]),
+            lo=np.concatenate([b.lo for b in blocks]), hi=np.concatenate([b.hi for b in blocks]),
+            x_velocity=xv.min(axis=1), labels=self.labels,
+            velocity_labels=self.velocity_labels or ("speed",),
             velocity_binding=np.argmin(xv, axis=1), x_velocity_joints=xv)

@@ -15,10 +15,12 @@ enforces its limits at the nodes only.
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
 from .collocation import plan_collocation
+from .constraint_kinds import Constraint
 from .constraints import Limits, PathConstraints
 from .errors import TimescaleError
 from .paths import Path
@@ -67,6 +69,7 @@ class Plan:
             "max_torque_ratio": self.check.max_torque_ratio,
             "max_velocity_ratio": self.check.max_velocity_ratio,
             "max_acceleration_ratio": self.check.max_acceleration_ratio,
+            "other_ratios": self.check.others,
             "worst_torque": {"s": self.check.worst_torque_s,
                              "joint": self.check.worst_torque_joint},
             "dense_check_points": self.check.points,
@@ -85,6 +88,7 @@ def plan(
     method: str = "phase-plane",
     grid: int | None = None,
     warm_start: bool = True,
+    extra_constraints: Sequence[Constraint] = (),
 ) -> Plan:
     """Plan the minimum-time motion of ``robot`` along ``path`` under ``limits``.
 
@@ -96,6 +100,9 @@ def plan(
         method: ``"phase-plane"`` or ``"collocation"``.
         grid: number of cells (default 1000 for phase-plane, 400 for collocation).
         warm_start: start collocation from a phase-plane profile.
+        extra_constraints: limits beyond the joints' (e.g.
+            :class:`~timescale.constraint_kinds.ToolSpeed`, or your own
+            :class:`~timescale.constraint_kinds.Constraint`).
 
     Raises:
         TimescaleError: bad input; :class:`~timescale.phase_plane.InfeasiblePathError`
@@ -110,7 +117,7 @@ def plan(
         dynamics = project(robot, path)
     limits = limits or Limits()
     grid = DEFAULT_GRID[method] if grid is None else grid
-    constraints = PathConstraints(dynamics, limits)
+    constraints = PathConstraints(dynamics, limits, extra_constraints)
     t0 = time.perf_counter()
     if method == "phase-plane":
         profile = plan_phase_plane(constraints, grid)
@@ -125,6 +132,7 @@ def plan(
         "path_interval": [path_obj.s0, path_obj.sf],
         "waypoints": None if path_obj.waypoints is None else path_obj.waypoints.tolist(),
         "limits": limits.as_dict(), "torque_limits": constraints.torque_max.tolist(),
+        "extra_constraints": [c.describe() for c in constraints.extra],
         "method": method, "grid": int(grid), "versions": versions(),
     }
     trajectory = NominalTrajectory(dynamics, profile, metadata=metadata)
@@ -134,7 +142,8 @@ def plan(
         what = max((check.max_torque_ratio, f"torque {check.worst_torque_joint} "
                     f"(at s = {check.worst_torque_s:.6g})"),
                    (check.max_velocity_ratio, "joint velocity"),
-                   (check.max_acceleration_ratio, "joint acceleration"))
+                   (check.max_acceleration_ratio, "joint acceleration"),
+                   *((v, k) for k, v in check.others.items()))
         warnings.append(f"the {method} trajectory exceeds its {what[1]} limit by "
                         f"{(what[0] - 1) * 100:.3g} % between grid points (dense re-check)")
     return Plan(constraints, profile, trajectory, check, method, int(grid), solve_time,

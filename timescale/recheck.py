@@ -14,11 +14,12 @@ It reports the largest ``|tau_i| / tau_max_i``, ``|q'_i| / qd_max_i`` and
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
 
+from .constraint_kinds import Motion
 from .constraints import PathConstraints
 from .profile import PathProfile
 from .tolerances import DENSE_CHECK_FACTOR
@@ -31,7 +32,8 @@ class DenseCheck:
 
     ``max_torque_ratio`` and ``worst_torque_s`` (where, and ``worst_torque_joint``);
     ``max_velocity_ratio`` and ``max_acceleration_ratio`` (0 where no such limit);
-    ``points``: how many (s, side) points were checked.
+    ``points``: how many (s, side) points were checked; ``others``: per extra
+    constraint (a tool speed, ...), its largest ratio, by label.
     """
 
     max_torque_ratio: float
@@ -40,10 +42,12 @@ class DenseCheck:
     max_velocity_ratio: float
     max_acceleration_ratio: float
     points: int
+    others: dict = field(default_factory=dict)
 
     @property
     def max_ratio(self) -> float:
-        return max(self.max_torque_ratio, self.max_velocity_ratio, self.max_acceleration_ratio)
+        return max(self.max_torque_ratio, self.max_velocity_ratio, self.max_acceleration_ratio,
+                   *self.others.values())
 
     def as_dict(self) -> dict:
         return {k: (float(v) if isinstance(v, (float, np.floating)) else v)
@@ -88,12 +92,21 @@ def dense_check(constraints: PathConstraints, trajectory: NominalTrajectory | Pa
     for k in range(where.size):
         tau[k] = pin.rnea(model, data, qp[k], qd[k], qdd[k])
     tau += robot.damping * qd
+    motion = Motion(where, q, qd, qdd, tau)
     ratio = np.abs(tau) / constraints.torque_max
     k, j = np.unravel_index(np.argmax(ratio), ratio.shape)
-    vmax = constraints.velocity_max
-    vel = float(np.max(np.abs(qd[:, np.isfinite(vmax)]) / vmax[np.isfinite(vmax)])) \
-        if np.isfinite(vmax).any() else 0.0
-    amax = constraints.acceleration_max
-    acc = float(np.max(np.abs(qdd) / amax)) if amax is not None else 0.0
-    return DenseCheck(float(ratio[k, j]), float(where[k]), robot.joint_names[j], vel, acc,
-                      where.size)
+    worst = {"velocity": 0.0, "acceleration": 0.0}
+    others = {}
+    for kind in constraints.kinds:
+        if kind.kind == "torque":
+            continue
+        r = kind.check(robot, motion)
+        if r.size == 0:
+            continue
+        if kind.kind in worst and kind not in constraints.extra:
+            worst[kind.kind] = max(worst[kind.kind], float(r.max()))
+        else:
+            for label, column in zip(kind.labels, r.T):
+                others[label] = float(column.max())
+    return DenseCheck(float(ratio[k, j]), float(where[k]), robot.joint_names[j],
+                      worst["velocity"], worst["acceleration"], where.size, others)

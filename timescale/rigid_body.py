@@ -155,6 +155,19 @@ class KinematicTree:
     def _transforms(self, q: ca.SX) -> list[tuple[ca.SX, ca.SX]]:
         return [j.transform(q[i]) for i, j in enumerate(self.joints)]
 
+    def placement(self, q: ca.SX, index: int) -> tuple[ca.SX, ca.SX]:
+        """Base-from-joint transform ``(R, p)`` of joint ``index`` at ``q`` (the frame
+        Pinocchio calls ``oMi``), composed along its chain of parents."""
+        chain = []
+        while index >= 0:
+            chain.append(index)
+            index = self.joints[index].parent
+        R, p = ca.SX.eye(3), ca.SX.zeros(3)
+        for i in reversed(chain):
+            Ri, pi = self.joints[i].transform(q[i])
+            R, p = R @ Ri, p + R @ pi
+        return R, p
+
     def rnea(self, q: ca.SX, v: ca.SX, a: ca.SX, gravity: bool = True) -> ca.SX:
         """Inverse dynamics ``tau = M(q) a + C(q, v) v + g(q)`` (rigid body and armature).
 
