@@ -29,7 +29,7 @@ def test_plan_json_and_outputs(tmp_path):
     res = run("plan", "--robot", "lab2", "--path", "paper-ellipse", "--json", "-", "--out",
               str(csv), "--dt", "0.01", "--plot", str(png), check=True)
     report = json.loads(res.stdout)
-    for key in ("traversal_time", "method", "solve_time", "grid", "max_torque_ratio",
+    for key in ("traversal_time", "method", "solve_time", "total_time", "grid", "max_torque_ratio",
                 "switch_points"):
         assert key in report
     assert report["method"] == "phase-plane" and report["max_torque_ratio"] <= 1 + 1e-6

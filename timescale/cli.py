@@ -257,7 +257,8 @@ def _cmd_plan(args: argparse.Namespace) -> int:
         plot_plan(result, args.plot)
     lines = [f"{robot.name} along {path.name} ({result.method}, {result.grid} cells): "
              f"traversal time {result.traversal_time:.6f} s, planned in "
-             f"{result.solve_time * 1e3:.1f} ms",
+             f"{result.solve_time * 1e3:.1f} ms ({result.total_time * 1e3:.1f} ms with "
+             f"projection and re-check)",
              f"dense re-check on {result.check.points} points: max |tau|/tau_max = "
              f"{result.check.max_torque_ratio:.9f} (joint {result.check.worst_torque_joint} "
              f"at s = {result.check.worst_torque_s:.4g}), joint velocity "

@@ -42,7 +42,9 @@ class Plan:
 
     ``profile``: the planner's output; ``trajectory``: it as functions of time;
     ``check``: the independent dense re-check of ``trajectory``; ``solve_time``: the
-    planner's own time (s), after robot, path and compiled functions were loaded;
+    planner's own time (s), loading or compiling its generated code included (the
+    projection is loaded before it); ``total_time``: the whole of :func:`plan` (s),
+    projection, trajectory and re-check included;
     ``warnings``: limits the trajectory exceeds, and anything else a user must know.
     """
 
@@ -54,6 +56,7 @@ class Plan:
     grid: int
     solve_time: float
     warnings: list[str]
+    total_time: float = float("nan")
 
     @property
     def traversal_time(self) -> float:
@@ -65,6 +68,7 @@ class Plan:
             "traversal_time": self.traversal_time,
             "method": self.method,
             "solve_time": self.solve_time,
+            "total_time": self.total_time,
             "grid": self.grid,
             "max_torque_ratio": self.check.max_torque_ratio,
             "max_velocity_ratio": self.check.max_velocity_ratio,
@@ -108,6 +112,7 @@ def plan(
         TimescaleError: bad input; :class:`~timescale.phase_plane.InfeasiblePathError`
             when no trajectory exists.
     """
+    t_enter = time.perf_counter()
     if method not in METHODS:
         raise TimescaleError(f"method {method!r}: expected one of {', '.join(METHODS)}")
     dynamics = robot if isinstance(robot, ProjectedDynamics) else None
@@ -147,4 +152,4 @@ def plan(
         warnings.append(f"the {method} trajectory exceeds its {what[1]} limit by "
                         f"{(what[0] - 1) * 100:.3g} % between grid points (dense re-check)")
     return Plan(constraints, profile, trajectory, check, method, int(grid), solve_time,
-                warnings)
+                warnings, time.perf_counter() - t_enter)
