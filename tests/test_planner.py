@@ -284,3 +284,28 @@ def test_end_speed_exactly_on_the_limit_curve(which):
     # collocation (limits at its nodes only) is slower by O(1/N), never faster than the
     # admissible phase-plane plan by more than its between-node excess
     assert -1e-3 < col.traversal_time / pp.traversal_time - 1 < 2e-3
+
+
+@pytest.mark.parametrize("equal", [True, False])
+def test_parabola_peak_bound_used_to_skip_groups(equal):
+    """Certification skips the parabola through a group of points whose highest value plus
+    ``_PEAK_BOUND`` times their spread stays under 1: hold the bound to the parabolas
+    themselves, evaluated densely on each interval (independent of ``_parabola_peaks``)."""
+    from timescale.admissibility import _PEAK_BOUND, EXTRA_TAU
+
+    tau = np.linspace(0.0, 1.0, 9) if equal else EXTRA_TAU
+    rng = np.random.default_rng(7)
+    v = rng.uniform(0.0, 1.0, (4000, tau.size))
+    worst = 0.0
+    for i in range(1, tau.size - 1):
+        t = tau[i - 1:i + 2]
+        dense = np.linspace(t[0], t[2], 201)
+        # Lagrange form of the parabola through the three points
+        basis = [np.prod([(dense - t[m]) / (t[j] - t[m]) for m in range(3) if m != j], axis=0)
+                 for j in range(3)]
+        par = sum(v[:, i - 1 + j, None] * basis[j] for j in range(3))
+        concave = np.diff(np.diff(v[:, i - 1:i + 2]) / np.diff(t))[:, 0] < 0
+        over = par.max(axis=1) - v.max(axis=1)
+        spread = v.max(axis=1) - v.min(axis=1)
+        worst = max(worst, float((over[concave] / spread[concave]).max()))
+    assert 0.1 < worst < _PEAK_BOUND      # the bound holds, and is not vacuous

@@ -156,12 +156,27 @@ def _sampled(profile, rows, k, tau, s, groups, per_group):
     xv = rows.x_velocity[:, None] if rows.x_velocity_joints is None else rows.x_velocity_joints
     joints = np.sqrt(np.maximum(x, 0.0)[:, None] / xv)
     n_rows = ratio.shape[1]
-    peaks = _parabola_peaks(np.column_stack([ratio, joints]).reshape(groups, per_group, -1),
-                            k.reshape(groups, per_group), tau.reshape(groups, per_group)
-                            ).reshape(-1, n_rows + xv.shape[1])
-    ratio = np.maximum(ratio, peaks[:, :n_rows])
-    vel = np.maximum(joints, peaks[:, n_rows:]).max(axis=1)
+    values = np.column_stack([ratio, joints]).reshape(groups, per_group, -1)
+    # a parabola through three of a group's points rises above the group's highest value by
+    # at most a fraction of the group's spread (1/8 for equal spacing, 1/3 for EXTRA_TAU's
+    # clustered points): only groups that this bound brings to 1 need the peaks
+    top, low = values.max(axis=1), values.min(axis=1)
+    near = np.nonzero(top + _PEAK_BOUND * (top - low) > 1.0)
+    if near[0].size:
+        cells = k.reshape(groups, per_group)[near[0]]
+        taus = tau.reshape(groups, per_group)[near[0]]
+        picked = values[near[0], :, near[1]][..., None]
+        values[near[0], :, near[1]] = _parabola_peaks(picked, cells, taus)[..., 0]
+    values = values.reshape(-1, n_rows + xv.shape[1])
+    ratio = np.maximum(ratio, values[:, :n_rows])
+    vel = np.maximum(joints, values[:, n_rows:]).max(axis=1)
     return k, ratio, vel, s
+
+
+#: Bound on (parabola peak - highest point) / (highest - lowest point) over a group, with
+#: room: 0.125 for equally spaced points, 0.333 for :data:`EXTRA_TAU` (measured on 4e5
+#: random groups each; ``tests/test_admissibility.py`` checks it).
+_PEAK_BOUND = 0.5
 
 
 def _parabola_peaks(values: np.ndarray, cell: np.ndarray, tau: np.ndarray) -> np.ndarray:
