@@ -96,10 +96,16 @@ EXTRA_TAU = np.array([0.0, 0.02, 0.06, 0.125, 0.25, 0.375, 0.5, 0.625, 0.75, 0.8
 
 def extra_points(profile: PathProfile, grid: SubGrid) -> tuple[np.ndarray, np.ndarray]:
     """The profile cells that are not whole grid cells (the two parts of a cell split at a
-    crossing), and ``s`` at :data:`EXTRA_TAU` of each (cells, (cells * 13,)): a part can be
-    far shorter than the spacing of the grid's points, and is sampled on its own."""
+    crossing), and the slides along the MVC, with ``s`` at :data:`EXTRA_TAU` of each
+    (cells, (cells * 13,)): a part can be far shorter than the spacing of the grid's
+    points, and is sampled on its own; a slide meets its curve at both nodes, and can
+    cross it just before (seen: 1 + 2.6e-6 at tau = 0.975 of a coarse cell, between the
+    grid's last two points, whose parabola stayed under the limit)."""
     inserted = ~np.isin(profile.s, grid.s)
-    cells = np.flatnonzero(inserted[1:] | inserted[:-1])
+    kinds = profile.info.get("cell_kind")
+    slide = (np.zeros(profile.cells, bool) if kinds is None
+             else np.char.startswith(np.asarray(kinds, dtype=str), "S"))
+    cells = np.flatnonzero(inserted[1:] | inserted[:-1] | slide)
     s = (profile.s[cells, None] + EXTRA_TAU[None, :] * profile.h[cells, None]).reshape(-1)
     return cells, s
 

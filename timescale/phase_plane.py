@@ -547,7 +547,13 @@ def plan_phase_plane(constraints: PathConstraints, grid: int = 1000) -> PathProf
         # on the curve may not allow
         vel_excess = np.zeros(depth.size)
         np.maximum.at(vel_excess, grid_cell, cert.velocity_excess)
-        levels = np.where((levels == 0) & (vel_excess > REFINE_VELOCITY_ABOVE), 1, levels)
+        # (as many halvings at once as an error falling at least as h^2 needs to get
+        # under REFINE_VELOCITY_ABOVE: next to a corner of the MVC it falls no faster)
+        vel_levels = np.clip(np.ceil(np.log(np.maximum(vel_excess, REFINE_VELOCITY_ABOVE)
+                                            / REFINE_VELOCITY_ABOVE) / np.log(4.0)), 1,
+                             REFINE_MAX_LEVELS)
+        levels = np.where((levels == 0) & (vel_excess > REFINE_VELOCITY_ABOVE), vel_levels,
+                          levels)
         # a cell whose overshoot the last round's back-off did not halve is refined too:
         # backing off more would only move the profile further from what its cubic can
         # follow there (seen: an overshoot growing by a quarter each round)
@@ -731,7 +737,11 @@ def _assemble(s, x, x_free, K, K_free, x_mvc, rows, eps, breaks, stiff,
     # bound at a node amplifies the node's integration error; use the chord too.
     # (at a zero-inertia node below the MVC the row that loses s'' does not bind, and
     # the bound of the other rows is exact there)
-    degenerate = _losing_rows(rows.A, eps) & touch
+    # (unless the MVC there is the joint-velocity limit curve, strictly below what the
+    # rows allow: that curve is smooth through the node, and its own slope is exact -
+    # the chord would leave an O(h^2) overshoot on every slide past a zero-inertia node)
+    on_speed_curve = x_mvc >= rows.x_velocity * (1 - 1e-9)
+    degenerate = _losing_rows(rows.A, eps) & touch & ~on_speed_curve
     # a node's slope comes from the bound that is active there; only where that
     # bound is itself stiff does its value at the node amplify the node's error
     stiff_up, stiff_dn = _stiff_bounds(rows, x, eps, np.minimum(np.r_[h, h[-1]],
