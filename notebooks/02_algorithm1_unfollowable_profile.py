@@ -27,13 +27,13 @@ plot_run(result)
 # constant `1/alpha` in `s`), within the same torque bounds.
 
 # %%
-cfg, _, tol = build(load_scenario("paper-fig2"))
+cfg, _ = build(load_scenario("paper-fig2"))
 fig, ax = plt.subplots(figsize=(7, 3.5))
 s = np.linspace(0, 2 * np.pi, 500)
 ax.plot(s, cfg.profile.at(s)[0], color="0.5", lw=2, label="s'_n")
 for alpha in (5.0, 15.0, 30.0, 60.0):
     run = dataclasses.replace(cfg, loop=SecondaryLoop("alg1", alpha, 0.0), name=f"a{alpha:g}")
-    rec, m = run_config(run, 12.0, *tol)
+    rec, m = run_config(run, 12.0)
     ax.plot(rec.s, rec.sdot, label=f"alpha = {alpha:g}: path error {m['max_path_error']:.1e}")
 ax.set_xlabel("s")
 ax.set_ylabel("s'")

@@ -16,7 +16,7 @@ from timescale import plan
 from timescale.scenario import build, load_scenario
 from timescale.simulation import run_config
 
-cfg, nominal_plan, tol = build(load_scenario("paper-fig5"))
+cfg, nominal_plan = build(load_scenario("paper-fig5"))
 errors = [-0.10, -0.05, 0.0, 0.05, 0.10, 0.20]
 rows = []
 for e in errors:
@@ -26,7 +26,7 @@ for e in errors:
     for kind in ("nominal", "alg2"):
         run = dataclasses.replace(cfg, plant=plant, loop=dataclasses.replace(cfg.loop, kind=kind),
                                   name=f"robust_{kind}_{e:+.2f}")
-        _, m = run_config(run, 8.0, *tol)
+        _, m = run_config(run, 8.0)
         out[kind] = m
     rows.append(out)
     t2 = out["alg2"]["traversal_time"]

@@ -86,9 +86,16 @@ def test_simulate_json_keys_exact(tmp_path):
     out = tmp_path / "run.npz"
     res = run("simulate", "paper-fig5", "--json", "-", "--out", str(out), check=True)
     report = json.loads(res.stdout)
-    assert list(report) == ["reached_end", "traversal_time", "max_path_error", "rms_path_error",
-                            "max_tracking_error", "saturation_fraction", "min_gamma"]
-    assert report["reached_end"] is True and out.stat().st_size > 1000
+    assert list(report) == ["reached_end", "end_reason", "traversal_time",
+                            "reference_arrival_time", "plan_traversal_time", "end_error",
+                            "max_path_error", "rms_path_error", "max_tracking_error",
+                            "saturation_fraction", "min_gamma"]
+    assert report["reached_end"] is True and report["end_reason"] == "reached the end"
+    assert report["end_error"] <= 1e-3 and out.stat().st_size > 1000
+    # the robot ends after the reference arrives, which is after the nominal plan's time
+    # (the plant is 5 % heavier: Algorithm 2 slows down)
+    assert report["plan_traversal_time"] < report["reference_arrival_time"] \
+        <= report["traversal_time"]
 
 
 @pytest.mark.parametrize("text,message", [

@@ -16,6 +16,7 @@ from timescale.planning import plan
 from timescale.reference_profile import ReferenceProfile
 from timescale.scenario import ScenarioError, build, load_scenario
 from timescale.simulation import run_config, simulate
+from timescale.tolerances import END_REST_SPEED, END_TOLERANCE_Q
 
 
 @pytest.fixture(scope="module")
@@ -79,7 +80,15 @@ def test_run_invariants(name):
     limit = result.config.model.torque_limits
     excess = np.abs(rec.tau_cmd[consistent]) / limit - 1
     assert excess.max() <= 1e-9
-    assert result.metrics["reached_end"]
+    m = result.metrics
+    if name == "ur5-payload":
+        # the unmodelled payload leaves a steady offset (no integral action): the run
+        # ends when the robot comes to rest, and says so (measured 8.8 mrad)
+        assert not m["reached_end"] and m["end_reason"].startswith("came to rest")
+        assert END_TOLERANCE_Q < m["end_error"] < 0.02
+        assert np.abs(rec.qd[-1]).max() <= END_REST_SPEED
+    else:
+        assert m["reached_end"] and m["end_error"] <= END_TOLERANCE_Q
 
 
 def test_perfect_model_reproduces_the_nominal_trajectory():
@@ -91,15 +100,14 @@ def test_perfect_model_reproduces_the_nominal_trajectory():
     cfg = LoopConfig(robot, robot, path, ReferenceProfile.from_trajectory(p.trajectory),
                      "computed-torque", Gains.of(81, 18, 2), SecondaryLoop("alg2", 20, 1, 4, 0.05),
                      name="perfect")
-    rec, m = run_config(cfg, 6.0, 1e-3, 1e-3)
+    rec, m = run_config(cfg, 6.0)
     # gamma's filter integrates only the tiny lag of s' behind the tabulated profile
     # (linear interpolation, RK4 at 1 ms): measured 1 - 6e-5
     assert m["reached_end"] and m["min_gamma"] == pytest.approx(1.0, abs=1e-3)
-    # the run ends when s is within 1e-3 of sf (and q within 1e-3 of f(sf)): compare
-    # with the plan's time to the same s
-    expected = float(p.profile.time_at(path.sf - 1e-3))
-    assert m["traversal_time"] == pytest.approx(expected, rel=5e-3)
-    assert m["traversal_time"] <= p.traversal_time
+    # the reference arrives at sf when the plan does (to the 1 ms step) and the robot,
+    # following it exactly, is then within END_TOLERANCE_Q of f(sf)
+    assert m["reference_arrival_time"] == pytest.approx(p.traversal_time, abs=2e-3)
+    assert m["traversal_time"] == pytest.approx(p.traversal_time, abs=2e-3)
     assert m["saturation_fraction"] == 0.0
 
 
@@ -112,7 +120,7 @@ def _short(cfg, steps):
 @pytest.mark.parametrize("name,steps", [("paper-fig5", 1500), ("paper-experiment", 120),
                                         ("ur5-payload", 600)])
 def test_generated_c_equals_python_reference(name, steps):
-    cfg, _, _ = build(load_scenario(name))
+    cfg, _ = build(load_scenario(name))
     c, r = _short(cfg, steps)
     assert np.abs(c.z - r.z).max() <= 1e-10
     # outputs: equal infinities (no bound where every b1_i = 0), else within 1e-10
@@ -122,7 +130,7 @@ def test_generated_c_equals_python_reference(name, steps):
 
 
 def test_generated_c_equals_reference_with_delay_noise_disturbance():
-    cfg, _, _ = build(load_scenario("paper-experiment"))
+    cfg, _ = build(load_scenario("paper-experiment"))
     cfg = dataclasses.replace(cfg, delay=True, noise=(1e-4, 1e-3),
                               disturbance=np.array([0.01, -0.01]), name="noisy")
     c, r = _short(cfg, 100)
@@ -130,8 +138,8 @@ def test_generated_c_equals_reference_with_delay_noise_disturbance():
 
 
 def test_time_limit_reported():
-    cfg, _, tol = build(load_scenario("paper-fig5"))
-    rec, m = run_config(cfg, 1.0, *tol)
+    cfg, _ = build(load_scenario("paper-fig5"))
+    rec, m = run_config(cfg, 1.0)
     assert not m["reached_end"] and m["traversal_time"] is None
     assert m["end_reason"].startswith("time limit")
 

@@ -44,7 +44,7 @@ from .online import SecondaryLoop, bounds_reference, bounds_sx
 from .paths import Path
 from .reference_profile import ReferenceProfile
 from .robot import Robot
-from .tolerances import ZERO_INERTIA_RELATIVE
+from .tolerances import END_SNAP_STEPS, ZERO_INERTIA_RELATIVE
 
 MODES = ("continuous", "sampled")
 
@@ -108,6 +108,14 @@ class LoopConfig:
     def n_state(self) -> int:
         return 2 * self.n + 4 + (2 * self.n if self.delay and self.mode == "sampled" else 0)
 
+    @property
+    def end_snap(self) -> float:
+        """Distance before ``sf`` at which a reference come to rest is put on ``sf``
+        (:data:`~timescale.tolerances.END_SNAP_STEPS`)."""
+        last = abs(float(self.profile.profile.sddot(np.array([self.profile.sf]),
+                                                     side="left")[0]))
+        return END_SNAP_STEPS * self.dt**2 * last
+
     @cached_property
     def eps(self) -> np.ndarray:
         """|b1_i| below this counts as b1_i = 0: the planner's zero-inertia tolerance,
@@ -119,14 +127,23 @@ class LoopConfig:
 
 
 def initial_state(cfg: LoopConfig, q0: np.ndarray | None = None) -> np.ndarray:
-    """At rest at the path's start (or at ``q0``), ``s = s0``, ``s' = 0`` (nominal: the
-    profile's own ``s'_n(s0)``, which is not 0 where ``f'(s0) = 0``)."""
-    f0 = cfg.path(cfg.path.s0)[0]
+    """On the path's start (or at ``q0``), ``s = s0``, the robot moving with the reference
+    (``q' = f'(s0) s'``), where ``s'`` is
+
+    * ``s'_n(s0)`` where ``f'(s0) = 0`` (a clamped spline): the speed the limits allow
+      there, and the robot is at rest whatever ``s'`` is.  A reference that started
+      from ``s' = 0`` instead would lag the profile from the first step (Algorithm 2
+      read that lag as a model error: +34 % traversal time on ur5-demo, exact model);
+    * ``s'_n(s0)`` for a plan (its start speed: 0 unless asked otherwise);
+    * 0 for a hand-made profile (the paper's Figure 2 starts at rest and accelerates
+      onto its profile)."""
+    f0, fd0 = (np.asarray(v, float).reshape(-1) for v in cfg.path(cfg.path.s0)[:2])
     q = f0 if q0 is None else np.asarray(q0, float)
-    s, sd = cfg.path.s0, 0.0
-    if cfg.loop.kind == "nominal":
-        sd = float(cfg.profile.at(cfg.path.s0)[0])
-    z = np.concatenate([q, np.zeros(cfg.n), [s, sd, 0.0, 0.0]])
+    scale = np.abs(cfg.path(cfg.path.grid(101))[1]).max()
+    still = np.abs(fd0).max() <= 1e-9 * max(scale, 1e-300)
+    s = cfg.path.s0
+    sd = float(cfg.profile.at(s)[0]) if (still or cfg.profile.timed) else 0.0
+    z = np.concatenate([q, fd0 * sd, [s, sd, 0.0, 0.0]])
     if cfg.delay and cfg.mode == "sampled":
         z = np.concatenate([z, q, np.zeros(cfg.n)])
     return z
@@ -138,6 +155,9 @@ def _law_terms(cfg: LoopConfig, ctrl: ca.Function, nominal: ca.Function, eps, qm
     """Controller, bounds and secondary loop at one instant (SX)."""
     s0, sf = cfg.path.s0, cfg.path.sf
     tmax = ca.DM(cfg.scaler_limits)
+    # at the end the reference holds s = sf, s' = 0, s'' = 0 (an RK4 stage may look past it)
+    done = s >= sf
+    sd = ca.if_else(done, 0, sd)
     b1, b2 = ctrl(ca.fmin(ca.fmax(s, s0), sf), sd, qm, vm)
     smin, smax = bounds_sx(b1, b2, -tmax, tmax, eps)
     sdn, sddn = nominal(ca.fmin(ca.fmax(s, s0), sf))
@@ -145,6 +165,8 @@ def _law_terms(cfg: LoopConfig, ctrl: ca.Function, nominal: ca.Function, eps, qm
     # s never decreases: at rest (s' = 0) the reference cannot brake, so the
     # command must not carry a deceleration the reference will not make
     sdd = ca.if_else(sd <= 0, ca.fmax(sdd, 0), sdd)
+    sdd = ca.if_else(done, 0, sdd)
+    xf_dot = ca.if_else(done, 0, xf_dot)
     tau_cmd = b1 * sdd + b2
     return sdd, xf_dot, tau_cmd, ca.vertcat(smin, smax, gamma, us)
 
@@ -211,8 +233,9 @@ def build_step(cfg: LoopConfig) -> ca.Function:
         xf1 = xf + h * xf_dot
         extra_state = [q + noise_q, v + noise_v] if cfg.delay else []
     t1 = t + h
-    sd1 = ca.fmax(sd1, 0)
     s1 = ca.fmin(ca.fmax(s1, s), sf)
+    s1 = ca.if_else((sd1 <= 0) * (s1 >= sf - cfg.end_snap), sf, s1)
+    sd1 = ca.if_else(s1 >= sf, 0, ca.fmax(sd1, 0))   # arrived: the reference rests
     z1 = ca.vertcat(q1, v1, s1, sd1, xf1, t1, *extra_state)
     z1, y = ca.cse([z1, y])  # controller and plant share the transforms of q
     return ca.Function(f"loop_{c_identifier(cfg.name)}", [z, w], [z1, y], ["z", "w"],
@@ -323,12 +346,15 @@ def reference_run(cfg: LoopConfig, steps: int, z0: np.ndarray | None = None,
 
     def law(qm, vm, s, sd, xf, t):
         sc = min(max(s, s0), sf)
+        sd = 0.0 if s >= sf else sd
         b1, b2 = (np.array(x).reshape(-1) for x in ctrl(sc, sd, qm, vm))
         smin, smax = bounds_reference(b1, b2, -tmax, tmax, eps)
         sdn, sddn = (float(x) for x in prof.at(sc))
         sdd, xf_dot, gamma, us = cfg.loop.reference(sd, xf, sdn, sddn, smin, smax)
         if sd <= 0:  # at rest the reference cannot brake (s never decreases)
             sdd = max(sdd, 0.0)
+        if s >= sf:  # arrived: s = sf, s' = 0, s'' = 0
+            sdd, xf_dot = 0.0, 0.0
         return sdd, xf_dot, b1 * sdd + b2, [smin, smax, gamma, us]
 
     zs, ys = [z.copy()], []
@@ -373,8 +399,10 @@ def reference_run(cfg: LoopConfig, steps: int, z0: np.ndarray | None = None,
             xf1 = xf + h * xf_dot
             extra_state = [q + w[k, :n], v + w[k, n:2 * n]] if cfg.delay else []
         t1 = t + h
-        sd1 = max(sd1, 0.0)
         s1 = min(max(s1, s), sf)
+        if sd1 <= 0 and s1 >= sf - cfg.end_snap:  # at rest just short of the end
+            s1 = sf
+        sd1 = 0.0 if s1 >= sf else max(sd1, 0.0)
         z = np.concatenate([q1, v1, [s1, sd1, xf1, t1], *extra_state])
         zs.append(z.copy())
         ys.append(np.concatenate([tau_cmd, tau, [sdd], extra]))

@@ -3,10 +3,13 @@
 * path error: distance from ``q(t)`` to the nearest point of the whole curve
   ``{f(s)}`` - not to the reference point ``f(s(t))``;
 * tracking error: ``|f(s(t)) - q(t)|``;
-* traversal time: the first time ``s`` is within ``tol_s`` of ``sf`` with the
-  robot within ``tol_q`` of ``f(sf)`` (``s'_n(sf) = 0`` is reached only
-  asymptotically); ``reference_arrival_time`` is the first time ``s`` alone is
-  within ``tol_s`` of ``sf`` (the rest is the robot settling onto ``f(sf)``);
+* traversal time: the first time the reference has arrived (``s = sf``, where it
+  then holds ``s' = s'' = 0``) with the robot within
+  :data:`~timescale.tolerances.END_TOLERANCE_Q` of ``f(sf)`` in every joint;
+  ``reference_arrival_time`` is the first time ``s = sf`` (the rest is the robot
+  settling onto ``f(sf)``); ``end_error``: ``max_i |q_i - f_i(sf)|`` when the run ended
+  (which it also does once the robot comes to rest after the reference has arrived,
+  :data:`~timescale.tolerances.END_REST_SPEED`);
 * saturation fraction: the fraction of time some joint's commanded torque is at
   or beyond its limit;
 * ``min_gamma``: how far Algorithm 2 scaled the nominal profile down.
@@ -18,6 +21,7 @@ import numpy as np
 
 from .closed_loop import LoopConfig, RunRecord
 from .paths import Path
+from .tolerances import END_REST_SPEED, END_TOLERANCE_Q
 
 #: Samples of the curve for the coarse nearest-point search, and refinement
 #: points per coarse cell around the best one.
@@ -52,18 +56,22 @@ def path_error(path: Path, q: np.ndarray) -> np.ndarray:
     return np.sqrt(((q[:, None, :] - proj) ** 2).sum(-1).min(axis=1))
 
 
-def run_metrics(cfg: LoopConfig, rec: RunRecord, tol_s: float, tol_q: float) -> dict:
+def run_metrics(cfg: LoopConfig, rec: RunRecord) -> dict:
     """The metrics of a run, with how it ended.
 
-    ``reached_end``: whether ``s >= sf - tol_s`` and ``|q - f(sf)|_inf <= tol_q``
+    ``reached_end``: whether ``s = sf`` with ``|q - f(sf)|_inf <= END_TOLERANCE_Q``
     happened; then ``traversal_time`` is the first such time and the traces
     stop there; otherwise it is None and ``end_reason`` says why.
     """
     path = cfg.path
     f_end = path(path.sf)[0]
-    done = (rec.s >= path.sf - tol_s) & (np.abs(rec.q - f_end).max(axis=1) <= tol_q)
+    gap = np.abs(rec.q - f_end).max(axis=1)
+    arrived = rec.s >= path.sf
+    done = arrived & (gap <= END_TOLERANCE_Q)
+    rest = arrived & (np.abs(rec.qd).max(axis=1) <= END_REST_SPEED)
     reached = bool(done.any())
-    k_end = int(np.argmax(done)) if reached else rec.t.size - 1
+    k_end = (int(np.argmax(done)) if reached else int(np.argmax(rest)) if rest.any()
+             else rec.t.size - 1)
     t = rec.t[:k_end + 1]
     q = rec.q[:k_end + 1]
     pe = path_error(path, q)
@@ -75,16 +83,22 @@ def run_metrics(cfg: LoopConfig, rec: RunRecord, tol_s: float, tol_q: float) -> 
     dt = np.diff(rec.t[:steps + 1])
     if reached:
         reason = "reached the end"
-    elif rec.sdot[-1] < 1e-6 and rec.s[-1] < path.sf - tol_s:
+    elif rec.sdot[-1] < 1e-6 and rec.s[-1] < path.sf:
         reason = f"stalled at s = {rec.s[-1]:.6g} (s' = 0 before the end)"
+    elif rest.any():
+        reason = (f"came to rest {gap[k_end]:.3g} from f(sf), outside the end tolerance "
+                  f"{END_TOLERANCE_Q:g}: the model error leaves a steady offset")
+    elif arrived[-1]:
+        reason = (f"time limit {rec.t[-1]:.6g} s reached with the reference at the end and "
+                  f"the robot {gap[-1]:.3g} from f(sf) (tolerance {END_TOLERANCE_Q:g})")
     else:
         reason = f"time limit {rec.t[-1]:.6g} s reached at s = {rec.s[-1]:.6g}"
-    arrived = rec.s >= path.sf - tol_s
     return {
         "reference_arrival_time": float(rec.t[int(np.argmax(arrived))]) if arrived.any()
         else None,
         "reached_end": reached,
         "traversal_time": float(t[-1]) if reached else None,
+        "end_error": float(gap[k_end]),
         "max_path_error": float(pe.max()),
         "rms_path_error": float(np.sqrt(np.trapezoid(pe**2, t) / max(t[-1] - t[0], 1e-300))
                                 if t.size > 1 else pe[0]),

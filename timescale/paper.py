@@ -17,6 +17,7 @@ from pathlib import Path as FilePath
 from typing import Any
 
 from .errors import TimescaleError
+from .tolerances import END_TOLERANCE_Q
 
 STEPS = ["Figure 3: minimum-time plan", "Figure 2: Algorithm 1", "Figure 4: nominal execution",
          "Figure 5: Algorithm 2", "experiment: Algorithm 2", "experiment: nominal execution",
@@ -152,6 +153,6 @@ def format_table(summary: dict[str, Any]) -> str:
     lines.append(f"Algorithm 2 (fig5) max path error is "
                  f"{summary['fig5_vs_fig4_path_error_ratio']:.1f}x smaller than nominal "
                  f"execution's (fig4)")
-    lines.append("T run: first time s >= sf - tol with q within tol of f(sf); T ref: s alone; "
-                 "T plan / T true: minimum time for the nominal / the true model")
+    lines.append(f"T run: first time s = sf with q within {END_TOLERANCE_Q:g} of f(sf); T ref: "
+                 "s = sf alone; T plan / T true: minimum time for the nominal / the true model")
     return "\n".join(lines)

@@ -41,14 +41,20 @@ SCHEMA: dict[str, dict[str, tuple[tuple, bool, Any]]] = {
     "controller": {"kind": ((str,), True, None), "kp": ((list, *NUM), True, None),
                    "kv": ((list, *NUM), True, None)},
     "loop": {"algorithm": ((str,), True, None), "alpha": (NUM, False, 20.0),
-             "beta": (NUM, False, 1.0), "k": (NUM, False, 4.0), "a": (NUM, False, 0.05)},
+             "beta": (NUM, False, 1.0), "k": (NUM, False, 4.0), "a": (NUM, False, 0.05),
+             "conflict": ((str,), False, "pareto")},
     "simulation": {"mode": ((str,), False, "continuous"), "dt": (NUM, True, None),
                    "substeps": ((int,), False, 4), "duration": (NUM, True, None),
                    "delay": ((bool,), False, False), "noise_q": (NUM, False, 0.0),
                    "noise_qd": (NUM, False, 0.0), "disturbance": ((list, *NUM), False, None),
-                   "end_tolerance_s": (NUM, False, 1e-3),
-                   "end_tolerance_q": (NUM, False, 1e-3), "seed": ((int,), False, 0)},
+                   "seed": ((int,), False, 0)},
 }
+
+
+#: Keys an older scenario may hold, and why they are gone.
+_RETIRED = {k: "every run ends by one rule (the reference at s = sf and the robot within "
+               "timescale.tolerances.END_TOLERANCE_Q of f(sf)); remove the key"
+            for k in ("end_tolerance_s", "end_tolerance_q")}
 
 
 class ScenarioError(TimescaleError):
@@ -71,6 +77,8 @@ def _check_table(where: str, table: dict, schema: dict, file: str) -> dict:
     label = f"[{where}]" if where else "top level"
     out = {}
     for key in table:
+        if key in _RETIRED:
+            raise ScenarioError(f"{file}: {label} key {key!r} is no longer read: {_RETIRED[key]}")
         if key not in schema:
             raise ScenarioError(f"{file}: {label} has unknown key {key!r} (expected one of "
                                 f"{', '.join(sorted(schema))})")
@@ -135,7 +143,7 @@ def _per_joint(value, n, what, file):
 
 
 def build(scenario: Scenario, algorithm: str | None = None):
-    """Everything a run needs: ``(config, plan or None, tolerances)``.
+    """Everything a run needs: ``(config, plan or None)``.
 
     Plans the nominal trajectory with the nominal model unless the scenario gives
     a hand-made ``[profile]``.  ``algorithm`` overrides ``[loop] algorithm``.
@@ -176,7 +184,7 @@ def build(scenario: Scenario, algorithm: str | None = None):
     gains = Gains.of(c["kp"], c["kv"], n)
     lp = spec["loop"]
     loop = SecondaryLoop(algorithm or lp["algorithm"], float(lp["alpha"]), float(lp["beta"]),
-                         float(lp["k"]), float(lp["a"]))
+                         float(lp["k"]), float(lp["a"]), lp["conflict"])
     sim = spec["simulation"]
     dist = None if sim["disturbance"] is None else _per_joint(sim["disturbance"], n,
                                                                "[simulation] disturbance", file)
@@ -184,4 +192,4 @@ def build(scenario: Scenario, algorithm: str | None = None):
                      dt=float(sim["dt"]), substeps=sim["substeps"], delay=sim["delay"],
                      noise=(float(sim["noise_q"]), float(sim["noise_qd"])), disturbance=dist,
                      name=f"{scenario.name}_{loop.kind}")
-    return cfg, result, (float(sim["end_tolerance_s"]), float(sim["end_tolerance_q"]))
+    return cfg, result

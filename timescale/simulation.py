@@ -26,11 +26,13 @@ from .closed_loop import (
 from .metrics import run_metrics
 from .planning import Plan
 from .scenario import Scenario, build, load_scenario
+from .tolerances import END_REST_SPEED, END_TOLERANCE_Q
 
 #: Length of one rolled-out chunk (s of simulated time).
 CHUNK_SECONDS = 1.0
 
-METRIC_KEYS = ("reached_end", "traversal_time", "max_path_error", "rms_path_error",
+METRIC_KEYS = ("reached_end", "end_reason", "traversal_time", "reference_arrival_time",
+               "plan_traversal_time", "end_error", "max_path_error", "rms_path_error",
                "max_tracking_error", "saturation_fraction", "min_gamma")
 
 
@@ -45,8 +47,9 @@ class SimulationResult:
     metrics: dict[str, Any]
 
     def summary(self) -> dict[str, Any]:
-        """The metrics of ``timescale simulate --json`` (exactly :data:`METRIC_KEYS`)."""
-        return {k: self.metrics[k] for k in METRIC_KEYS}
+        """The metrics of ``timescale simulate --json`` (exactly :data:`METRIC_KEYS`;
+        ``plan_traversal_time`` is None for a hand-made profile)."""
+        return {k: self.metrics.get(k) for k in METRIC_KEYS}
 
     def save(self, file: str | FilePath) -> None:
         """Write the traces and metrics to ``.npz``."""
@@ -62,9 +65,11 @@ class SimulationResult:
             raise TimescaleError(f"cannot write {str(file)!r}: {exc.strerror}") from exc
 
 
-def run_config(cfg: LoopConfig, duration: float, tol_s: float, tol_q: float,
-               seed: int = 0) -> tuple[RunRecord, dict]:
-    """Roll the loop out until the end condition or ``duration``; return traces and metrics."""
+def run_config(cfg: LoopConfig, duration: float, seed: int = 0) -> tuple[RunRecord, dict]:
+    """Roll the loop out until the run has ended (:func:`timescale.metrics.run_metrics`:
+    the reference at ``sf``, the robot within
+    :data:`~timescale.tolerances.END_TOLERANCE_Q` of ``f(sf)``) or ``duration`` (s) has
+    passed; return the traces and the metrics."""
     total = int(math.ceil(duration / cfg.dt - 1e-9))
     chunk = max(1, int(round(CHUNK_SECONDS / cfg.dt)))
     w_all = disturbance_inputs(cfg, total, seed)
@@ -79,13 +84,15 @@ def run_config(cfg: LoopConfig, duration: float, tol_s: float, tol_q: float,
         parts_y.append(rec.y)
         done += steps
         last = rec.z[1:]
-        s, q = last[:, 2 * cfg.n], last[:, :cfg.n]
-        if np.any((s >= cfg.path.sf - tol_s) & (np.abs(q - f_end).max(axis=1) <= tol_q)):
+        s, q, qd = last[:, 2 * cfg.n], last[:, :cfg.n], last[:, cfg.n:2 * cfg.n]
+        arrived = s >= cfg.path.sf
+        if np.any(arrived & ((np.abs(q - f_end).max(axis=1) <= END_TOLERANCE_Q)
+                             | (np.abs(qd).max(axis=1) <= END_REST_SPEED))):
             break
     z = np.vstack(parts_z)
     y = np.vstack(parts_y)
     record = RunRecord(z[:, 2 * cfg.n + 3], z, y, cfg.n)
-    metrics = run_metrics(cfg, record, tol_s, tol_q)
+    metrics = run_metrics(cfg, record)
     k = metrics["end_index"]
     record = RunRecord(record.t[:k + 1], record.z[:k + 1], record.y[:max(k, 1)], cfg.n)
     return record, metrics
@@ -95,9 +102,9 @@ def simulate(scenario: Scenario | str | FilePath, algorithm: str | None = None) 
     """Run a scenario (a :class:`Scenario`, a name in ``models/`` or a TOML file)."""
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario)
-    cfg, plan, (tol_s, tol_q) = build(scenario, algorithm)
+    cfg, plan = build(scenario, algorithm)
     sim = scenario.spec["simulation"]
-    record, metrics = run_config(cfg, float(sim["duration"]), tol_s, tol_q, sim["seed"])
+    record, metrics = run_config(cfg, float(sim["duration"]), sim["seed"])
     if plan is not None:
         metrics["plan_traversal_time"] = plan.traversal_time
     return SimulationResult(scenario.name, cfg, plan, record, metrics)
@@ -106,8 +113,7 @@ def simulate(scenario: Scenario | str | FilePath, algorithm: str | None = None) 
 def execute(plan: Plan, plant, *, algorithm: str = "alg2", kp: float = 2500.0,
             kv: float = 100.0, controller: str = "computed-torque", alpha: float = 20.0,
             beta: float = 1.0, k: float = 4.0, a: float = 0.05, dt: float = 1e-3,
-            duration: float | None = None, tol_s: float = 1e-3,
-            tol_q: float = 1e-2) -> SimulationResult:
+            duration: float | None = None, conflict: str = "pareto") -> SimulationResult:
     """Execute a plan on a (true) plant in closed loop, continuous time, generated C.
 
     Args:
@@ -116,6 +122,8 @@ def execute(plan: Plan, plant, *, algorithm: str = "alg2", kp: float = 2500.0,
         algorithm: ``"nominal"``, ``"alg1"`` or ``"alg2"``; ``alpha, beta, k, a`` its constants.
         kp, kv: computed-torque gains (1/s^2, 1/s), or torque gains for feedforward-PD.
         duration: time limit (default: three times the plan's traversal time).
+        conflict: the ``s''`` where the on-line bounds conflict, ``"pareto"`` or the
+            paper's ``"paper"`` (:mod:`timescale.online`).
     """
     from .controllers import Gains
     from .online import SecondaryLoop
@@ -124,9 +132,9 @@ def execute(plan: Plan, plant, *, algorithm: str = "alg2", kp: float = 2500.0,
     dyn = plan.constraints.dynamics
     cfg = LoopConfig(dyn.robot, plant, dyn.path, ReferenceProfile.from_trajectory(plan.trajectory),
                      controller, Gains.of(kp, kv, dyn.robot.n),
-                     SecondaryLoop(algorithm, alpha, beta, k, a), dt=dt,
+                     SecondaryLoop(algorithm, alpha, beta, k, a, conflict), dt=dt,
                      name=f"{dyn.robot.name}_{algorithm}")
     horizon = 3 * plan.traversal_time if duration is None else duration
-    record, metrics = run_config(cfg, horizon, tol_s, tol_q)
+    record, metrics = run_config(cfg, horizon)
     metrics["plan_traversal_time"] = plan.traversal_time
     return SimulationResult(f"{dyn.robot.name} along {dyn.path.name}", cfg, plan, record, metrics)

@@ -121,3 +121,22 @@ END_GRADING_LEVELS: int = 12
 
 #: Illinois steps locating where a forward arc meets a backward arc in a cell.
 CROSSING_STEPS: int = 8
+
+# -- on-line execution: the end of the path --------------------------------------------
+#: A run has ended when the reference has arrived (``s = sf``, where it then rests with
+#: ``s' = s'' = 0``) and the robot is within this distance of ``f(sf)`` in every joint
+#: (rad or m), for ``execute()``, scenarios and the CLI alike.
+END_TOLERANCE_Q: float = 1e-3
+
+#: A run whose reference has arrived also ends when the robot has come to rest (every
+#: joint slower than this, rad/s or m/s) outside END_TOLERANCE_Q: a model error can
+#: leave a steady offset (computed torque has no integral action), and waiting for the
+#: time limit would tell nothing more.
+END_REST_SPEED: float = 1e-4
+
+#: A reference that comes to rest (``s' = 0``) within ``END_SNAP_STEPS * h^2 * |s''_n(sf)|``
+#: of ``sf`` (``h`` the step) is put on ``sf``: a plan that stops at ``sf`` brakes to
+#: ``s' = 0`` there, and the discrete secondary loop reaches ``s' = 0`` a few ``h^2 s''``
+#: early, after which ``s''`` may not be negative (``s`` never decreases) and the law's
+#: own ``s''`` is (seen: lab2 stalled 2.3e-6 short of ``sf``).
+END_SNAP_STEPS: float = 10.0
