@@ -43,7 +43,9 @@ def scaler_function(cfg: LoopConfig) -> ca.Function:
     n = cfg.n
     q, v = ca.SX.sym("q", n), ca.SX.sym("v", n)
     s, sd, xf = ca.SX.sym("s"), ca.SX.sym("sd"), ca.SX.sym("xf")
-    b1, b2 = controller_terms(cfg.controller, cfg.model, cfg.path, cfg.gains, s, sd, q, v)
+    f, fd, fdd = cfg.path.symbolic(s)
+    b1, b2 = controller_terms(cfg.controller, cfg.model, ca.DM(cfg.gains.kp),
+                              ca.DM(cfg.gains.kv), f, fd, fdd, sd, q, v)
     tmax = ca.DM(cfg.model.torque_limits)
     smin, smax = bounds_sx(b1, b2, -tmax, tmax, ca.DM(cfg.eps))
     sdn, sddn = cfg.profile.function(s)

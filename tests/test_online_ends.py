@@ -21,7 +21,6 @@ from timescale.closed_loop import LoopConfig, rollout
 from timescale.controllers import Gains
 from timescale.metrics import path_error
 from timescale.online import SecondaryLoop
-from timescale.reference_profile import ReferenceProfile
 from timescale.simulation import execute
 
 CASES = {
@@ -45,9 +44,9 @@ def _planned(name: str):
 
 def _config(name: str, algorithm: str, mode: str) -> tuple[LoopConfig, object]:
     robot, path, p, (kp, kv) = _planned(name)
-    cfg = LoopConfig(robot, robot, path, ReferenceProfile.from_trajectory(p.trajectory),
-                     "computed-torque", Gains.of(kp, kv, robot.n), SecondaryLoop(algorithm),
-                     mode=mode, dt=1e-3, name=f"ends_{name}_{algorithm}_{mode}")
+    cfg = LoopConfig.from_plan(p, robot, "computed-torque", Gains.of(kp, kv, robot.n),
+                               SecondaryLoop(algorithm), mode=mode, dt=1e-3,
+                               name=f"ends_{name}_{algorithm}_{mode}")
     return cfg, p
 
 

@@ -33,6 +33,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from functools import cached_property
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -40,11 +41,17 @@ import numpy as np
 from .compile import c_identifier, compile_functions, native_batch
 from .controllers import Gains, controller_terms
 from .errors import TimescaleError
+from .loop_data import ProfileData, SplineData, capacity, spline_of
 from .online import SecondaryLoop, bounds_reference, bounds_sx
 from .paths import Path
 from .reference_profile import ReferenceProfile
 from .robot import Robot
-from .tolerances import END_SNAP_STEPS, ZERO_INERTIA_RELATIVE
+from .tolerances import (
+    END_SNAP_STEPS,
+    PATH_LIMIT_CHECK_POINTS,
+    PROFILE_MIN_CAPACITY,
+    ZERO_INERTIA_RELATIVE,
+)
 
 MODES = ("continuous", "sampled")
 
@@ -66,6 +73,8 @@ class LoopConfig:
         noise: standard deviation of measurement noise on ``q`` and ``q'`` (sampled).
         disturbance: constant torque added to the applied torque (n,).
         torque_limits: the bounds the on-line scaler uses (default: the model's).
+        zero_inertia_eps: per joint, the ``|b1_i|`` below which ``b1_i = 0`` (default:
+            the plan's own, by :meth:`from_plan`; else relative to the model's ``a1``).
     """
 
     model: Robot
@@ -83,6 +92,18 @@ class LoopConfig:
     disturbance: np.ndarray | None = None
     torque_limits: np.ndarray | None = None
     name: str = "run"
+    zero_inertia_eps: np.ndarray | None = None
+
+    @classmethod
+    def from_plan(cls, plan: Any, plant: Robot, controller: str, gains: Gains,
+                  loop: SecondaryLoop, **options: Any) -> LoopConfig:
+        """The loop of a :class:`~timescale.planning.Plan`: its model, path, profile and
+        zero-inertia tolerance (the planner's, for the torque rows), nothing derived
+        again.  ``options``: the other fields (``mode``, ``dt``, ...)."""
+        dyn = plan.constraints.dynamics
+        eps = np.asarray(plan.constraints.zero_inertia_eps[:dyn.robot.n], float)
+        return cls(dyn.robot, plant, dyn.path, ReferenceProfile.from_trajectory(plan.trajectory),
+                   controller, gains, loop, zero_inertia_eps=eps, **options)
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -118,11 +139,15 @@ class LoopConfig:
 
     @cached_property
     def eps(self) -> np.ndarray:
-        """|b1_i| below this counts as b1_i = 0: the planner's zero-inertia tolerance,
-        relative to the largest |a1_i| of the model along the path."""
+        """|b1_i| below this counts as b1_i = 0: the plan's zero-inertia tolerance (see
+        :meth:`from_plan`), or, for a hand-made profile, the same rule on the model's
+        ``a1`` along the path."""
+        if self.zero_inertia_eps is not None:
+            return np.asarray(self.zero_inertia_eps, float)
         from .projection import project
 
-        a1 = project(self.model, self.path).sample(self.path.grid(1001)).a1
+        s = self.path.grid(PATH_LIMIT_CHECK_POINTS)
+        a1 = project(self.model, self.path).sample(s).a1
         return ZERO_INERTIA_RELATIVE * np.maximum(np.abs(a1).max(axis=0), 1e-300)
 
 
@@ -149,18 +174,62 @@ def initial_state(cfg: LoopConfig, q0: np.ndarray | None = None) -> np.ndarray:
     return z
 
 
+# -- the plan as data ------------------------------------------------------------------
+def _layout(cfg: LoopConfig) -> tuple[int | None, int]:
+    """Capacities of the packed path (None: an analytic path, kept symbolic) and profile."""
+    spline = spline_of(cfg.path)
+    path_cap = None if spline is None else capacity(spline.segments)
+    return path_cap, capacity(cfg.profile.profile.cells, PROFILE_MIN_CAPACITY)
+
+
+def loop_parameters(cfg: LoopConfig) -> np.ndarray:
+    """The step's data input: packed path (splines), packed profile, ``kp``, ``kv``,
+    ``eps`` (n each) and the end snap distance."""
+    path_cap, prof_cap = _layout(cfg)
+    parts = [] if path_cap is None else [spline_of(cfg.path).pack(path_cap)]
+    parts += [ProfileData(cfg.profile.profile).pack(prof_cap), cfg.gains.kp, cfg.gains.kv,
+              cfg.eps, [cfg.end_snap]]
+    return np.concatenate(parts)
+
+
+def _unpack(cfg: LoopConfig, p: ca.SX):
+    """SX views of :func:`loop_parameters`: path evaluator, profile evaluator, kp, kv, eps,
+    end snap."""
+    n = cfg.n
+    path_cap, prof_cap = _layout(cfg)
+    at = 0
+    if path_cap is None:
+        def path_at(s):
+            return cfg.path.symbolic(s)
+    else:
+        size = SplineData.size(path_cap, n)
+        path_data, at = p[:size], size
+
+        def path_at(s):
+            return SplineData.sx(s, path_data, path_cap, n)
+    size = ProfileData.size(prof_cap)
+    prof_data = p[at:at + size]
+    at += size
+    kp, kv, eps = (p[at + j * n:at + (j + 1) * n] for j in range(3))
+    snap = p[at + 3 * n]
+
+    def nominal(s):
+        return ProfileData.sx(s, prof_data, prof_cap)
+    return path_at, nominal, kp, kv, eps, snap
+
+
 # -- the symbolic step ----------------------------------------------------------------
-def _law_terms(cfg: LoopConfig, ctrl: ca.Function, nominal: ca.Function, eps, qm, vm, s,
-               sd, xf):
+def _law_terms(cfg: LoopConfig, ctrl, nominal, eps, qm, vm, s, sd, xf):
     """Controller, bounds and secondary loop at one instant (SX)."""
     s0, sf = cfg.path.s0, cfg.path.sf
     tmax = ca.DM(cfg.scaler_limits)
     # at the end the reference holds s = sf, s' = 0, s'' = 0 (an RK4 stage may look past it)
     done = s >= sf
     sd = ca.if_else(done, 0, sd)
-    b1, b2 = ctrl(ca.fmin(ca.fmax(s, s0), sf), sd, qm, vm)
+    sc = ca.fmin(ca.fmax(s, s0), sf)
+    b1, b2 = ctrl(sc, sd, qm, vm)
     smin, smax = bounds_sx(b1, b2, -tmax, tmax, eps)
-    sdn, sddn = nominal(ca.fmin(ca.fmax(s, s0), sf))
+    sdn, sddn = nominal(sc)
     sdd, xf_dot, gamma, us = cfg.loop.sx(sd, xf, sdn, sddn, smin, smax)
     # s never decreases: at rest (s' = 0) the reference cannot brake, so the
     # command must not carry a deceleration the reference will not make
@@ -172,17 +241,17 @@ def _law_terms(cfg: LoopConfig, ctrl: ca.Function, nominal: ca.Function, eps, qm
 
 
 def build_step(cfg: LoopConfig) -> ca.Function:
-    """The closed-loop step ``(z, w) -> (z_next, y)`` as a CasADi function (see module doc)."""
+    """The closed-loop step ``(z, w, p) -> (z_next, y)`` as a CasADi function (module doc);
+    ``p`` is :func:`loop_parameters` (the path, the profile, the gains as data)."""
     n = cfg.n
-    s_sym, sd_sym = ca.SX.sym("s"), ca.SX.sym("sd")
-    q_sym, v_sym = ca.SX.sym("q", n), ca.SX.sym("v", n)
-    b1, b2 = controller_terms(cfg.controller, cfg.model, cfg.path, cfg.gains, s_sym, sd_sym,
-                              q_sym, v_sym)
-    b1, b2 = ca.cse([b1, b2])  # b1 and b2 share the joint transforms
-    ctrl = ca.Function("controller", [s_sym, sd_sym, q_sym, v_sym], [b1, b2])
+    p = ca.SX.sym("p", loop_parameters(cfg).size)
+    path_at, nominal, kp, kv, eps, snap = _unpack(cfg, p)
+
+    def ctrl(s, sd, q, v):
+        f, fd, fdd = path_at(s)
+        return controller_terms(cfg.controller, cfg.model, kp, kv, f, fd, fdd, sd, q, v)
+
     fd = cfg.plant.functions["forward_dynamics"]
-    nominal = cfg.profile.function
-    eps = ca.DM(cfg.eps)
     tlim = ca.DM(cfg.plant.torque_limits)
     z = ca.SX.sym("z", cfg.n_state)
     w = ca.SX.sym("w", 3 * n)
@@ -234,25 +303,44 @@ def build_step(cfg: LoopConfig) -> ca.Function:
         extra_state = [q + noise_q, v + noise_v] if cfg.delay else []
     t1 = t + h
     s1 = ca.fmin(ca.fmax(s1, s), sf)
-    s1 = ca.if_else((sd1 <= 0) * (s1 >= sf - cfg.end_snap), sf, s1)
+    s1 = ca.if_else((sd1 <= 0) * (s1 >= sf - snap), sf, s1)
     sd1 = ca.if_else(s1 >= sf, 0, ca.fmax(sd1, 0))   # arrived: the reference rests
     z1 = ca.vertcat(q1, v1, s1, sd1, xf1, t1, *extra_state)
     z1, y = ca.cse([z1, y])  # controller and plant share the transforms of q
-    return ca.Function(f"loop_{c_identifier(cfg.name)}", [z, w], [z1, y], ["z", "w"],
-                       ["z_next", "y"])
+    return ca.Function("closed_loop", [z, w, p], [z1, y], ["z", "w", "p"], ["z_next", "y"])
 
 
-_COMPILED: dict[int, object] = {}
+#: compiled steps by the structure they were built from (robots by identity), and by
+#: the content of their generated code (the disk cache's key)
+_COMPILED: dict[tuple, object] = {}
+_BY_CONTENT: dict[int, object] = {}
+
+
+def _structure(cfg: LoopConfig) -> tuple:
+    """What the generated step depends on: everything but the path's and the profile's
+    numbers, the gains and the tolerances (which are data)."""
+    path = cfg.path
+    path_cap, prof_cap = _layout(cfg)
+    path_key = (id(path),) if path_cap is None else ("spline", path_cap, path.s0, path.sf)
+    return (id(cfg.model), id(cfg.plant), cfg.controller, cfg.loop, cfg.mode, cfg.dt,
+            cfg.substeps, cfg.delay, tuple(cfg.scaler_limits), path_key, prof_cap,
+            cfg.n_state)
 
 
 def compiled_step(cfg: LoopConfig):
-    """The step compiled to C (cached on disk by content), with its scan driver."""
-    fn = build_step(cfg)
-    key = hash(fn.serialize())
+    """The step compiled to C (cached on disk by content), with its scan driver.
+
+    A new plan of the same robots, controller, loop and mode reuses it: the path and
+    the profile are its data (:func:`loop_parameters`)."""
+    key = _structure(cfg)
     if key not in _COMPILED:
-        ext = compile_functions([fn], f"loop_{c_identifier(cfg.name)}")[0]
-        _COMPILED[key] = native_batch(ext) or ext
-    return _COMPILED[key]
+        fn = build_step(cfg)
+        content = hash(fn.serialize())
+        if content not in _BY_CONTENT:
+            ext = compile_functions([fn], f"loop_{c_identifier(cfg.model.name)}")[0]
+            _BY_CONTENT[content] = native_batch(ext) or ext
+        _COMPILED[key] = (_BY_CONTENT[content], (cfg.model, cfg.plant, cfg.path))
+    return _COMPILED[key][0]
 
 
 @dataclass
@@ -307,12 +395,13 @@ def rollout(cfg: LoopConfig, steps: int, z0: np.ndarray | None = None,
     step = compiled_step(cfg) if step is None else step
     z0 = initial_state(cfg) if z0 is None else np.asarray(z0, float)
     w = disturbance_inputs(cfg, steps) if w is None else np.ascontiguousarray(w, float)
+    p = loop_parameters(cfg)
     if hasattr(step, "scan"):
-        z, y = step.scan(z0, [w], steps)
+        z, y = step.scan(z0, [w, p], steps)
     else:  # no C compiler: CasADi's VM, one call per step
         zs, ys, zk = [], [], z0
         for k in range(steps):
-            zk, yk = step(zk, w[k])
+            zk, yk = step(zk, w[k], p)
             zk = np.array(zk).reshape(-1)
             zs.append(zk)
             ys.append(np.array(yk).reshape(-1))
@@ -327,11 +416,17 @@ def reference_run(cfg: LoopConfig, steps: int, z0: np.ndarray | None = None,
     """The same closed loop in plain Python: the secondary loop and the bounds eq. by eq.
     (:mod:`timescale.online`), the controller and the plant through CasADi's VM."""
     n, h = cfg.n, cfg.dt
-    s_sym, sd_sym = ca.SX.sym("s"), ca.SX.sym("sd")
-    q_sym, v_sym = ca.SX.sym("q", n), ca.SX.sym("v", n)
-    b1s, b2s = controller_terms(cfg.controller, cfg.model, cfg.path, cfg.gains, s_sym, sd_sym,
-                                q_sym, v_sym)
-    ctrl = ca.Function("controller_ref", [s_sym, sd_sym, q_sym, v_sym], [b1s, b2s])
+    sym = {k: ca.SX.sym(k, n) for k in ("f", "fd", "fdd", "q", "v")}
+    sd_sym = ca.SX.sym("sd")
+    b1s, b2s = controller_terms(cfg.controller, cfg.model, ca.DM(cfg.gains.kp),
+                                ca.DM(cfg.gains.kv), sym["f"], sym["fd"], sym["fdd"], sd_sym,
+                                sym["q"], sym["v"])
+    ctrl_fn = ca.Function("controller_ref", [sym["f"], sym["fd"], sym["fdd"], sd_sym, sym["q"],
+                                             sym["v"]], [b1s, b2s])
+
+    def ctrl(s, sd, q, v):  # the path evaluates itself (numpy), not the step's lookup
+        f, fd_, fdd = (np.asarray(x, float).reshape(-1) for x in cfg.path(np.float64(s)))
+        return ctrl_fn(f, fd_, fdd, sd, q, v)
     fd_fn = cfg.plant.functions["forward_dynamics"]
     prof = cfg.profile
     tmax = cfg.scaler_limits

@@ -20,11 +20,9 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-import casadi as ca
 import numpy as np
 
 from .errors import TimescaleError
-from .paths import Path
 from .robot import Robot
 
 CONTROLLERS = ("computed-torque", "feedforward-pd")
@@ -52,29 +50,30 @@ class Gains:
         return cls(*out)
 
 
-def controller_terms(kind: str, model: Robot, path: Path, gains: Gains, s: ca.SX, sd: ca.SX,
-                     q: ca.SX, v: ca.SX) -> tuple[ca.SX, ca.SX]:
-    """``b1, b2`` (n,) of eq. (5) as SX expressions of ``s, s'`` and the measured ``q, q'``.
+def controller_terms(kind: str, model: Robot, kp, kv, f, fd, fdd, sd, q, v):
+    """``b1, b2`` (n,) of eq. (5) from the reference ``f(s), f'(s), f''(s)``, the path speed
+    ``s'`` and the measured ``q, q'`` (SX or numbers alike).
+
+    Both come from the projection's own function ``(q, q', q'') -> a1..a4``
+    (:meth:`timescale.robot.Robot.projection_function`): ``a1(q, w) = H(q) w``,
+    ``a2(q, v, w) = H(q) w + c(q, v)``, ``a3 = D v``, ``a4 = g(q)``.
 
     Args:
         kind: ``"computed-torque"`` or ``"feedforward-pd"``.
         model: the controller's (nominal) robot model.
+        kp, kv: the diagonal gains (n,).
     """
     if kind not in CONTROLLERS:
         raise TimescaleError(f"controller {kind!r}: expected one of {', '.join(CONTROLLERS)}")
-    tree = model.tree
-    n = model.n
-    D = ca.DM(model.damping)
-    f, fd, fdd = path.symbolic(s)
+    proj = model.projection_function()
     e = f - q
     ed = fd * sd - v
-    zero = ca.SX.zeros(n)
-    Kp, Kv = ca.DM(gains.kp), ca.DM(gains.kv)
     if kind == "computed-torque":
-        b1 = tree.rnea(q, zero, fd, gravity=False)                      # H(q) f'
-        b2 = tree.rnea(q, v, fdd * sd**2 + Kp * e + Kv * ed) + D * v    # H w + c + g + D q'
+        b1 = proj(q, fd, fdd)[0]                                   # H(q) f'
+        _, a2, a3, a4 = proj(q, v, fdd * sd**2 + kp * e + kv * ed)
+        b2 = a2 + a3 + a4                                          # H w + c + D q' + g
     else:
-        b1 = tree.rnea(f, zero, fd, gravity=False)                      # H(f) f'
-        b2 = (tree.rnea(f, fd, fdd, gravity=False) * sd**2 + D * fd * sd
-              + tree.rnea(f, zero, zero) + Kp * e + Kv * ed)
+        a1, a2, a3, a4 = proj(f, fd, fdd)
+        b1 = a1                                                    # H(f) f'
+        b2 = a2 * sd**2 + a3 * sd + a4 + kp * e + kv * ed
     return b1, b2

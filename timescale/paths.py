@@ -52,6 +52,8 @@ class Path:
             function as ``expression`` (a spline evaluates its own pieces); without
             it numbers come from CasADi.  The symbolic form is then built only when
             something symbolic asks for it.
+        spline: a cubic spline's knots and coefficients, for code that takes the path
+            as data (:mod:`timescale.loop_data`).
     """
 
     def __init__(
@@ -64,6 +66,7 @@ class Path:
         waypoints: np.ndarray | None = None,
         description: str = "",
         numeric: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]] | None = None,
+        spline: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> None:
         if not (np.isfinite(s0) and np.isfinite(sf) and s0 < sf):
             raise PathError(f"path {name!r}: interval [{s0}, {sf}] is not finite with s0 < sf")
@@ -74,6 +77,8 @@ class Path:
         self.description = description
         self._expression = expression
         self._numeric = numeric
+        #: ``(knots (K+1,), coefficients (K, 4, n))`` of a cubic spline path, else None
+        self.spline = spline
         self._compiled: BatchFunction | None = None
         self.dim = int(self(np.array([self.s0]))[0].shape[1])
         self._check_finite_and_moving()
@@ -258,7 +263,8 @@ def spline_path(
 
     return Path(name, expression, 0.0, 1.0, breakpoints=knots[1:-1], waypoints=wp,
                 description=f"C2 cubic spline through {K} waypoints ({end_condition}, "
-                            f"{parameterization} knots)", numeric=numeric)
+                            f"{parameterization} knots)", numeric=numeric,
+                spline=(knots, coef))
 
 
 def _checked_waypoints(waypoints: Any, name: str) -> np.ndarray:

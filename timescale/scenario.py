@@ -191,5 +191,7 @@ def build(scenario: Scenario, algorithm: str | None = None):
     cfg = LoopConfig(model, plant, path, profile, c["kind"], gains, loop, mode=sim["mode"],
                      dt=float(sim["dt"]), substeps=sim["substeps"], delay=sim["delay"],
                      noise=(float(sim["noise_q"]), float(sim["noise_qd"])), disturbance=dist,
-                     name=f"{scenario.name}_{loop.kind}")
+                     name=f"{scenario.name}_{loop.kind}",
+                     zero_inertia_eps=None if result is None
+                     else result.constraints.zero_inertia_eps[:n])  # the plan's own
     return cfg, result

@@ -127,13 +127,11 @@ def execute(plan: Plan, plant, *, algorithm: str = "alg2", kp: float = 2500.0,
     """
     from .controllers import Gains
     from .online import SecondaryLoop
-    from .reference_profile import ReferenceProfile
 
     dyn = plan.constraints.dynamics
-    cfg = LoopConfig(dyn.robot, plant, dyn.path, ReferenceProfile.from_trajectory(plan.trajectory),
-                     controller, Gains.of(kp, kv, dyn.robot.n),
-                     SecondaryLoop(algorithm, alpha, beta, k, a, conflict), dt=dt,
-                     name=f"{dyn.robot.name}_{algorithm}")
+    cfg = LoopConfig.from_plan(plan, plant, controller, Gains.of(kp, kv, dyn.robot.n),
+                               SecondaryLoop(algorithm, alpha, beta, k, a, conflict), dt=dt,
+                               name=f"{dyn.robot.name}_{algorithm}")
     horizon = 3 * plan.traversal_time if duration is None else duration
     record, metrics = run_config(cfg, horizon)
     metrics["plan_traversal_time"] = plan.traversal_time

@@ -140,3 +140,7 @@ END_REST_SPEED: float = 1e-4
 #: early, after which ``s''`` may not be negative (``s`` never decreases) and the law's
 #: own ``s''`` is (seen: lab2 stalled 2.3e-6 short of ``sf``).
 END_SNAP_STEPS: float = 10.0
+
+#: The closed-loop step holds the profile as data in a table padded to a power of two
+#: of cells, at least this many (a plan of 1000 grid cells refines to 1000-2000).
+PROFILE_MIN_CAPACITY: int = 2048
