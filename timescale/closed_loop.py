@@ -71,7 +71,8 @@ class LoopConfig:
         substeps: RK4 steps of the plant per sample (sampled mode).
         delay: the controller reads the measurement of the previous sample (sampled).
         noise: standard deviation of measurement noise on ``q`` and ``q'`` (sampled).
-        disturbance: constant torque added to the applied torque (n,).
+        disturbance: constant torque added to the applied torque (n,), from
+            ``disturbance_from`` (s) on (a step; default from the start).
         torque_limits: the bounds the on-line scaler uses (default: the model's).
         zero_inertia_eps: per joint, the ``|b1_i|`` below which ``b1_i = 0`` (default:
             the plan's own, by :meth:`from_plan`; else relative to the model's ``a1``).
@@ -90,6 +91,7 @@ class LoopConfig:
     delay: bool = False
     noise: tuple[float, float] = (0.0, 0.0)
     disturbance: np.ndarray | None = None
+    disturbance_from: float = 0.0
     torque_limits: np.ndarray | None = None
     name: str = "run"
     zero_inertia_eps: np.ndarray | None = None
@@ -382,7 +384,8 @@ def disturbance_inputs(cfg: LoopConfig, steps: int, seed: int = 0) -> np.ndarray
         w[:, :n] = rng.normal(0.0, cfg.noise[0], (steps, n))
         w[:, n:2 * n] = rng.normal(0.0, cfg.noise[1], (steps, n))
     if cfg.disturbance is not None:
-        w[:, 2 * n:] = np.asarray(cfg.disturbance, float)
+        start = int(np.ceil(cfg.disturbance_from / cfg.dt - 1e-9))
+        w[start:, 2 * n:] = np.asarray(cfg.disturbance, float)
     return w
 
 

@@ -21,7 +21,12 @@ import numpy as np
 
 from .closed_loop import LoopConfig, RunRecord
 from .paths import Path
-from .tolerances import END_REST_SPEED, END_TOLERANCE_Q
+from .tolerances import (
+    END_REST_SPEED,
+    END_TOLERANCE_Q,
+    STALL_SPEED_FRACTION,
+    STALL_WINDOW,
+)
 
 #: Samples of the curve for the coarse nearest-point search, and refinement
 #: points per coarse cell around the best one.
@@ -56,6 +61,18 @@ def path_error(path: Path, q: np.ndarray) -> np.ndarray:
     return np.sqrt(((q[:, None, :] - proj) ** 2).sum(-1).min(axis=1))
 
 
+def stall_index(cfg: LoopConfig, rec: RunRecord) -> int | None:
+    """The first step at which the reference has stalled (see
+    :data:`~timescale.tolerances.STALL_SPEED_FRACTION`), or None."""
+    window = int(round(STALL_WINDOW / cfg.dt))
+    if rec.s.size <= window:
+        return None
+    prof = cfg.profile.profile
+    least = STALL_SPEED_FRACTION * (prof.sf - prof.s0) / prof.traversal_time * STALL_WINDOW
+    stuck = (rec.s[window:] - rec.s[:-window] < least) & (rec.s[window:] < cfg.path.sf)
+    return int(np.argmax(stuck)) + window if stuck.any() else None
+
+
 def run_metrics(cfg: LoopConfig, rec: RunRecord) -> dict:
     """The metrics of a run, with how it ended.
 
@@ -70,8 +87,9 @@ def run_metrics(cfg: LoopConfig, rec: RunRecord) -> dict:
     done = arrived & (gap <= END_TOLERANCE_Q)
     rest = arrived & (np.abs(rec.qd).max(axis=1) <= END_REST_SPEED)
     reached = bool(done.any())
+    stall = None if reached or rest.any() else stall_index(cfg, rec)
     k_end = (int(np.argmax(done)) if reached else int(np.argmax(rest)) if rest.any()
-             else rec.t.size - 1)
+             else stall if stall is not None else rec.t.size - 1)
     t = rec.t[:k_end + 1]
     q = rec.q[:k_end + 1]
     pe = path_error(path, q)
@@ -83,8 +101,11 @@ def run_metrics(cfg: LoopConfig, rec: RunRecord) -> dict:
     dt = np.diff(rec.t[:steps + 1])
     if reached:
         reason = "reached the end"
-    elif rec.sdot[-1] < 1e-6 and rec.s[-1] < path.sf:
-        reason = f"stalled at s = {rec.s[-1]:.6g} (s' = 0 before the end)"
+    elif stall is not None:
+        reason = (f"stalled at s = {rec.s[k_end]:.6g}: the reference advanced less than "
+                  f"{STALL_SPEED_FRACTION:g} of the profile's mean speed over the last "
+                  f"{STALL_WINDOW:g} s (s' = {rec.sdot[k_end]:.3g}, gamma = "
+                  f"{rec.gamma[min(k_end, rec.gamma.size - 1)]:.3g})")
     elif rest.any():
         reason = (f"came to rest {gap[k_end]:.3g} from f(sf), outside the end tolerance "
                   f"{END_TOLERANCE_Q:g}: the model error leaves a steady offset")

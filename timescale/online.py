@@ -13,7 +13,7 @@ Bounds (eqs. 10-13), from ``tau_min_i <= b1_i s'' + b2_i <= tau_max_i``::
 
 Algorithm 1 (eq. 22): ``u_s = beta s''_n + (alpha/2)(s'_n^2 - s'^2)``, ``s'' = sat(u_s)``.
 Algorithm 2 (eqs. 23-24): ``u_s = beta gamma^2 s''_n + (alpha/2)(gamma^2 s'_n^2 - s'^2)``,
-``gamma = 1 + k x_f``, ``x_f' = s'(-a x_f + 1 - gamma s'_n / s')`` when
+``gamma = max(1 + k x_f, 0)``, ``x_f' = s'(-a x_f + 1 - gamma s'_n / s')`` when
 ``gamma s'_n / s' > 1``, else ``s'(-a x_f)``.  ``sat`` clips to the bounds.
 
 Where they conflict (``s''_min > s''_max``: no ``s''`` keeps every torque in its
@@ -112,8 +112,12 @@ class SecondaryLoop:
         if self.kind == "nominal":
             us = sddn + 0.5 * self.alpha * (sdn**2 - sd**2)
             return us, ca.SX(0), ca.SX(1), us
-        gamma = 1 + self.k * xf if self.kind == "alg2" else ca.SX(1)
+        # (gamma held at >= 0: below, gamma^2 would speed the reference up again)
+        gamma = ca.fmax(1 + self.k * xf, 0) if self.kind == "alg2" else ca.SX(1)
         us = self.beta * gamma**2 * sddn + 0.5 * self.alpha * (gamma**2 * sdn**2 - sd**2)
+        # at rest the reference cannot brake: its braking feedforward is dropped, and the
+        # speed term carries it on (else it stops for good short of a braking end)
+        us = ca.if_else(sd <= 0, ca.fmax(us, 0.5 * self.alpha * gamma**2 * sdn**2), us)
         conflict = smin > smax
         pick = ca.fmin(ca.fmax(us, smax), smin) if self.conflict == "pareto" else us
         sdd = ca.if_else(conflict, pick, ca.fmin(ca.fmax(us, smin), smax))
@@ -129,8 +133,10 @@ class SecondaryLoop:
         if self.kind == "nominal":
             us = sddn + 0.5 * self.alpha * (sdn**2 - sd**2)  # eq. (21), beta = 1, unbounded
             return us, 0.0, 1.0, us
-        gamma = 1 + self.k * xf if self.kind == "alg2" else 1.0
+        gamma = max(1 + self.k * xf, 0.0) if self.kind == "alg2" else 1.0
         us = self.beta * gamma**2 * sddn + 0.5 * self.alpha * (gamma**2 * sdn**2 - sd**2)
+        if sd <= 0:  # at rest: no braking feedforward, the speed term carries it on
+            us = max(us, 0.5 * self.alpha * gamma**2 * sdn**2)
         if smin > smax and self.conflict == "paper":
             sdd = us                        # conflicting bounds: the paper's choice
         elif smin > smax:

@@ -47,6 +47,7 @@ SCHEMA: dict[str, dict[str, tuple[tuple, bool, Any]]] = {
                    "substeps": ((int,), False, 4), "duration": (NUM, True, None),
                    "delay": ((bool,), False, False), "noise_q": (NUM, False, 0.0),
                    "noise_qd": (NUM, False, 0.0), "disturbance": ((list, *NUM), False, None),
+                   "disturbance_from": (NUM, False, 0.0),
                    "seed": ((int,), False, 0)},
 }
 
@@ -191,6 +192,7 @@ def build(scenario: Scenario, algorithm: str | None = None):
     cfg = LoopConfig(model, plant, path, profile, c["kind"], gains, loop, mode=sim["mode"],
                      dt=float(sim["dt"]), substeps=sim["substeps"], delay=sim["delay"],
                      noise=(float(sim["noise_q"]), float(sim["noise_qd"])), disturbance=dist,
+                     disturbance_from=float(sim["disturbance_from"]),
                      name=f"{scenario.name}_{loop.kind}",
                      zero_inertia_eps=None if result is None
                      else result.constraints.zero_inertia_eps[:n])  # the plan's own

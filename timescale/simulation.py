@@ -23,7 +23,7 @@ from .closed_loop import (
     initial_state,
     rollout,
 )
-from .metrics import run_metrics
+from .metrics import run_metrics, stall_index
 from .planning import Plan
 from .scenario import Scenario, build, load_scenario
 from .tolerances import END_REST_SPEED, END_TOLERANCE_Q
@@ -88,6 +88,10 @@ def run_config(cfg: LoopConfig, duration: float, seed: int = 0) -> tuple[RunReco
         arrived = s >= cfg.path.sf
         if np.any(arrived & ((np.abs(q - f_end).max(axis=1) <= END_TOLERANCE_Q)
                              | (np.abs(qd).max(axis=1) <= END_REST_SPEED))):
+            break
+        so_far = np.vstack(parts_z)
+        if stall_index(cfg, RunRecord(so_far[:, 2 * cfg.n + 3], so_far,
+                                      np.zeros((so_far.shape[0] - 1, 0)), cfg.n)) is not None:
             break
     z = np.vstack(parts_z)
     y = np.vstack(parts_y)

@@ -134,6 +134,13 @@ END_TOLERANCE_Q: float = 1e-3
 #: time limit would tell nothing more.
 END_REST_SPEED: float = 1e-4
 
+#: A reference that advances, over STALL_WINDOW seconds, by less than
+#: STALL_SPEED_FRACTION of the profile's mean speed (path length / traversal time)
+#: has stalled: the run ends there and says where, rather than creeping to the time
+#: limit (seen: lab2 with a 1 kg payload, gamma down to 1e-10, s' = 0.06 for 17 s).
+STALL_WINDOW: float = 1.0
+STALL_SPEED_FRACTION: float = 0.01
+
 #: A reference that comes to rest (``s' = 0``) within ``END_SNAP_STEPS * h^2 * |s''_n(sf)|``
 #: of ``sf`` (``h`` the step) is put on ``sf``: a plan that stops at ``sf`` brakes to
 #: ``s' = 0`` there, and the discrete secondary loop reaches ``s' = 0`` a few ``h^2 s''``
