@@ -122,6 +122,33 @@ def _parser() -> argparse.ArgumentParser:
     pr.add_argument("--out", metavar="FILE.csv",
                     help="write s, q, dq, ddq, a1..a4 per grid point as CSV")
     pr.add_argument("--json", metavar="FILE|-", help="write a summary as JSON ('-': stdout)")
+    ex = sub.add_parser(
+        "export-c", help="write a plan's on-line time scaling as self-contained C99",
+        description="Write timescale_online.c/.h for a saved plan: the primary controller, the "
+                    "on-line bounds (eqs. 10-13) and the secondary loop (Algorithm 2 by "
+                    "default) with the plan's path and profile as data; no CasADi, no "
+                    "allocation (interface: ts_init, ts_step; see the header).",
+        epilog="example:\n  timescale plan --robot lab2 --path paper-ellipse --out plan.npz\n"
+               "  timescale export-c plan.npz --out online/ --kp 81 --kv 18 --dt 0.01",
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    ex.add_argument("plan", metavar="PLAN.npz", help="a plan written by timescale plan --out")
+    ex.add_argument("--out", required=True, metavar="DIR", help="folder for the two files")
+    ex.add_argument("--controller", choices=["computed-torque", "feedforward-pd"],
+                    default="computed-torque")
+    ex.add_argument("--kp", default="2500", metavar="KP[,..]",
+                    help="proportional gain(s), one or one per joint (default 2500)")
+    ex.add_argument("--kv", default="100", metavar="KV[,..]",
+                    help="derivative gain(s) (default 100)")
+    ex.add_argument("--algorithm", choices=["nominal", "alg1", "alg2"], default="alg2")
+    ex.add_argument("--alpha", type=float, default=20.0)
+    ex.add_argument("--beta", type=float, default=1.0)
+    ex.add_argument("--k", type=float, default=4.0)
+    ex.add_argument("--a", type=float, default=0.05)
+    ex.add_argument("--conflict", choices=["pareto", "paper"], default="pareto")
+    ex.add_argument("--dt", type=float, default=0.001,
+                    help="the sample period the end snap is sized for, s (the step takes dt "
+                         "at run time)")
+    ex.add_argument("--json", metavar="FILE|-", help="write what was written as JSON")
     return p
 
 
@@ -292,9 +319,29 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     summary, m = result.summary(), result.metrics
     lines = [f"{result.scenario} ({result.config.loop.kind}): {m['end_reason']}"]
     lines += [f"  {key:<20} {summary[key]}" for key in summary]
-    if "plan_traversal_time" in m:
-        lines.append(f"  {'plan_traversal_time':<20} {m['plan_traversal_time']}")
     return _report(args, summary, lines)
+
+
+def _cmd_export_c(args: argparse.Namespace) -> int:
+    from .controllers import Gains
+    from .errors import TimescaleError
+    from .export_c import config_from_file, export_c
+    from .online import SecondaryLoop
+
+    def numbers(text: str, what: str) -> list[float]:
+        try:
+            return [float(v) for v in text.split(",")]
+        except ValueError:
+            raise TimescaleError(f"--{what} {text!r}: expected numbers separated by "
+                                 "commas") from None
+    kp, kv = numbers(args.kp, "kp"), numbers(args.kv, "kv")
+    loop = SecondaryLoop(args.algorithm, args.alpha, args.beta, args.k, args.a, args.conflict)
+    cfg = config_from_file(args.plan, args.controller, lambda n: Gains.of(kp, kv, n), loop,
+                           args.dt)
+    written = export_c(cfg, args.out)
+    return _report(args, written, [f"wrote {written['source']} and {written['header']} "
+                                   f"({written['parameters']} doubles of plan data, "
+                                   f"{written['work_doubles']} of work)"])
 
 
 def _cmd_paper(args: argparse.Namespace) -> int:
@@ -307,7 +354,7 @@ def _cmd_paper(args: argparse.Namespace) -> int:
 
 
 COMMANDS = {"paper": _cmd_paper, "robots": _cmd_robots, "plan": _cmd_plan,
-            "simulate": _cmd_simulate, "project": _cmd_project}
+            "simulate": _cmd_simulate, "project": _cmd_project, "export-c": _cmd_export_c}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -114,8 +114,14 @@ class LoopConfig:
             raise TimescaleError(f"dt {self.dt!r}: expected a step > 0 (s)")
         if not (isinstance(self.substeps, int) and self.substeps >= 1):
             raise TimescaleError(f"substeps {self.substeps!r}: expected an integer >= 1")
+        for what, value in (("model", self.model), ("plant", self.plant)):
+            if not isinstance(value, Robot):
+                raise TimescaleError(f"{what} {value!r}: expected a timescale Robot")
         if self.model.n != self.plant.n or self.path.dim != self.model.n:
-            raise TimescaleError("model, plant and path must have the same number of joints")
+            raise TimescaleError(
+                f"model, plant and path must have the same number of joints: the model "
+                f"{self.model.name!r} has {self.model.n}, the plant {self.plant.name!r} "
+                f"{self.plant.n}, the path {self.path.name!r} {self.path.dim}")
         if self.loop.kind == "nominal" and not self.profile.timed:
             raise TimescaleError("nominal execution needs a profile with a time law")
 
@@ -347,7 +353,11 @@ def compiled_step(cfg: LoopConfig):
 
 @dataclass
 class RunRecord:
-    """Raw traces of a run: ``t`` (N+1,), ``z`` (N+1, n_state), ``y`` (N, n_out)."""
+    """Raw traces of a run: ``t`` (N+1,), ``z`` (N+1, n_state), ``y`` (N, n_out).
+
+    ``sddot_min, sddot_max`` are -inf / +inf where no joint bounds ``s''`` (every
+    ``|b1_i|`` under its zero-inertia tolerance: where ``f'(s) = 0``, at a clamped
+    spline's ends, and after arrival, where the reference rests)."""
 
     t: np.ndarray
     z: np.ndarray

@@ -43,9 +43,11 @@ class Gains:
             arr = np.asarray(value, dtype=float).reshape(-1)
             if arr.size == 1:
                 arr = np.full(n, float(arr[0]))
-            if arr.shape != (n,) or not np.all(np.isfinite(arr)) or np.any(arr < 0):
+            low = arr <= 0 if name == "kp" else arr < 0
+            if arr.shape != (n,) or not np.all(np.isfinite(arr)) or np.any(low):
                 raise TimescaleError(f"gain {name} = {np.asarray(value).tolist()}: expected one "
-                                     f"or {n} finite values >= 0")
+                                     f"or {n} finite values {'> 0' if name == 'kp' else '>= 0'}"
+                                     " (kp = 0 would not pull the robot back to the path)")
             out.append(arr)
         return cls(*out)
 

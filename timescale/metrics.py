@@ -105,7 +105,7 @@ def run_metrics(cfg: LoopConfig, rec: RunRecord) -> dict:
         reason = (f"stalled at s = {rec.s[k_end]:.6g}: the reference advanced less than "
                   f"{STALL_SPEED_FRACTION:g} of the profile's mean speed over the last "
                   f"{STALL_WINDOW:g} s (s' = {rec.sdot[k_end]:.3g}, gamma = "
-                  f"{rec.gamma[min(k_end, rec.gamma.size - 1)]:.3g})")
+                  f"{rec.gamma[max(min(k_end, rec.gamma.size) - 1, 0)]:.3g})")
     elif rest.any():
         reason = (f"came to rest {gap[k_end]:.3g} from f(sf), outside the end tolerance "
                   f"{END_TOLERANCE_Q:g}: the model error leaves a steady offset")

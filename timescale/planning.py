@@ -133,7 +133,9 @@ def plan(
     solve_time = time.perf_counter() - t0
     robot_obj, path_obj = dynamics.robot, dynamics.path
     metadata = {
-        "robot": robot_obj.name, "robot_source": robot_obj.source, "path": path_obj.name,
+        "robot": robot_obj.name, "robot_source": robot_obj.source,
+        "robot_torque_limits": robot_obj.torque_limits.tolist(),
+        "robot_damping": robot_obj.damping.tolist(), "path": path_obj.name,
         "path_interval": [path_obj.s0, path_obj.sf],
         "waypoints": None if path_obj.waypoints is None else path_obj.waypoints.tolist(),
         "limits": limits.as_dict(), "torque_limits": constraints.torque_max.tolist(),

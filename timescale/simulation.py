@@ -23,6 +23,7 @@ from .closed_loop import (
     initial_state,
     rollout,
 )
+from .errors import TimescaleError
 from .metrics import run_metrics, stall_index
 from .planning import Plan
 from .scenario import Scenario, build, load_scenario
@@ -65,11 +66,18 @@ class SimulationResult:
             raise TimescaleError(f"cannot write {str(file)!r}: {exc.strerror}") from exc
 
 
-def run_config(cfg: LoopConfig, duration: float, seed: int = 0) -> tuple[RunRecord, dict]:
+def run_config(cfg: LoopConfig, duration: float, seed: int = 0,
+               hold: float = 0.0) -> tuple[RunRecord, dict]:
     """Roll the loop out until the run has ended (:func:`timescale.metrics.run_metrics`:
     the reference at ``sf``, the robot within
     :data:`~timescale.tolerances.END_TOLERANCE_Q` of ``f(sf)``) or ``duration`` (s) has
-    passed; return the traces and the metrics."""
+    passed; return the traces and the metrics.  ``hold`` (s): go on recording that long
+    after the run ended (to see the robot settle; the metrics are those of the end)."""
+    for what, value in (("duration", duration), ("hold", hold)):
+        if not (isinstance(value, (int, float)) and math.isfinite(value)
+                and (value > 0 or (what == "hold" and value == 0))):
+            raise TimescaleError(f"{what} {value!r}: expected a finite time "
+                                 f"{'>= 0' if what == 'hold' else '> 0'} (s)")
     total = int(math.ceil(duration / cfg.dt - 1e-9))
     chunk = max(1, int(round(CHUNK_SECONDS / cfg.dt)))
     w_all = disturbance_inputs(cfg, total, seed)
@@ -99,6 +107,11 @@ def run_config(cfg: LoopConfig, duration: float, seed: int = 0) -> tuple[RunReco
     metrics = run_metrics(cfg, record)
     k = metrics["end_index"]
     record = RunRecord(record.t[:k + 1], record.z[:k + 1], record.y[:max(k, 1)], cfg.n)
+    extra = int(math.ceil(hold / cfg.dt - 1e-9))
+    if extra:
+        more = rollout(cfg, extra, record.z[-1], step=step)
+        z = np.vstack([record.z, more.z[1:]])
+        record = RunRecord(z[:, 2 * cfg.n + 3], z, np.vstack([record.y, more.y]), cfg.n)
     return record, metrics
 
 
@@ -117,7 +130,8 @@ def simulate(scenario: Scenario | str | FilePath, algorithm: str | None = None) 
 def execute(plan: Plan, plant, *, algorithm: str = "alg2", kp: float = 2500.0,
             kv: float = 100.0, controller: str = "computed-torque", alpha: float = 20.0,
             beta: float = 1.0, k: float = 4.0, a: float = 0.05, dt: float = 1e-3,
-            duration: float | None = None, conflict: str = "pareto") -> SimulationResult:
+            duration: float | None = None, conflict: str = "pareto",
+            hold: float = 0.0) -> SimulationResult:
     """Execute a plan on a (true) plant in closed loop, continuous time, generated C.
 
     Args:
@@ -128,6 +142,7 @@ def execute(plan: Plan, plant, *, algorithm: str = "alg2", kp: float = 2500.0,
         duration: time limit (default: three times the plan's traversal time).
         conflict: the ``s''`` where the on-line bounds conflict, ``"pareto"`` or the
             paper's ``"paper"`` (:mod:`timescale.online`).
+        hold: keep recording this long (s) after the run ended, to see the robot settle.
     """
     from .controllers import Gains
     from .online import SecondaryLoop
@@ -137,6 +152,6 @@ def execute(plan: Plan, plant, *, algorithm: str = "alg2", kp: float = 2500.0,
                                SecondaryLoop(algorithm, alpha, beta, k, a, conflict), dt=dt,
                                name=f"{dyn.robot.name}_{algorithm}")
     horizon = 3 * plan.traversal_time if duration is None else duration
-    record, metrics = run_config(cfg, horizon)
+    record, metrics = run_config(cfg, horizon, hold=hold)
     metrics["plan_traversal_time"] = plan.traversal_time
     return SimulationResult(f"{dyn.robot.name} along {dyn.path.name}", cfg, plan, record, metrics)

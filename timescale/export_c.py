@@ -1,0 +1,233 @@
+"""The on-line part of a plan as self-contained C99 for a real controller.
+
+:func:`export_c` writes ``timescale_online.c`` and ``timescale_online.h``: the
+primary controller (``b1, b2`` from the projection's ``a1..a4``), the bounds of
+eqs. (10)-(13), the secondary loop (Algorithm 2, Algorithm 1 or nominal execution)
+and the reference profile, with the plan's path and profile as a constant table.
+The code is CasADi's code generation of the same symbolic step the simulator runs
+(its sampled mode), plus a small wrapper: no CasADi runtime, no allocation (the work
+arrays are static, sized when the file is written), no exceptions - a status code.
+
+Interface (``timescale_online.h``)::
+
+    void ts_init(ts_state *state);                 /* s = s0, s' = s'_n(s0), x_f = 0 */
+    int  ts_step(ts_state *state, const double *q, const double *qd, double dt,
+                 ts_output *out);                  /* one sample: tau command and the */
+                                                   /* reference's s, s', s'' */
+
+``ts_step`` returns (and writes to ``out->status``) :data:`STATUS`: 0 following,
+1 arrived (the reference rests at ``sf``), 2 the bounds conflicted (no ``s''`` kept
+every torque in its limits; the conflict rule chose one), -1 bad input (a NaN or
+infinite measurement, or ``dt <= 0``: the state is left unchanged and ``tau`` is 0).
+"""
+
+from __future__ import annotations
+
+import textwrap
+from pathlib import Path as FilePath
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from .closed_loop import LoopConfig, _law_terms, _unpack, initial_state, loop_parameters
+from .controllers import controller_terms
+from .errors import TimescaleError
+from .tolerances import END_SNAP_STEPS
+
+#: ``ts_step``'s return values.
+STATUS = {"following": 0, "arrived": 1, "conflict": 2, "bad input": -1}
+
+
+def online_function(cfg: LoopConfig) -> ca.Function:
+    """``(q, qd, state, dt, p) -> (state_next, tau, s'', s''_min, s''_max, gamma, status)``:
+    one sample of the controller side of the sampled loop (``state = (s, s', x_f)``),
+    the same expressions as :func:`timescale.closed_loop.build_step`."""
+    n = cfg.n
+    p = ca.SX.sym("p", loop_parameters(cfg).size)
+    path_at, nominal, kp, kv, eps, snap_coef = _unpack(cfg, p)
+    q, qd = ca.SX.sym("q", n), ca.SX.sym("qd", n)
+    state, dt = ca.SX.sym("state", 3), ca.SX.sym("dt")
+    s, sd, xf = state[0], state[1], state[2]
+
+    def ctrl(s_, sd_, q_, v_):
+        f, fd, fdd = path_at(s_)
+        return controller_terms(cfg.controller, cfg.model, kp, kv, f, fd, fdd, sd_, q_, v_)
+
+    sdd, xf_dot, tau, extra = _law_terms(cfg, ctrl, nominal, eps, q, qd, s, sd, xf)
+    sf = cfg.path.sf
+    s1 = ca.fmin(ca.fmax(s + dt * sd + 0.5 * dt**2 * sdd, s), sf)
+    sd1 = sd + dt * sdd
+    s1 = ca.if_else((sd1 <= 0) * (s1 >= sf - snap_coef * dt**2), sf, s1)
+    sd1 = ca.if_else(s1 >= sf, 0, ca.fmax(sd1, 0))
+    xf1 = xf + dt * xf_dot
+    status = ca.if_else(s >= sf, STATUS["arrived"],
+                        ca.if_else(extra[0] > extra[1], STATUS["conflict"], STATUS["following"]))
+    return ca.Function("ts_online_step", [q, qd, state, dt, p],
+                       [ca.vertcat(s1, sd1, xf1), tau, sdd, extra[0], extra[1], extra[2],
+                        status],
+                       ["q", "qd", "state", "dt", "p"],
+                       ["state_next", "tau", "sddot", "sddot_min", "sddot_max", "gamma",
+                        "status"])
+
+
+def export_parameters(cfg: LoopConfig) -> np.ndarray:
+    """:func:`~timescale.closed_loop.loop_parameters` with the end snap as a coefficient
+    of ``dt^2`` (the exported step takes ``dt`` at run time)."""
+    p = loop_parameters(cfg).copy()
+    prof = cfg.profile.profile
+    p[-1] = END_SNAP_STEPS * abs(float(prof.sddot(np.array([prof.sf]), side="left")[0]))
+    return p
+
+
+_HEADER = """\
+/* The on-line time scaling of one timescale plan ({what}), exported by
+ * `timescale export-c`: robot {robot!r}, path {path!r}, controller {controller},
+ * {algorithm}.  C99, no allocation, no library but libm.  See export_c.py.
+ */
+#ifndef TIMESCALE_ONLINE_H
+#define TIMESCALE_ONLINE_H
+
+#define TS_N {n}              /* joints */
+#define TS_S0 {s0!r}
+#define TS_SF {sf!r}
+
+typedef struct {{ double s, sdot, xf; }} ts_state;   /* the reference and Algorithm 2's filter */
+
+typedef struct {{
+  double tau[TS_N];         /* torque command (N m or N) */
+  double s, sdot, sddot;    /* the reference after the step, and the s'' it took */
+  double sddot_min, sddot_max, gamma;
+  int status;               /* 0 following, 1 arrived, 2 bounds conflicted, -1 bad input */
+}} ts_output;
+
+/* At the path's start: s = s0, s' = the plan's start speed (s'_n(s0) = {sd0!r}), x_f = 0. */
+void ts_init(ts_state *state);
+
+/* One sample: measured q, q' (TS_N each), the sample period dt (s) - returns the status. */
+int ts_step(ts_state *state, const double *q, const double *qd, double dt, ts_output *out);
+
+#endif
+"""
+
+_WRAPPER = """
+/* ---- the wrapper: static work arrays, the plan as data, the interface ---- */
+#include "timescale_online.h"
+
+static const double TS_P[{np}] = {{
+{data}
+}};
+static const casadi_real *ts_arg[{sz_arg}];
+static casadi_real *ts_res[{sz_res}];
+static casadi_int ts_iw[{sz_iw}];
+static casadi_real ts_w[{sz_w}];
+
+void ts_init(ts_state *state) {{
+  state->s = TS_S0;
+  state->sdot = {sd0!r};
+  state->xf = 0.0;
+}}
+
+int ts_step(ts_state *state, const double *q, const double *qd, double dt, ts_output *out) {{
+  double x[3], x1[3], sdd, smin, smax, gamma, status;
+  int i, bad = !(dt > 0.0) || !isfinite(dt);
+  for (i = 0; i < TS_N; ++i) {{
+    out->tau[i] = 0.0;
+    bad = bad || !isfinite(q[i]) || !isfinite(qd[i]);
+  }}
+  out->s = state->s; out->sdot = state->sdot; out->sddot = 0.0;
+  out->sddot_min = out->sddot_max = out->gamma = 0.0;
+  if (bad) {{ out->status = -1; return -1; }}
+  x[0] = state->s; x[1] = state->sdot; x[2] = state->xf;
+  ts_arg[0] = q; ts_arg[1] = qd; ts_arg[2] = x; ts_arg[3] = &dt; ts_arg[4] = TS_P;
+  ts_res[0] = x1; ts_res[1] = out->tau; ts_res[2] = &sdd; ts_res[3] = &smin;
+  ts_res[4] = &smax; ts_res[5] = &gamma; ts_res[6] = &status;
+  if (ts_online_step(ts_arg, ts_res, ts_iw, ts_w, 0)) {{ out->status = -1; return -1; }}
+  state->s = x1[0]; state->sdot = x1[1]; state->xf = x1[2];
+  out->s = x1[0]; out->sdot = x1[1]; out->sddot = sdd;
+  out->sddot_min = smin; out->sddot_max = smax; out->gamma = gamma;
+  out->status = (int)status;
+  return out->status;
+}}
+"""
+
+
+def export_c(cfg: LoopConfig, out_dir: str | FilePath) -> dict[str, Any]:
+    """Write ``timescale_online.c`` / ``.h`` for ``cfg`` (its model, path, profile,
+    controller, gains and secondary loop) into ``out_dir``; return what was written."""
+    if cfg.delay or cfg.noise != (0.0, 0.0) or cfg.disturbance is not None:
+        raise TimescaleError("export-c writes the controller side only: delay, noise and "
+                             "disturbance belong to the simulated plant")
+    out = FilePath(out_dir)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise TimescaleError(f"cannot create {str(out)!r}: {exc.strerror}") from exc
+    fn = online_function(cfg)
+    gen = ca.CodeGenerator("ts_online_gen.c", {"with_header": False, "main": False,
+                                                "mex": False})
+    gen.add(fn)
+    code = gen.dump()
+    p = export_parameters(cfg)
+    data = "\n".join(textwrap.wrap(", ".join(repr(float(v)) for v in p), 96,
+                                   initial_indent="  ", subsequent_indent="  "))
+    sd0 = float(initial_state(cfg)[2 * cfg.n + 1])
+    header = _HEADER.format(what=cfg.name, robot=cfg.model.name, path=cfg.path.name,
+                            controller=cfg.controller, algorithm=_describe(cfg), n=cfg.n,
+                            s0=cfg.path.s0, sf=cfg.path.sf, sd0=sd0)
+    wrapper = _WRAPPER.format(np=p.size, data=data, sz_arg=fn.sz_arg(), sz_res=fn.sz_res(),
+                              sz_iw=max(fn.sz_iw(), 1), sz_w=max(fn.sz_w(), 1), sd0=sd0)
+    source = out / "timescale_online.c"
+    try:
+        (out / "timescale_online.h").write_text(header)
+        source.write_text("/* generated by timescale export-c */\n" + code + wrapper)
+    except OSError as exc:
+        raise TimescaleError(f"cannot write into {str(out)!r}: {exc.strerror}") from exc
+    return {"source": str(source), "header": str(out / "timescale_online.h"),
+            "parameters": int(p.size), "work_doubles": int(fn.sz_w())}
+
+
+def config_from_file(file: str | FilePath, controller: str, gains: Any, loop: Any,
+                     dt: float) -> LoopConfig:
+    """The sampled loop of a plan saved as ``.npz`` (``timescale plan --out``): its robot
+    (by name, with the saved torque limits and friction) and path rebuilt, the path
+    checked against the saved joint table, the saved profile itself."""
+    from .paths import ANALYTIC_PATHS, load_path, spline_path
+    from .reference_profile import ReferenceProfile
+    from .robots import load_robot
+    from .trajectory import NominalTrajectory
+
+    traj = NominalTrajectory.load(file)
+    meta = traj.metadata
+    try:
+        name = meta["robot"]
+        limits, damping = meta["robot_torque_limits"], meta["robot_damping"]
+    except KeyError as exc:
+        raise TimescaleError(f"{str(file)!r} holds no {exc.args[0]!r}: plan it again with "
+                             "this version of timescale to export it") from exc
+    source = meta.get("robot_source") or name
+    robot = load_robot(name if not str(source).endswith(".urdf") else source,
+                       torque_limits=limits, damping=damping)
+    if meta["path"] in ANALYTIC_PATHS:
+        path = load_path(meta["path"])
+    elif meta.get("waypoints") is not None:
+        path = spline_path(np.asarray(meta["waypoints"]), name=meta["path"])
+    else:
+        raise TimescaleError(f"{str(file)!r}: path {meta['path']!r} is neither built in nor "
+                             "saved with its waypoints")
+    table = traj.joint_table
+    if table is not None:  # rows: s, then q, ... - the rebuilt path must give the same q
+        gap = np.abs(path(table[:, 0])[0] - table[:, 1:1 + robot.n]).max()
+        if gap > 1e-9:
+            raise TimescaleError(f"{str(file)!r}: the path rebuilt from its waypoints differs "
+                                 f"from the saved trajectory by {gap:.3g} (made with other "
+                                 "spline options?)")
+    gains_obj = gains(robot.n) if callable(gains) else gains
+    return LoopConfig(robot, robot, path, ReferenceProfile(traj.profile, True), controller,
+                      gains_obj, loop, mode="sampled", dt=dt, name=FilePath(file).stem)
+
+
+def _describe(cfg: LoopConfig) -> str:
+    lp = cfg.loop
+    return (f"{lp.kind} (alpha {lp.alpha:g}, beta {lp.beta:g}, k {lp.k:g}, a {lp.a:g}, "
+            f"conflict {lp.conflict})")
