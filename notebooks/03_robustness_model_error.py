@@ -2,7 +2,7 @@
 # # 3. Robustness: nominal execution vs Algorithm 2 under mass errors
 #
 # The minimum-time plan uses all the torque, so any model error makes it
-# unfollowable.  We sweep the true masses from -10 % to +20 % of the model and
+# unfollowable.  We sweep the true masses from -20 % to +50 % of the model and
 # compare nominal execution with Algorithm 2 (`beta = 1, alpha = 20, k = 4,
 # a = 0.05`): the path error, and the traversal time against the true model's
 # own minimum time (the lower bound).
@@ -17,7 +17,7 @@ from timescale.scenario import build, load_scenario
 from timescale.simulation import run_config
 
 cfg, nominal_plan = build(load_scenario("paper-fig5"))
-errors = [-0.10, -0.05, 0.0, 0.05, 0.10, 0.20]
+errors = [-0.20, -0.10, 0.0, 0.05, 0.10, 0.20, 0.50]
 rows = []
 for e in errors:
     plant = cfg.model.with_scaled_inertia(1 + e)
