@@ -19,7 +19,10 @@ a 5 % inertia error and computed torque):
 from __future__ import annotations
 
 import dataclasses
+import subprocess
+import tempfile
 import time
+from pathlib import Path as FilePath
 
 import casadi as ca
 import numpy as np
@@ -29,6 +32,7 @@ from timescale import load_path, load_robot
 from timescale.closed_loop import LoopConfig, compiled_step, initial_state, rollout
 from timescale.compile import compile_functions, native_batch
 from timescale.controllers import Gains, controller_terms
+from timescale.export_c import export_c
 from timescale.online import SecondaryLoop, bounds_reference, bounds_sx
 from timescale.planning import plan
 from timescale.reference_profile import ReferenceProfile
@@ -95,6 +99,44 @@ def python_loop(cfg: LoopConfig, steps: int) -> float:
     return time.perf_counter() - t0
 
 
+_TIMING_MAIN = r"""
+#define _POSIX_C_SOURCE 199309L
+#include <stdio.h>
+#include <time.h>
+#include "timescale_online.h"
+int main(void) {
+  ts_state st; ts_output out; double q[TS_N], qd[TS_N]; int i, k, reps = 200000;
+  struct timespec a, b;
+  for (i = 0; i < TS_N; ++i) { scanf("%lf", &q[i]); qd[i] = 0.0; }
+  ts_init(&st);
+  clock_gettime(CLOCK_MONOTONIC, &a);
+  for (k = 0; k < reps; ++k) {
+    if (st.s >= TS_SF) ts_init(&st);            /* keep it on the path */
+    ts_step(&st, q, qd, 1e-3, &out);
+  }
+  clock_gettime(CLOCK_MONOTONIC, &b);
+  printf("%.6g\n", ((b.tv_sec - a.tv_sec) * 1e9 + (b.tv_nsec - a.tv_nsec)) / reps);
+  return 0;
+}
+"""
+
+
+def exported_step_ns(cfg: LoopConfig) -> float:
+    """``ts_step`` of ``timescale export-c`` for ``cfg``, compiled with gcc -O2 and timed
+    in C (ns per step, the measurement held at the path's start)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        sampled = dataclasses.replace(cfg, mode="sampled", substeps=1, name="bench_export")
+        written = export_c(sampled, tmp)
+        (FilePath(tmp) / "main.c").write_text(_TIMING_MAIN)
+        exe = FilePath(tmp) / "timing"
+        subprocess.run(["gcc", "-std=c99", "-O2", "-I", tmp, "-o", str(exe),
+                        str(FilePath(tmp) / "main.c"), written["source"], "-lm"], check=True,
+                       capture_output=True)
+        q0 = " ".join(repr(float(v)) for v in cfg.path(cfg.path.s0)[0])
+        out = subprocess.run([str(exe)], input=q0, capture_output=True, text=True, check=True)
+        return float(out.stdout)
+
+
 def main() -> None:
     steps = int(SECONDS / DT)
     rows_step, rows_loop = [], []
@@ -124,7 +166,7 @@ def main() -> None:
         for _ in range(2000):
             ext(*args)
         from_py = (time.perf_counter() - t) / 2000
-        rows_step.append((name, from_c, from_py))
+        rows_step.append((name, from_c, from_py, exported_step_ns(cfg) * 1e-9))
         step = compiled_step(cfg)
         rollout(cfg, 10, step=step)
         t = time.perf_counter()
@@ -139,10 +181,12 @@ def main() -> None:
         py_steps = steps if name == "lab2" else steps // 5
         py_time = python_loop(cfg, py_steps) * steps / py_steps
         rows_loop.append((name, py_time, c_time, s_time))
-    print("| robot | Algorithm 2 step, C from C | from Python | ratio |")
-    print("|---|---:|---:|---:|")
-    for name, c, py in rows_step:
-        print(f"| {name} | {c * 1e9:.0f} ns | {py * 1e6:.1f} µs | {py / c:.0f}× |")
+    print("| robot | Algorithm 2 step, C from C | from Python | ratio | export-c ts_step "
+          "(path + profile lookup, controller, bounds, Alg. 2) |")
+    print("|---|---:|---:|---:|---:|")
+    for name, c, py, exported in rows_step:
+        print(f"| {name} | {c * 1e9:.0f} ns | {py * 1e6:.1f} µs | {py / c:.0f}× | "
+              f"{exported * 1e9:.0f} ns |")
     print()
     print(f"| robot | closed loop {SECONDS:g} s at {1 / DT:g} Hz | steps/s | real-time factor "
           "| ratio |")
