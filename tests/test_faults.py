@@ -79,6 +79,9 @@ FAULTS = {
     "payload the lab robot cannot carry (lab2 + 1 kg)": (
         lambda: _lab_cfg(lambda r: r.with_payload(1.0), name="fault_stall"), None,
         "stalls at s = 1.79"),
+    "a 2 kg payload picked up at s = 0.5 (ur5)": (
+        lambda: _ur5_cfg(None, plant_switch=(0.5, _ur5()[0].with_payload(2.0, com=[0, 0.05, 0])),
+                         name="fault_switch"), 0.17, "measured 0.085"),
     "viscous friction 2x the model's (ur5)": (
         lambda: _ur5_cfg(lambda r: r.with_friction(1.0), name="fault_friction"), 0.06,
         "measured 0.029"),
@@ -133,3 +136,15 @@ def test_delay_scenario_gains_stable_under_delay():
                       [1, 0, 0, 0],
                       [0, 1, 0, 0]])
         assert np.abs(np.linalg.eigvals(A)).max() < 0.99
+
+
+def test_payload_switch_happens_where_asked():
+    """Exact model up to s = 0.5, a 2 kg payload after: the path error is the exact
+    model's (4e-8 measured) before, and the payload's (0.085) after."""
+    from timescale.metrics import path_error
+
+    cfg = FAULTS["a 2 kg payload picked up at s = 0.5 (ur5)"][0]()
+    rec, _ = run_config(cfg, 10.0)
+    pe = path_error(cfg.path, rec.q)
+    assert pe[rec.s < 0.5].max() < 1e-6
+    assert pe[rec.s >= 0.5].max() > 1e-2

@@ -73,6 +73,9 @@ class LoopConfig:
         noise: standard deviation of measurement noise on ``q`` and ``q'`` (sampled).
         disturbance: constant torque added to the applied torque (n,), from
             ``disturbance_from`` (s) on (a step; default from the start).
+        plant_switch: ``(s_switch, robot)``: from the sample (or RK4 stage) at which the
+            reference reaches ``s_switch`` on, the plant is ``robot`` (a payload picked
+            up mid-path, say); same joints and torque limits.
         torque_limits: the bounds the on-line scaler uses (default: the model's).
         zero_inertia_eps: per joint, the ``|b1_i|`` below which ``b1_i = 0`` (default:
             the plan's own, by :meth:`from_plan`; else relative to the model's ``a1``).
@@ -92,6 +95,7 @@ class LoopConfig:
     noise: tuple[float, float] = (0.0, 0.0)
     disturbance: np.ndarray | None = None
     disturbance_from: float = 0.0
+    plant_switch: tuple[float, Robot] | None = None
     torque_limits: np.ndarray | None = None
     name: str = "run"
     zero_inertia_eps: np.ndarray | None = None
@@ -117,6 +121,15 @@ class LoopConfig:
         for what, value in (("model", self.model), ("plant", self.plant)):
             if not isinstance(value, Robot):
                 raise TimescaleError(f"{what} {value!r}: expected a timescale Robot")
+        if self.plant_switch is not None:
+            s_sw, after = self.plant_switch
+            if not (isinstance(after, Robot) and after.n == self.plant.n
+                    and np.array_equal(after.torque_limits, self.plant.torque_limits)):
+                raise TimescaleError(f"plant_switch robot {after!r}: expected a Robot with the "
+                                     "plant's joints and torque limits")
+            if not (np.isfinite(s_sw) and self.path.s0 < s_sw < self.path.sf):
+                raise TimescaleError(f"plant_switch at s = {s_sw!r}: expected a value inside "
+                                     f"({self.path.s0:g}, {self.path.sf:g})")
         if self.model.n != self.plant.n or self.path.dim != self.model.n:
             raise TimescaleError(
                 f"model, plant and path must have the same number of joints: the model "
@@ -259,7 +272,16 @@ def build_step(cfg: LoopConfig) -> ca.Function:
         f, fd, fdd = path_at(s)
         return controller_terms(cfg.controller, cfg.model, kp, kv, f, fd, fdd, sd, q, v)
 
-    fd = cfg.plant.functions["forward_dynamics"]
+    fd_plant = cfg.plant.functions["forward_dynamics"]
+    fd_after = None if cfg.plant_switch is None else \
+        cfg.plant_switch[1].functions["forward_dynamics"]
+
+    def fd(q_, v_, tau_, s_):
+        if fd_after is None:
+            return fd_plant(q_, v_, tau_)
+        return ca.if_else(s_ >= cfg.plant_switch[0], fd_after(q_, v_, tau_),
+                          fd_plant(q_, v_, tau_))
+
     tlim = ca.DM(cfg.plant.torque_limits)
     z = ca.SX.sym("z", cfg.n_state)
     w = ca.SX.sym("w", 3 * n)
@@ -277,7 +299,7 @@ def build_step(cfg: LoopConfig) -> ca.Function:
             sdd, xf_dot, tau_cmd, extra = _law_terms(cfg, ctrl, nominal, eps, zq, zv, zs, zsd,
                                                      zxf)
             tau = applied(tau_cmd)
-            return (zv, fd(zq, zv, tau), zsd, sdd, xf_dot, tau_cmd, tau, sdd, extra)
+            return (zv, fd(zq, zv, tau, zs), zsd, sdd, xf_dot, tau_cmd, tau, sdd, extra)
 
         k1 = rhs(q, v, s, sd, xf, t)
         y = ca.vertcat(k1[5], k1[6], k1[7], k1[8])
@@ -299,10 +321,10 @@ def build_step(cfg: LoopConfig) -> ca.Function:
         dt = h / cfg.substeps
         q1, v1 = q, v
         for _ in range(cfg.substeps):  # torque held over the sample
-            a1 = fd(q1, v1, tau)
-            a2 = fd(q1 + 0.5 * dt * v1, v1 + 0.5 * dt * a1, tau)
-            a3 = fd(q1 + 0.5 * dt * (v1 + 0.5 * dt * a1), v1 + 0.5 * dt * a2, tau)
-            a4 = fd(q1 + dt * (v1 + 0.5 * dt * a2), v1 + dt * a3, tau)
+            a1 = fd(q1, v1, tau, s)
+            a2 = fd(q1 + 0.5 * dt * v1, v1 + 0.5 * dt * a1, tau, s)
+            a3 = fd(q1 + 0.5 * dt * (v1 + 0.5 * dt * a1), v1 + 0.5 * dt * a2, tau, s)
+            a4 = fd(q1 + dt * (v1 + 0.5 * dt * a2), v1 + dt * a3, tau, s)
             q1, v1 = (q1 + dt * v1 + dt**2 / 6 * (a1 + a2 + a3),
                       v1 + dt / 6 * (a1 + 2 * a2 + 2 * a3 + a4))
         s1 = s + h * sd + 0.5 * h**2 * sdd
@@ -330,7 +352,9 @@ def _structure(cfg: LoopConfig) -> tuple:
     path = cfg.path
     path_cap, prof_cap = _layout(cfg)
     path_key = (id(path),) if path_cap is None else ("spline", path_cap, path.s0, path.sf)
-    return (id(cfg.model), id(cfg.plant), cfg.controller, cfg.loop, cfg.mode, cfg.dt,
+    switch = None if cfg.plant_switch is None else (cfg.plant_switch[0],
+                                                     id(cfg.plant_switch[1]))
+    return (id(cfg.model), id(cfg.plant), switch, cfg.controller, cfg.loop, cfg.mode, cfg.dt,
             cfg.substeps, cfg.delay, tuple(cfg.scaler_limits), path_key, prof_cap,
             cfg.n_state)
 
@@ -347,7 +371,8 @@ def compiled_step(cfg: LoopConfig):
         if content not in _BY_CONTENT:
             ext = compile_functions([fn], f"loop_{c_identifier(cfg.model.name)}")[0]
             _BY_CONTENT[content] = native_batch(ext) or ext
-        _COMPILED[key] = (_BY_CONTENT[content], (cfg.model, cfg.plant, cfg.path))
+        _COMPILED[key] = (_BY_CONTENT[content], (cfg.model, cfg.plant, cfg.path,
+                                                 cfg.plant_switch))
     return _COMPILED[key][0]
 
 
@@ -449,8 +474,12 @@ def reference_run(cfg: LoopConfig, steps: int, z0: np.ndarray | None = None,
     z = initial_state(cfg) if z0 is None else np.asarray(z0, float).copy()
     w = disturbance_inputs(cfg, steps) if w is None else np.asarray(w, float)
 
-    def fd(q, v, tau):
-        return np.array(fd_fn(q, v, tau)).reshape(-1)
+    fd_after = None if cfg.plant_switch is None else \
+        cfg.plant_switch[1].functions["forward_dynamics"]
+
+    def fd(q, v, tau, s):  # the plant, or the one after the switch
+        use = fd_after if fd_after is not None and s >= cfg.plant_switch[0] else fd_fn
+        return np.array(use(q, v, tau)).reshape(-1)
 
     def law(qm, vm, s, sd, xf, t):
         sc = min(max(s, s0), sf)
@@ -475,7 +504,7 @@ def reference_run(cfg: LoopConfig, steps: int, z0: np.ndarray | None = None,
                 qq, vv, ss, ssd, xxf = state
                 sdd, xf_dot, tau_cmd, extra = law(qq, vv, ss, ssd, xxf, tt)
                 tau = np.clip(tau_cmd, -tlim, tlim) + dist
-                return [vv, fd(qq, vv, tau), ssd, sdd, xf_dot], (tau_cmd, tau, sdd, extra)
+                return [vv, fd(qq, vv, tau, ss), ssd, sdd, xf_dot], (tau_cmd, tau, sdd, extra)
 
             x0 = [q, v, s, sd, xf]
             d1, out = rhs(x0, t)
@@ -496,10 +525,10 @@ def reference_run(cfg: LoopConfig, steps: int, z0: np.ndarray | None = None,
             dt = h / cfg.substeps
             q1, v1 = q, v
             for _ in range(cfg.substeps):
-                a1 = fd(q1, v1, tau)
-                a2 = fd(q1 + 0.5 * dt * v1, v1 + 0.5 * dt * a1, tau)
-                a3 = fd(q1 + 0.5 * dt * (v1 + 0.5 * dt * a1), v1 + 0.5 * dt * a2, tau)
-                a4 = fd(q1 + dt * (v1 + 0.5 * dt * a2), v1 + dt * a3, tau)
+                a1 = fd(q1, v1, tau, s)
+                a2 = fd(q1 + 0.5 * dt * v1, v1 + 0.5 * dt * a1, tau, s)
+                a3 = fd(q1 + 0.5 * dt * (v1 + 0.5 * dt * a1), v1 + 0.5 * dt * a2, tau, s)
+                a4 = fd(q1 + dt * (v1 + 0.5 * dt * a2), v1 + dt * a3, tau, s)
                 q1, v1 = (q1 + dt * v1 + dt**2 / 6 * (a1 + a2 + a3),
                           v1 + dt / 6 * (a1 + 2 * a2 + 2 * a3 + a4))
             s1 = s + h * sd + 0.5 * h**2 * sdd
