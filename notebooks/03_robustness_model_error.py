@@ -3,7 +3,7 @@
 #
 # The minimum-time plan uses all the torque, so any model error makes it
 # unfollowable.  We sweep the true masses from -20 % to +50 % of the model and
-# compare nominal execution with Algorithm 2 (`beta = 1, alpha = 20, k = 4,
+# compare nominal execution with Algorithms 1 and 2 (`beta = 1, alpha = 20, k = 4,
 # a = 0.05`): the path error, and the traversal time against the true model's
 # own minimum time (the lower bound).
 
@@ -23,7 +23,7 @@ for e in errors:
     plant = cfg.model.with_scaled_inertia(1 + e)
     lower = plan(plant, cfg.path).traversal_time
     out = {"error": e, "true minimum time": lower}
-    for kind in ("nominal", "alg2"):
+    for kind in ("nominal", "alg1", "alg2"):
         run = dataclasses.replace(cfg, plant=plant, loop=dataclasses.replace(cfg.loop, kind=kind),
                                   name=f"robust_{kind}_{e:+.2f}")
         _, m = run_config(run, 8.0)
@@ -31,6 +31,7 @@ for e in errors:
     rows.append(out)
     t2 = out["alg2"]["traversal_time"]
     print(f"mass error {e:+.0%}: path error nominal {out['nominal']['max_path_error']:.4f}, "
+          f"Algorithm 1 {out['alg1']['max_path_error']:.4f}, "
           f"Algorithm 2 {out['alg2']['max_path_error']:.4f}; time Algorithm 2 "
           f"{'not reached' if t2 is None else f'{t2:.3f} s'}, true minimum {lower:.3f} s")
 
@@ -38,6 +39,7 @@ for e in errors:
 fig, ax = plt.subplots(1, 2, figsize=(11, 3.8))
 x = [100 * r["error"] for r in rows]
 ax[0].semilogy(x, [r["nominal"]["max_path_error"] for r in rows], "o-", label="nominal")
+ax[0].semilogy(x, [r["alg1"]["max_path_error"] for r in rows], "^-", label="Algorithm 1")
 ax[0].semilogy(x, [r["alg2"]["max_path_error"] for r in rows], "s-", label="Algorithm 2")
 ax[0].set_xlabel("mass error [%]")
 ax[0].set_ylabel("max path error")
