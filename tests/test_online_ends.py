@@ -74,9 +74,10 @@ def test_exact_model_comes_to_rest_on_the_end(name, algorithm, mode):
 @pytest.mark.parametrize("name", [
     "lab2", "ur5",
     pytest.param("panda", marks=pytest.mark.xfail(strict=True, reason=(
-        "measured +1.03 %: the reference is disturbed where the plan crosses a zero-inertia "
-        "point on joint 2's torque limit (s = 0.475), and Algorithm 2 reads the lag after "
-        "it as a model error")))])
+        "measured +1.03 %: the plan brakes on its lower bound into a zero-inertia point of "
+        "joint 2 (s = 0.475); the reference, a hair above that braking arc, cannot get back "
+        "under it, the bounds conflict and Algorithm 2 reads the tracking error after as a "
+        "model error")))])
 def test_algorithm2_exact_model_keeps_the_plans_time(name):
     """No lag at the start (f'(s0) = 0 on the clamped splines: the robot is at rest
     whatever s' is, and the reference starts on its profile): Algorithm 2 arrives within
