@@ -76,6 +76,9 @@ class LoopConfig:
         plant_switch: ``(s_switch, robot)``: from the sample (or RK4 stage) at which the
             reference reaches ``s_switch`` on, the plant is ``robot`` (a payload picked
             up mid-path, say); same joints and torque limits.
+        parametric_plant: the plant's inertial parameters, friction and torque limits
+            enter the generated step as data (:func:`plant_parameters`): one compiled
+            library serves every plant of the same kinematic tree.
         torque_limits: the bounds the on-line scaler uses (default: the model's).
         zero_inertia_eps: per joint, the ``|b1_i|`` below which ``b1_i = 0`` (default:
             the plan's own, by :meth:`from_plan`; else relative to the model's ``a1``).
@@ -96,6 +99,7 @@ class LoopConfig:
     disturbance: np.ndarray | None = None
     disturbance_from: float = 0.0
     plant_switch: tuple[float, Robot] | None = None
+    parametric_plant: bool = False
     torque_limits: np.ndarray | None = None
     name: str = "run"
     zero_inertia_eps: np.ndarray | None = None
@@ -121,6 +125,9 @@ class LoopConfig:
         for what, value in (("model", self.model), ("plant", self.plant)):
             if not isinstance(value, Robot):
                 raise TimescaleError(f"{what} {value!r}: expected a timescale Robot")
+        if self.plant_switch is not None and self.parametric_plant:
+            raise TimescaleError("plant_switch needs a compiled-in plant: set "
+                                 "parametric_plant=False")
         if self.plant_switch is not None:
             s_sw, after = self.plant_switch
             if not (isinstance(after, Robot) and after.n == self.plant.n
@@ -210,7 +217,17 @@ def loop_parameters(cfg: LoopConfig) -> np.ndarray:
     parts = [] if path_cap is None else [spline_of(cfg.path).pack(path_cap)]
     parts += [ProfileData(cfg.profile.profile).pack(prof_cap), cfg.gains.kp, cfg.gains.kv,
               cfg.eps, [cfg.end_snap]]
+    if cfg.parametric_plant:
+        parts.append(plant_parameters(cfg.plant))
     return np.concatenate(parts)
+
+
+def plant_parameters(plant: Robot) -> np.ndarray:
+    """A plant as data: its links' inertial parameters
+    (:meth:`~timescale.rigid_body.KinematicTree.inertial_parameters`), its viscous
+    friction (n,) and its torque limits (n,)."""
+    return np.concatenate([plant.tree.inertial_parameters(), plant.damping,
+                           plant.torque_limits])
 
 
 def _unpack(cfg: LoopConfig, p: ca.SX):
@@ -233,10 +250,15 @@ def _unpack(cfg: LoopConfig, p: ca.SX):
     at += size
     kp, kv, eps = (p[at + j * n:at + (j + 1) * n] for j in range(3))
     snap = p[at + 3 * n]
+    at += 3 * n + 1
+    plant = None
+    if cfg.parametric_plant:
+        m = cfg.plant.tree.LINK_PARAMETERS * n
+        plant = (p[at:at + m], p[at + m:at + m + n], p[at + m + n:at + m + 2 * n])
 
     def nominal(s):
         return ProfileData.sx(s, prof_data, prof_cap)
-    return path_at, nominal, kp, kv, eps, snap
+    return path_at, nominal, kp, kv, eps, snap, plant
 
 
 # -- the symbolic step ----------------------------------------------------------------
@@ -266,13 +288,21 @@ def build_step(cfg: LoopConfig) -> ca.Function:
     ``p`` is :func:`loop_parameters` (the path, the profile, the gains as data)."""
     n = cfg.n
     p = ca.SX.sym("p", loop_parameters(cfg).size)
-    path_at, nominal, kp, kv, eps, snap = _unpack(cfg, p)
+    path_at, nominal, kp, kv, eps, snap, plant = _unpack(cfg, p)
 
     def ctrl(s, sd, q, v):
         f, fd, fdd = path_at(s)
         return controller_terms(cfg.controller, cfg.model, kp, kv, f, fd, fdd, sd, q, v)
 
-    fd_plant = cfg.plant.functions["forward_dynamics"]
+    if plant is None:
+        fd_plant = cfg.plant.functions["forward_dynamics"]
+        tlim = ca.DM(cfg.plant.torque_limits)
+    else:  # the plant as data: its tree's algorithms over symbolic inertial parameters
+        theta, damping, tlim = plant
+        tree = cfg.plant.tree.parametric(theta)
+
+        def fd_plant(q_, v_, tau_):
+            return tree.aba(q_, v_, tau_ - damping * v_)
     fd_after = None if cfg.plant_switch is None else \
         cfg.plant_switch[1].functions["forward_dynamics"]
 
@@ -282,7 +312,6 @@ def build_step(cfg: LoopConfig) -> ca.Function:
         return ca.if_else(s_ >= cfg.plant_switch[0], fd_after(q_, v_, tau_),
                           fd_plant(q_, v_, tau_))
 
-    tlim = ca.DM(cfg.plant.torque_limits)
     z = ca.SX.sym("z", cfg.n_state)
     w = ca.SX.sym("w", 3 * n)
     noise_q, noise_v, dist = w[:n], w[n:2 * n], w[2 * n:]
@@ -354,7 +383,9 @@ def _structure(cfg: LoopConfig) -> tuple:
     path_key = (id(path),) if path_cap is None else ("spline", path_cap, path.s0, path.sf)
     switch = None if cfg.plant_switch is None else (cfg.plant_switch[0],
                                                      id(cfg.plant_switch[1]))
-    return (id(cfg.model), id(cfg.plant), switch, cfg.controller, cfg.loop, cfg.mode, cfg.dt,
+    plant = (("parametric", cfg.plant.tree.structure()) if cfg.parametric_plant
+             else id(cfg.plant))
+    return (id(cfg.model), plant, switch, cfg.controller, cfg.loop, cfg.mode, cfg.dt,
             cfg.substeps, cfg.delay, tuple(cfg.scaler_limits), path_key, prof_cap,
             cfg.n_state)
 

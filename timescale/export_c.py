@@ -23,6 +23,7 @@ infinite measurement, or ``dt <= 0``: the state is left unchanged and ``tau`` is
 
 from __future__ import annotations
 
+import dataclasses
 import textwrap
 from pathlib import Path as FilePath
 from typing import Any
@@ -43,9 +44,10 @@ def online_function(cfg: LoopConfig) -> ca.Function:
     """``(q, qd, state, dt, p) -> (state_next, tau, s'', s''_min, s''_max, gamma, status)``:
     one sample of the controller side of the sampled loop (``state = (s, s', x_f)``),
     the same expressions as :func:`timescale.closed_loop.build_step`."""
+    cfg = dataclasses.replace(cfg, parametric_plant=False)  # the plant is not exported
     n = cfg.n
     p = ca.SX.sym("p", loop_parameters(cfg).size)
-    path_at, nominal, kp, kv, eps, snap_coef = _unpack(cfg, p)
+    path_at, nominal, kp, kv, eps, snap_coef, _ = _unpack(cfg, p)
     q, qd = ca.SX.sym("q", n), ca.SX.sym("qd", n)
     state, dt = ca.SX.sym("state", 3), ca.SX.sym("dt")
     s, sd, xf = state[0], state[1], state[2]
@@ -74,7 +76,7 @@ def online_function(cfg: LoopConfig) -> ca.Function:
 def export_parameters(cfg: LoopConfig) -> np.ndarray:
     """:func:`~timescale.closed_loop.loop_parameters` with the end snap as a coefficient
     of ``dt^2`` (the exported step takes ``dt`` at run time)."""
-    p = loop_parameters(cfg).copy()
+    p = loop_parameters(dataclasses.replace(cfg, parametric_plant=False)).copy()
     prof = cfg.profile.profile
     p[-1] = END_SNAP_STEPS * abs(float(prof.sddot(np.array([prof.sf]), side="left")[0]))
     return p

@@ -18,7 +18,7 @@ revolute) joint, which Pinocchio stores as ``(cos q, sin q)``, is the angle
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import casadi as ca
 import numpy as np
@@ -151,6 +151,37 @@ class KinematicTree:
             )
         return cls(joints, np.array(model.gravity.linear))
 
+    # -- inertial parameters as data ----------------------------------------------
+    #: Inertial parameters per link: mass, centre of mass (3), rotational inertia about
+    #: the com (xx, xy, xz, yy, yz, zz).
+    LINK_PARAMETERS = 10
+
+    def inertial_parameters(self) -> np.ndarray:
+        """The links' inertial parameters (n * LINK_PARAMETERS,), see :meth:`parametric`."""
+        out = []
+        for j in self.joints:
+            r = np.asarray(j.inertia, float)
+            out += [j.mass, *np.asarray(j.com, float), r[0, 0], r[0, 1], r[0, 2], r[1, 1],
+                    r[1, 2], r[2, 2]]
+        return np.array(out, float)
+
+    def parametric(self, theta: ca.SX) -> KinematicTree:
+        """The same tree with its links' inertial parameters the symbols ``theta``
+        (n * LINK_PARAMETERS,): every algorithm then takes them as data."""
+        joints = []
+        for i, j in enumerate(self.joints):
+            t = theta[i * self.LINK_PARAMETERS:(i + 1) * self.LINK_PARAMETERS]
+            inertia = ca.vertcat(ca.horzcat(t[4], t[5], t[6]), ca.horzcat(t[5], t[7], t[8]),
+                                 ca.horzcat(t[6], t[8], t[9]))
+            joints.append(replace(j, mass=t[0], com=t[1:4], inertia=inertia))
+        return KinematicTree(joints, self.gravity)
+
+    def structure(self) -> tuple:
+        """What the tree is without its inertial parameters (a hashable key)."""
+        return (tuple((j.name, j.parent, j.rotation.tobytes(), j.translation.tobytes(), j.kind,
+                       j.axis.tobytes(), j.unbounded, j.armature) for j in self.joints),
+                self.gravity.tobytes())
+
     # -- kinematics shared by the algorithms ---------------------------------
     def _transforms(self, q: ca.SX) -> list[tuple[ca.SX, ca.SX]]:
         return [j.transform(q[i]) for i, j in enumerate(self.joints)]
@@ -222,8 +253,7 @@ class KinematicTree:
         """Joint-space mass matrix ``M(q)`` (n x n), composite rigid body algorithm."""
         X = self._transforms(q)
         Xinv = [sp.motion_inv_matrix(R, p) for R, p in X]
-        Ic = [ca.SX(ca.DM(sp.spatial_inertia_matrix(j.mass, j.com, j.inertia)))
-              for j in self.joints]
+        Ic = [ca.SX(sp.spatial_inertia_matrix(j.mass, j.com, j.inertia)) for j in self.joints]
         S = [ca.DM(j.subspace) for j in self.joints]
         M = ca.SX.zeros(self.n, self.n)
         for i in reversed(range(self.n)):
@@ -263,9 +293,8 @@ class KinematicTree:
             vi, wi = vi + sv, wi + sw
             vel.append((vi, wi))
             cbias.append(sp.motion_cross(vi, wi, sv, sw))
-            I6 = sp.spatial_inertia_matrix(j.mass, j.com, j.inertia)
-            IA.append([ca.SX(ca.DM(I6[:3, :3])), ca.SX(ca.DM(I6[:3, 3:])),
-                       ca.SX(ca.DM(I6[3:, 3:]))])
+            I6 = ca.SX(sp.spatial_inertia_matrix(j.mass, j.com, j.inertia))
+            IA.append([I6[:3, :3], I6[:3, 3:], I6[3:, 3:]])
             hf, hn = sp.inertia_apply(j.mass, j.com, j.inertia, vi, wi)
             pA.append(list(sp.force_cross(vi, wi, hf, hn)))
         U, D, uu = [None] * self.n, [None] * self.n, [None] * self.n

@@ -60,10 +60,12 @@ def inertia_apply(
     mass: float, com: np.ndarray, inertia_com: np.ndarray, v: SXLike, w: SXLike
 ) -> tuple[SXLike, SXLike]:
     """Momentum ``I (v, w)`` of a body of ``mass`` (kg) with centre of mass ``com`` (m,
-    body frame) and rotational inertia ``inertia_com`` (kg m^2, about the com)."""
-    c = ca.DM(com)
+    body frame) and rotational inertia ``inertia_com`` (kg m^2, about the com); numbers,
+    or SX symbols (a parametric body)."""
+    c = com if isinstance(com, ca.SX) else ca.DM(com)
+    Ic = inertia_com if isinstance(inertia_com, ca.SX) else ca.DM(inertia_com)
     f = mass * (v - ca.cross(c, w))
-    n = ca.DM(inertia_com) @ w + ca.cross(c, f)
+    n = Ic @ w + ca.cross(c, f)
     return f, n
 
 
@@ -75,7 +77,12 @@ def motion_inv_matrix(R: SXLike, p: SXLike) -> SXLike:
 
 
 def spatial_inertia_matrix(mass: float, com: np.ndarray, inertia_com: np.ndarray) -> np.ndarray:
-    """6x6 spatial inertia at the body origin, linear-angular ordering (Pinocchio's)."""
+    """6x6 spatial inertia at the body origin, linear-angular ordering (Pinocchio's); an SX
+    matrix for a parametric body (SX mass, com, inertia)."""
+    if isinstance(com, ca.SX):
+        cx = skew(com)
+        top = ca.horzcat(mass * ca.SX.eye(3), -mass * cx)
+        return ca.vertcat(top, ca.horzcat(mass * cx, inertia_com - mass * cx @ cx))
     c = np.asarray(com, dtype=float)
     cx = np.array([[0, -c[2], c[1]], [c[2], 0, -c[0]], [-c[1], c[0], 0]])
     top = np.hstack([mass * np.eye(3), -mass * cx])

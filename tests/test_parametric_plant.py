@@ -1,0 +1,69 @@
+"""One compiled closed loop for every plant of a robot: the plant's inertial parameters,
+friction and torque limits as data of the generated step (issue 12, item 1)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from timescale import load_path, load_robot, plan
+from timescale.closed_loop import LoopConfig, reference_run, rollout
+from timescale.compile import stats
+from timescale.controllers import Gains
+from timescale.online import SecondaryLoop
+from timescale.simulation import run_config
+
+
+def _variation(robot, rng):
+    """A random plant: per-link inertia scale, payload (mass, com), friction, torque limits."""
+    plant = robot.with_scaled_inertia(rng.uniform(0.8, 1.5, robot.n))
+    if rng.uniform() < 0.7:
+        plant = plant.with_payload(rng.uniform(0.05, 1.0), com=rng.uniform(-0.05, 0.05, 3))
+    plant = plant.with_friction(robot.damping * rng.uniform(0.5, 2.0, robot.n) + 1e-4)
+    return plant.with_torque_limits(robot.torque_limits * rng.uniform(0.8, 1.2, robot.n))
+
+
+@pytest.fixture(scope="module")
+def lab2():
+    robot = load_robot("lab2")
+    return robot, plan(robot, load_path("paper-ellipse"))
+
+
+def test_twenty_plants_one_compile(lab2):
+    """20 random plants through one parametric library give the metrics of the loops
+    compiled per plant (to 1e-10), and the parametric one compiles once."""
+    robot, p = lab2
+    rng = np.random.default_rng(11)
+    base = LoopConfig.from_plan(p, robot, "computed-torque", Gains.of(81.0, 18.0, 2),
+                                SecondaryLoop("alg2"), name="param")
+    plants = [_variation(robot, rng) for _ in range(20)]
+    parametric_compiles = []
+    for i, plant in enumerate(plants):
+        cfg = dataclasses.replace(base, plant=plant, parametric_plant=True)
+        before = stats["compiled"] + stats["loaded_from_cache"]
+        rec_p, m_p = run_config(cfg, 6.0)
+        parametric_compiles.append(stats["compiled"] + stats["loaded_from_cache"] - before)
+        per_plant = dataclasses.replace(base, plant=plant, name=f"param_ref_{i}")
+        rec_c, m_c = run_config(per_plant, 6.0)
+        assert rec_p.z.shape == rec_c.z.shape
+        assert np.abs(rec_p.z - rec_c.z).max() <= 1e-10
+        for key in ("max_path_error", "rms_path_error", "max_tracking_error", "min_gamma",
+                    "end_error"):
+            assert m_p[key] == pytest.approx(m_c[key], abs=1e-10), key
+        assert m_p["end_reason"] == m_c["end_reason"]
+    # the first parametric run built (or loaded) its library; the other 19 reused it
+    assert parametric_compiles[0] <= 1 and sum(parametric_compiles[1:]) == 0
+
+
+def test_parametric_ur5_equals_python_twin():
+    """The parametric step against the plain-Python loop with the plant's own
+    (non-parametric) dynamics: a payload ur5, step by step to 1e-10."""
+    robot = load_robot("ur5", damping=0.5)
+    p = plan(robot, load_path("ur5-demo"))
+    plant = robot.with_payload(3.0, com=[0, 0.05, 0]).with_friction(0.8)
+    cfg = LoopConfig.from_plan(p, plant, "computed-torque", Gains.of(2500.0, 100.0, 6),
+                               SecondaryLoop("alg2"), parametric_plant=True, name="param_ur5")
+    c, r = rollout(cfg, 200), reference_run(cfg, 200)
+    assert np.abs(c.z - r.z).max() <= 1e-10
