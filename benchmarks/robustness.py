@@ -10,8 +10,9 @@ Run:  python benchmarks/robustness.py [--markdown]
 
 Each cell: max path error (rad) / reference arrival time (s), or how the run ended
 if the reference never arrived.  The last column is the true plant's own minimum time
-on the path (the physical limit).  One closed-loop library is compiled per plant (the
-plant's parameters are not yet data).
+on the path (the physical limit).  The lab2 rows run one parametric closed loop for
+every plant (``LoopConfig(parametric_plant=True)``: the plant is data); the ur5 rows go
+through ``execute()``, one library per plant.
 """
 
 from __future__ import annotations
@@ -40,7 +41,7 @@ def lab2_rows() -> list[list[str]]:
         plant = cfg.model.with_scaled_inertia(1 + e)
         cells = []
         for kind in ALGORITHMS:
-            run = dataclasses.replace(cfg, plant=plant,
+            run = dataclasses.replace(cfg, plant=plant, parametric_plant=True,
                                       loop=dataclasses.replace(cfg.loop, kind=kind),
                                       name=f"robust_lab2_{kind}")
             cells.append(_cell(run_config(run, 12.0)[1]))
