@@ -67,3 +67,22 @@ def test_parametric_ur5_equals_python_twin():
                                SecondaryLoop("alg2"), parametric_plant=True, name="param_ur5")
     c, r = rollout(cfg, 200), reference_run(cfg, 200)
     assert np.abs(c.z - r.z).max() <= 1e-10
+
+
+def test_parametric_projection_plans_a_variant_exactly_and_compiles_nothing(lab2):
+    """The true plant's own minimum time through the tree's parametric projection equals
+    the per-robot projection's (the same profile to round-off), and a second variant
+    compiles nothing."""
+    robot, _ = lab2
+    path = load_path("paper-ellipse")
+    rng = np.random.default_rng(5)
+    first, second = _variation(robot, rng), _variation(robot, rng)
+    a = plan(first, path, parametric=True)
+    b = plan(first, path)
+    assert a.traversal_time == pytest.approx(b.traversal_time, rel=1e-12)
+    assert np.abs(a.profile.s - b.profile.s).max() <= 1e-12
+    assert np.abs(a.profile.xa - b.profile.xa).max() <= 1e-9 * b.profile.xa.max()
+    before = stats["compiled"]
+    c = plan(second, path, parametric=True)
+    assert stats["compiled"] == before
+    assert c.traversal_time == pytest.approx(plan(second, path).traversal_time, rel=1e-12)

@@ -93,6 +93,7 @@ def plan(
     grid: int | None = None,
     warm_start: bool = True,
     extra_constraints: Sequence[Constraint] = (),
+    parametric: bool = False,
 ) -> Plan:
     """Plan the minimum-time motion of ``robot`` along ``path`` under ``limits``.
 
@@ -107,6 +108,9 @@ def plan(
         extra_constraints: limits beyond the joints' (e.g.
             :class:`~timescale.constraint_kinds.ToolSpeed`, or your own
             :class:`~timescale.constraint_kinds.Constraint`).
+        parametric: project through the robot tree's parametric projection, so that
+            planning a variant of a robot (a payload, an inertia or friction error: a
+            true plant's own minimum time) compiles nothing.
 
     Raises:
         TimescaleError: bad input; :class:`~timescale.phase_plane.InfeasiblePathError`
@@ -119,7 +123,7 @@ def plan(
     if dynamics is None:
         if path is None:
             raise TimescaleError("plan(robot, path): a path is required")
-        dynamics = project(robot, path)
+        dynamics = project(robot, path, parametric=parametric)
     limits = limits or Limits()
     grid = DEFAULT_GRID[method] if grid is None else grid
     constraints = PathConstraints(dynamics, limits, extra_constraints)

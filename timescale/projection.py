@@ -71,14 +71,25 @@ class ProjectedDynamics:
         compiled: evaluate numbers through generated C (cached on disk); if
             False, through CasADi's virtual machine.
         cache_dir: compiled-library cache folder (default :func:`timescale.compile.cache_dir`).
+        parametric: evaluate through the tree's parametric projection
+            (:meth:`~timescale.robot.Robot.parametric_projection`): a variant of a robot
+            (payload, inertia, friction) then compiles nothing.
     """
 
     def __init__(self, robot: Robot, path: Path, *, compiled: bool = True,
-                 cache_dir: str | FilePath | None = None) -> None:
+                 cache_dir: str | FilePath | None = None, parametric: bool = False) -> None:
         path.check_fits(robot)
         self.robot, self.path, self.n = robot, path, robot.n
         self.compiled = compiled
-        self._batch = robot.projection(compiled=compiled, cache_dir=cache_dir)
+        if parametric:  # one function for every variant of the robot's tree
+            shared = robot.parametric_projection(compiled=compiled, cache_dir=cache_dir)
+            theta, damping = robot.tree.inertial_parameters(), robot.damping
+
+            def batch(q, dq, ddq):
+                return shared(q, dq, ddq, theta, damping)
+            self._batch = batch
+        else:
+            self._batch = robot.projection(compiled=compiled, cache_dir=cache_dir)
 
     def __repr__(self) -> str:
         return f"ProjectedDynamics(robot={self.robot.name!r}, path={self.path.name!r})"
@@ -112,6 +123,8 @@ class ProjectedDynamics:
 
 
 def project(robot: Robot, path: Path, *, compiled: bool = True,
-            cache_dir: str | FilePath | None = None) -> ProjectedDynamics:
+            cache_dir: str | FilePath | None = None, parametric: bool = False
+            ) -> ProjectedDynamics:
     """Project ``robot``'s dynamics onto ``path``: the :class:`ProjectedDynamics` of eq. (2)."""
-    return ProjectedDynamics(robot, path, compiled=compiled, cache_dir=cache_dir)
+    return ProjectedDynamics(robot, path, compiled=compiled, cache_dir=cache_dir,
+                             parametric=parametric)

@@ -50,6 +50,9 @@ class JointLimits:
     torque: np.ndarray
 
 
+#: parametric projections by kinematic-tree structure (shared by every variant of a robot)
+_PARAMETRIC_PROJECTIONS: dict[tuple, BatchFunction] = {}
+
 class Robot:
     """A robot arm with 1-DoF joints, its limits, viscous friction and symbolic dynamics.
 
@@ -166,6 +169,33 @@ class Robot:
                                        directory=cache_dir)[0]
             self._projections[key] = BatchFunction(fn)
         return self._projections[key]
+
+    def parametric_projection(self, compiled: bool = True, cache_dir=None) -> BatchFunction:
+        """``(q, q', q'', theta, D) -> a1..a4``: :meth:`projection_function` with the links'
+        inertial parameters ``theta``
+        (:meth:`~timescale.rigid_body.KinematicTree.inertial_parameters`) and the friction
+        ``D`` as inputs - one compiled function for every robot of this kinematic tree
+        (payloads, inertia errors, friction: a new variant compiles nothing)."""
+        key = (self.tree.structure(), compiled, None if cache_dir is None else str(cache_dir))
+        if key not in _PARAMETRIC_PROJECTIONS:
+            n = self.n
+            f, fd, fdd = (ca.SX.sym(name, n) for name in ("f", "fd", "fdd"))
+            theta = ca.SX.sym("theta", self.tree.LINK_PARAMETERS * n)
+            D = ca.SX.sym("damping", n)
+            tree = self.tree.parametric(theta)
+            zero = ca.SX.zeros(n)
+            a4 = tree.rnea(f, zero, zero)
+            a1 = tree.rnea(f, zero, fd, gravity=False)
+            a2 = tree.rnea(f, fd, fdd, gravity=False)
+            name = f"{_c_name(self.name)}_projection_parametric"
+            fn = dense_function(name, [f, fd, fdd, theta, D], list(ca.cse([a1, a2, D * fd, a4])),
+                                ["f", "df_ds", "d2f_ds2", "theta", "damping"],
+                                ["a1", "a2", "a3", "a4"])
+            if compiled:
+                fn = compile_functions([fn], f"projection_parametric_{_c_name(self.name)}",
+                                       directory=cache_dir)[0]
+            _PARAMETRIC_PROJECTIONS[key] = BatchFunction(fn)
+        return _PARAMETRIC_PROJECTIONS[key]
 
     @cached_property
     def _batch(self) -> dict[str, BatchFunction]:
