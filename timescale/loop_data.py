@@ -25,7 +25,7 @@ import casadi as ca
 import numpy as np
 
 from .paths import Path
-from .profile import PathProfile
+from .profile import PathProfile, hermite
 
 #: Smallest capacity of a packed table (segments or cells).
 MIN_CELLS = 8
@@ -124,12 +124,7 @@ class ProfileData:
         values = ca.reshape(data[2 * (cap + 1):(cap + 1) * 8], 6, cap + 1).T
         _, row = _lookup(s, grid, ints, values, cap, 6, data[-1])
         xa, xb, da, db, h, start = ca.vertsplit(row)
-        tau = ca.fmin(ca.fmax((s - start) / h, 0), 1)
-        t2, t3 = tau * tau, tau * tau * tau
-        x = ((2 * t3 - 3 * t2 + 1) * xa + (t3 - 2 * t2 + tau) * h * da
-             + (-2 * t3 + 3 * t2) * xb + (t3 - t2) * h * db)
-        dx = ((6 * t2 - 6 * tau) * xa + (3 * t2 - 4 * tau + 1) * h * da
-              + (-6 * t2 + 6 * tau) * xb + (3 * t2 - 2 * tau) * h * db) / h
+        x, dx = hermite(xa, xb, da, db, h, ca.fmin(ca.fmax((s - start) / h, 0), 1))
         return ca.sqrt(ca.fmax(x, 0)), 0.5 * dx
 
 

@@ -4,7 +4,8 @@ The secondary loop needs ``s'_n(s)`` and ``s''_n(s)`` at any ``s`` (Algorithms
 1 and 2, and nominal execution).  :class:`ReferenceProfile` holds the planned
 :class:`~timescale.profile.PathProfile` itself, not a resampled table, and
 evaluates its cubic cells exactly, twice on purpose: in numpy (the plain-Python
-reference run) and as a CasADi function compiled into the closed-loop step.
+reference run) and as a CasADi function with the cells as constants (the closed-loop
+step reads them as data instead, :class:`~timescale.loop_data.ProfileData`).
 
 The CasADi form finds the cell in O(log M): a binary-search linear interpolant
 over the cell boundaries returns ``k + tau`` (cell index plus position in it),
@@ -21,7 +22,7 @@ import casadi as ca
 import numpy as np
 
 from .errors import TimescaleError
-from .profile import PathProfile
+from .profile import PathProfile, hermite
 from .trajectory import NominalTrajectory
 
 
@@ -92,11 +93,6 @@ class ReferenceProfile:
         pos = position(sc)
         k = ca.fmin(ca.floor(pos), M - 1)
         xa, xb, da, db, h, start = ca.vertsplit(cell(k))
-        tau = ca.fmin(ca.fmax((sc - start) / h, 0), 1)
-        t2, t3 = tau * tau, tau * tau * tau
-        x = ((2 * t3 - 3 * t2 + 1) * xa + (t3 - 2 * t2 + tau) * h * da
-             + (-2 * t3 + 3 * t2) * xb + (t3 - t2) * h * db)
-        dx = ((6 * t2 - 6 * tau) * xa + (3 * t2 - 4 * tau + 1) * h * da
-              + (-6 * t2 + 6 * tau) * xb + (3 * t2 - 2 * tau) * h * db) / h
+        x, dx = hermite(xa, xb, da, db, h, ca.fmin(ca.fmax((sc - start) / h, 0), 1))
         return ca.Function("profile_n", [s], [ca.sqrt(ca.fmax(x, 0)), 0.5 * dx], ["s"],
                            ["sdot_n", "sddot_n"])
