@@ -283,6 +283,20 @@ def _law_terms(cfg: LoopConfig, ctrl, nominal, eps, qm, vm, s, sd, xf):
     return sdd, xf_dot, tau_cmd, ca.vertcat(smin, smax, gamma, us)
 
 
+def _sample_update(s, sd, xf, sdd, xf_dot, h):
+    """The sampled secondary loop's update over one period ``h`` (SX)."""
+    return s + h * sd + 0.5 * h**2 * sdd, sd + h * sdd, xf + h * xf_dot
+
+
+def _settled(s, s1, sd1, sf, snap):
+    """``s1, s'1`` after a step from ``s``: ``s`` never decreases nor passes ``sf``; a
+    reference come to rest within ``snap`` of ``sf`` is put on it, and from ``sf`` on it
+    rests (SX)."""
+    s1 = ca.fmin(ca.fmax(s1, s), sf)
+    s1 = ca.if_else((sd1 <= 0) * (s1 >= sf - snap), sf, s1)
+    return s1, ca.if_else(s1 >= sf, 0, ca.fmax(sd1, 0))
+
+
 def build_step(cfg: LoopConfig) -> ca.Function:
     """The closed-loop step ``(z, w, p) -> (z_next, y)`` as a CasADi function (module doc);
     ``p`` is :func:`loop_parameters` (the path, the profile, the gains as data)."""
@@ -356,14 +370,10 @@ def build_step(cfg: LoopConfig) -> ca.Function:
             a4 = fd(q1 + dt * (v1 + 0.5 * dt * a2), v1 + dt * a3, tau, s)
             q1, v1 = (q1 + dt * v1 + dt**2 / 6 * (a1 + a2 + a3),
                       v1 + dt / 6 * (a1 + 2 * a2 + 2 * a3 + a4))
-        s1 = s + h * sd + 0.5 * h**2 * sdd
-        sd1 = sd + h * sdd
-        xf1 = xf + h * xf_dot
+        s1, sd1, xf1 = _sample_update(s, sd, xf, sdd, xf_dot, h)
         extra_state = [q + noise_q, v + noise_v] if cfg.delay else []
     t1 = t + h
-    s1 = ca.fmin(ca.fmax(s1, s), sf)
-    s1 = ca.if_else((sd1 <= 0) * (s1 >= sf - snap), sf, s1)
-    sd1 = ca.if_else(s1 >= sf, 0, ca.fmax(sd1, 0))   # arrived: the reference rests
+    s1, sd1 = _settled(s, s1, sd1, sf, snap)
     z1 = ca.vertcat(q1, v1, s1, sd1, xf1, t1, *extra_state)
     z1, y = ca.cse([z1, y])  # controller and plant share the transforms of q
     return ca.Function("closed_loop", [z, w, p], [z1, y], ["z", "w", "p"], ["z_next", "y"])

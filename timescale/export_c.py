@@ -31,7 +31,15 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from .closed_loop import LoopConfig, _law_terms, _unpack, initial_state, loop_parameters
+from .closed_loop import (
+    LoopConfig,
+    _law_terms,
+    _sample_update,
+    _settled,
+    _unpack,
+    initial_state,
+    loop_parameters,
+)
 from .controllers import controller_terms
 from .errors import TimescaleError
 from .tolerances import END_SNAP_STEPS
@@ -58,11 +66,8 @@ def online_function(cfg: LoopConfig) -> ca.Function:
 
     sdd, xf_dot, tau, extra = _law_terms(cfg, ctrl, nominal, eps, q, qd, s, sd, xf)
     sf = cfg.path.sf
-    s1 = ca.fmin(ca.fmax(s + dt * sd + 0.5 * dt**2 * sdd, s), sf)
-    sd1 = sd + dt * sdd
-    s1 = ca.if_else((sd1 <= 0) * (s1 >= sf - snap_coef * dt**2), sf, s1)
-    sd1 = ca.if_else(s1 >= sf, 0, ca.fmax(sd1, 0))
-    xf1 = xf + dt * xf_dot
+    s1, sd1, xf1 = _sample_update(s, sd, xf, sdd, xf_dot, dt)
+    s1, sd1 = _settled(s, s1, sd1, sf, snap_coef * dt**2)
     status = ca.if_else(s >= sf, STATUS["arrived"],
                         ca.if_else(extra[0] > extra[1], STATUS["conflict"], STATUS["following"]))
     return ca.Function("ts_online_step", [q, qd, state, dt, p],

@@ -73,6 +73,23 @@ def stall_index(cfg: LoopConfig, rec: RunRecord) -> int | None:
     return int(np.argmax(stuck)) + window if stuck.any() else None
 
 
+def end_masks(cfg: LoopConfig, rec: RunRecord):
+    """Per recorded state: ``gap = max_i |q_i - f_i(sf)|``, whether the reference has
+    arrived, whether the run is done (arrived, robot within END_TOLERANCE_Q) and whether
+    the robot rests after arrival (slower than END_REST_SPEED)."""
+    gap = np.abs(rec.q - cfg.path(cfg.path.sf)[0]).max(axis=1)
+    arrived = rec.s >= cfg.path.sf
+    done = arrived & (gap <= END_TOLERANCE_Q)
+    rest = arrived & (np.abs(rec.qd).max(axis=1) <= END_REST_SPEED)
+    return gap, arrived, done, rest
+
+
+def run_ended(cfg: LoopConfig, rec: RunRecord) -> bool:
+    """Whether ``rec`` already holds the end of the run (see :func:`run_metrics`)."""
+    _, _, done, rest = end_masks(cfg, rec)
+    return bool(done.any() or rest.any()) or stall_index(cfg, rec) is not None
+
+
 def run_metrics(cfg: LoopConfig, rec: RunRecord) -> dict:
     """The metrics of a run, with how it ended.
 
@@ -81,11 +98,7 @@ def run_metrics(cfg: LoopConfig, rec: RunRecord) -> dict:
     stop there; otherwise it is None and ``end_reason`` says why.
     """
     path = cfg.path
-    f_end = path(path.sf)[0]
-    gap = np.abs(rec.q - f_end).max(axis=1)
-    arrived = rec.s >= path.sf
-    done = arrived & (gap <= END_TOLERANCE_Q)
-    rest = arrived & (np.abs(rec.qd).max(axis=1) <= END_REST_SPEED)
+    gap, arrived, done, rest = end_masks(cfg, rec)
     reached = bool(done.any())
     stall = None if reached or rest.any() else stall_index(cfg, rec)
     k_end = (int(np.argmax(done)) if reached else int(np.argmax(rest)) if rest.any()

@@ -24,10 +24,9 @@ from .closed_loop import (
     rollout,
 )
 from .errors import TimescaleError
-from .metrics import run_metrics, stall_index
+from .metrics import run_ended, run_metrics
 from .planning import Plan
 from .scenario import Scenario, build, load_scenario
-from .tolerances import END_REST_SPEED, END_TOLERANCE_Q
 
 #: Length of one rolled-out chunk (s of simulated time).
 CHUNK_SECONDS = 1.0
@@ -83,7 +82,6 @@ def run_config(cfg: LoopConfig, duration: float, seed: int = 0,
     w_all = disturbance_inputs(cfg, total, seed)
     z0 = initial_state(cfg)
     parts_z, parts_y, done = [z0[None, :]], [], 0
-    f_end = cfg.path(cfg.path.sf)[0]
     step = compiled_step(cfg)
     while done < total:
         steps = min(chunk, total - done)
@@ -91,19 +89,10 @@ def run_config(cfg: LoopConfig, duration: float, seed: int = 0,
         parts_z.append(rec.z[1:])
         parts_y.append(rec.y)
         done += steps
-        last = rec.z[1:]
-        s, q, qd = last[:, 2 * cfg.n], last[:, :cfg.n], last[:, cfg.n:2 * cfg.n]
-        arrived = s >= cfg.path.sf
-        if np.any(arrived & ((np.abs(q - f_end).max(axis=1) <= END_TOLERANCE_Q)
-                             | (np.abs(qd).max(axis=1) <= END_REST_SPEED))):
+        z = np.vstack(parts_z)
+        record = RunRecord(z[:, 2 * cfg.n + 3], z, np.vstack(parts_y), cfg.n)
+        if run_ended(cfg, record):
             break
-        so_far = np.vstack(parts_z)
-        if stall_index(cfg, RunRecord(so_far[:, 2 * cfg.n + 3], so_far,
-                                      np.zeros((so_far.shape[0] - 1, 0)), cfg.n)) is not None:
-            break
-    z = np.vstack(parts_z)
-    y = np.vstack(parts_y)
-    record = RunRecord(z[:, 2 * cfg.n + 3], z, y, cfg.n)
     metrics = run_metrics(cfg, record)
     k = metrics["end_index"]
     record = RunRecord(record.t[:k + 1], record.z[:k + 1], record.y[:max(k, 1)], cfg.n)
