@@ -181,7 +181,7 @@ def _sampled(profile, rows, k, tau, s, groups, per_group):
 
 #: Bound on (parabola peak - highest point) / (highest - lowest point) over a group, with
 #: room: 0.125 for equally spaced points, 0.333 for :data:`EXTRA_TAU` (measured on 4e5
-#: random groups each; ``tests/test_admissibility.py`` checks it).
+#: random groups each; ``tests/test_planner.py`` checks it).
 _PEAK_BOUND = 0.5
 
 

@@ -26,6 +26,7 @@ import numpy as np
 
 from .paths import Path
 from .profile import PathProfile, hermite
+from .spline import piece
 
 #: Smallest capacity of a packed table (segments or cells).
 MIN_CELLS = 8
@@ -91,12 +92,7 @@ class SplineData:
         grid, ints = data[:cap + 1], data[cap + 1:2 * (cap + 1)]
         values = ca.reshape(data[2 * (cap + 1):(cap + 1) * (2 + w)], w, cap + 1).T
         _, row = _lookup(s, grid, ints, values, cap, w, data[-1])
-        c = [row[1 + j * n:1 + (j + 1) * n] for j in range(4)]
-        h = s - row[0]
-        f = c[0] + h * (c[1] + h * (c[2] + h * c[3]))
-        fd = c[1] + h * (2 * c[2] + 3 * h * c[3])
-        fdd = 2 * c[2] + 6 * h * c[3]
-        return f, fd, fdd
+        return piece(*(row[1 + j * n:1 + (j + 1) * n] for j in range(4)), s - row[0])
 
 
 @dataclass(frozen=True)

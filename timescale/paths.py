@@ -27,7 +27,7 @@ from .compile import c_identifier as _c_name
 from .compile import compile_function
 from .data import models_dir
 from .errors import PathError
-from .spline import cubic_coefficients
+from .spline import cubic_coefficients, piece
 from .tolerances import (
     COMPILE_PATH_ABOVE_POINTS,
     DUPLICATE_WAYPOINT_DISTANCE,
@@ -256,10 +256,7 @@ def spline_path(
         # the same pieces in numpy: the segment by binary search (the SX form's
         # ``s < knot`` tests pick the same one), Horner for f and its derivatives
         k = np.clip(np.searchsorted(knots, s, side="right") - 1, 0, K - 2)
-        h = (s - knots[k])[:, None]
-        c0, c1, c2, c3 = (coef[k, i] for i in range(4))
-        return (c0 + h * (c1 + h * (c2 + h * c3)), c1 + h * (2 * c2 + 3 * h * c3),
-                2 * c2 + 6 * h * c3)
+        return piece(*(coef[k, i] for i in range(4)), (s - knots[k])[:, None])
 
     return Path(name, expression, 0.0, 1.0, breakpoints=knots[1:-1], waypoints=wp,
                 description=f"C2 cubic spline through {K} waypoints ({end_condition}, "

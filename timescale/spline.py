@@ -13,6 +13,13 @@ from __future__ import annotations
 import numpy as np
 
 
+def piece(c0, c1, c2, c3, h):
+    """``f, f', f''`` of one spline piece ``c0 + c1 h + c2 h^2 + c3 h^3`` at ``h`` (Horner;
+    numbers or CasADi symbols alike)."""
+    return (c0 + h * (c1 + h * (c2 + h * c3)), c1 + h * (2 * c2 + 3 * h * c3),
+            2 * c2 + 6 * h * c3)
+
+
 def cubic_coefficients(
     knots: np.ndarray,
     values: np.ndarray,
