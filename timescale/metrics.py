@@ -28,37 +28,43 @@ from .tolerances import (
     STALL_WINDOW,
 )
 
-#: Samples of the curve for the coarse nearest-point search, and refinement
-#: points per coarse cell around the best one.
+#: Samples of the curve for the coarse nearest-point search, and Newton iterations on
+#: ``s`` from the best sample (each doubles the correct digits once near the curve).
 CURVE_SAMPLES = 1001
-REFINE_POINTS = 64
+NEWTON_ITERATIONS = 4
 
 
 def path_error(path: Path, q: np.ndarray) -> np.ndarray:
     """Distance (N,) from each ``q`` (N, n) to the curve ``{f(s) : s0 <= s <= sf}``.
 
-    Coarse search on :data:`CURVE_SAMPLES` points, then projection onto the
-    polyline of a fine resampling of the two coarse cells around the best point
-    (error ~ curvature x (cell / REFINE_POINTS)^2, below 1e-9 here).
+    Coarse search on :data:`CURVE_SAMPLES` points (squared distances by one matrix
+    product), then :data:`NEWTON_ITERATIONS` safeguarded Newton steps on
+    ``|q - f(s)|^2`` inside the two coarse cells around the best point.  Every
+    candidate is a point of the curve, so the result never under-estimates the
+    distance; where Newton has converged it is the distance to round-off
+    (``tests/test_metrics.py`` holds it to a brute-force search on 10^5 samples).
     """
     q = np.atleast_2d(np.asarray(q, float))
     s = path.grid(CURVE_SAMPLES)
     curve = path(s)[0]
+    cc = (curve * curve).sum(axis=1)
     best = np.empty(q.shape[0], dtype=int)
-    for a in range(0, q.shape[0], 512):  # chunks keep memory small
-        d = ((q[a:a + 512, None, :] - curve[None, :, :]) ** 2).sum(axis=2)
-        best[a:a + 512] = np.argmin(d, axis=1)
+    for a in range(0, q.shape[0], 4096):  # chunks keep memory small
+        qa = q[a:a + 4096]
+        best[a:a + 4096] = np.argmin(cc[None, :] - 2.0 * qa @ curve.T, axis=1)
     lo = s[np.maximum(best - 1, 0)]
     hi = s[np.minimum(best + 1, s.size - 1)]
-    u = np.linspace(0.0, 1.0, 2 * REFINE_POINTS + 1)
-    fine_s = lo[:, None] + (hi - lo)[:, None] * u[None, :]
-    fine = path(fine_s.reshape(-1))[0].reshape(q.shape[0], u.size, -1)
-    a, b = fine[:, :-1], fine[:, 1:]
-    ab = b - a
-    lam = np.clip(((q[:, None, :] - a) * ab).sum(-1) / np.maximum((ab * ab).sum(-1), 1e-300),
-                  0, 1)
-    proj = a + lam[..., None] * ab
-    return np.sqrt(((q[:, None, :] - proj) ** 2).sum(-1).min(axis=1))
+    dist = np.sqrt(((q - curve[best]) ** 2).sum(axis=1))
+    u = s[best]
+    for _ in range(NEWTON_ITERATIONS):
+        f, fd, fdd = path(u)
+        r = q - f
+        grad = -(r * fd).sum(axis=1)
+        hess = (fd * fd).sum(axis=1) - (r * fdd).sum(axis=1)
+        step = np.where(hess > 0, -grad / np.where(hess > 0, hess, 1.0), 0.0)
+        u = np.clip(u + step, lo, hi)
+    dist = np.minimum(dist, np.sqrt(((q - path(u)[0]) ** 2).sum(axis=1)))
+    return dist
 
 
 def stall_index(cfg: LoopConfig, rec: RunRecord) -> int | None:
