@@ -53,7 +53,7 @@ def scaler_function(cfg: LoopConfig) -> ca.Function:
     tmax = ca.DM(cfg.model.torque_limits)
     smin, smax = bounds_sx(b1, b2, -tmax, tmax, ca.DM(cfg.eps))
     sdn, sddn = cfg.profile.function(s)
-    sdd, xf_dot, _, _ = cfg.loop.sx(sd, xf, sdn, sddn, smin, smax)
+    sdd, xf_dot, _, _ = cfg.loop.sx(sd, xf, sdn, sddn, smin, smax)  # constants inlined
     return ca.Function(f"alg2_step_{cfg.model.name}", [q, v, s, sd, xf],
                        [b1 * sdd + b2, sdd, xf_dot])
 

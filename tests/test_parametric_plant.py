@@ -86,3 +86,24 @@ def test_parametric_projection_plans_a_variant_exactly_and_compiles_nothing(lab2
     c = plan(second, path, parametric=True)
     assert stats["compiled"] == before
     assert c.traversal_time == pytest.approx(plan(second, path).traversal_time, rel=1e-12)
+
+
+def test_loop_constants_and_gains_are_data(lab2):
+    """Other ``alpha, beta, k, a`` and gains reuse the compiled step (a sweep over them
+    compiles nothing), and the step still equals the plain-Python loop with those
+    numbers, step by step to 1e-10."""
+    robot, p = lab2
+    plant = robot.with_scaled_inertia(1.2)
+    base = LoopConfig.from_plan(p, plant, "computed-torque", Gains.of(81.0, 18.0, 2),
+                                SecondaryLoop("alg2"), parametric_plant=True, name="consts")
+    rollout(base, 10)
+    before = stats["compiled"] + stats["loaded_from_cache"]
+    runs = []
+    for alpha, beta, k, a, kp in ((5.0, 0.5, 1.5, 0.1, 49.0), (40.0, 1.0, 8.0, 0.01, 144.0)):
+        cfg = dataclasses.replace(base, loop=SecondaryLoop("alg2", alpha, beta, k, a),
+                                  gains=Gains.of(kp, 2 * np.sqrt(kp), 2))
+        c, r = rollout(cfg, 1500), reference_run(cfg, 1500)
+        assert np.abs(c.z - r.z).max() <= 1e-10
+        runs.append(c)
+    assert stats["compiled"] + stats["loaded_from_cache"] == before
+    assert np.abs(runs[0].z - runs[1].z).max() > 1e-3  # the numbers did change the run

@@ -212,11 +212,12 @@ def _layout(cfg: LoopConfig) -> tuple[int | None, int]:
 
 def loop_parameters(cfg: LoopConfig) -> np.ndarray:
     """The step's data input: packed path (splines), packed profile, ``kp``, ``kv``,
-    ``eps`` (n each) and the end snap distance."""
+    ``eps`` (n each), the secondary loop's ``alpha, beta, k, a``, the end snap distance
+    [, the plant (:func:`plant_parameters`)]."""
     path_cap, prof_cap = _layout(cfg)
     parts = [] if path_cap is None else [spline_of(cfg.path).pack(path_cap)]
     parts += [ProfileData(cfg.profile.profile).pack(prof_cap), cfg.gains.kp, cfg.gains.kv,
-              cfg.eps, [cfg.end_snap]]
+              cfg.eps, cfg.loop.constants, [cfg.end_snap]]
     if cfg.parametric_plant:
         parts.append(plant_parameters(cfg.plant))
     return np.concatenate(parts)
@@ -232,7 +233,7 @@ def plant_parameters(plant: Robot) -> np.ndarray:
 
 def _unpack(cfg: LoopConfig, p: ca.SX):
     """SX views of :func:`loop_parameters`: path evaluator, profile evaluator, kp, kv, eps,
-    end snap."""
+    end snap, plant (or None) and the loop's constants."""
     n = cfg.n
     path_cap, prof_cap = _layout(cfg)
     at = 0
@@ -249,8 +250,9 @@ def _unpack(cfg: LoopConfig, p: ca.SX):
     prof_data = p[at:at + size]
     at += size
     kp, kv, eps = (p[at + j * n:at + (j + 1) * n] for j in range(3))
-    snap = p[at + 3 * n]
-    at += 3 * n + 1
+    constants = tuple(p[at + 3 * n + j] for j in range(4))
+    snap = p[at + 3 * n + 4]
+    at += 3 * n + 5
     plant = None
     if cfg.parametric_plant:
         m = cfg.plant.tree.LINK_PARAMETERS * n
@@ -258,12 +260,13 @@ def _unpack(cfg: LoopConfig, p: ca.SX):
 
     def nominal(s):
         return ProfileData.sx(s, prof_data, prof_cap)
-    return path_at, nominal, kp, kv, eps, snap, plant
+    return path_at, nominal, kp, kv, eps, snap, plant, constants
 
 
 # -- the symbolic step ----------------------------------------------------------------
-def _law_terms(cfg: LoopConfig, ctrl, nominal, eps, qm, vm, s, sd, xf):
-    """Controller, bounds and secondary loop at one instant (SX)."""
+def _law_terms(cfg: LoopConfig, ctrl, nominal, eps, qm, vm, s, sd, xf, constants=None):
+    """Controller, bounds and secondary loop at one instant (SX); ``constants``: the
+    loop's ``alpha, beta, k, a`` (SX data; default its numbers)."""
     s0, sf = cfg.path.s0, cfg.path.sf
     tmax = ca.DM(cfg.scaler_limits)
     # at the end the reference holds s = sf, s' = 0, s'' = 0 (an RK4 stage may look past it)
@@ -273,7 +276,7 @@ def _law_terms(cfg: LoopConfig, ctrl, nominal, eps, qm, vm, s, sd, xf):
     b1, b2 = ctrl(sc, sd, qm, vm)
     smin, smax = bounds_sx(b1, b2, -tmax, tmax, eps)
     sdn, sddn = nominal(sc)
-    sdd, xf_dot, gamma, us = cfg.loop.sx(sd, xf, sdn, sddn, smin, smax)
+    sdd, xf_dot, gamma, us = cfg.loop.sx(sd, xf, sdn, sddn, smin, smax, constants)
     # s never decreases: at rest (s' = 0) the reference cannot brake, so the
     # command must not carry a deceleration the reference will not make
     sdd = ca.if_else(sd <= 0, ca.fmax(sdd, 0), sdd)
@@ -302,7 +305,7 @@ def build_step(cfg: LoopConfig) -> ca.Function:
     ``p`` is :func:`loop_parameters` (the path, the profile, the gains as data)."""
     n = cfg.n
     p = ca.SX.sym("p", loop_parameters(cfg).size)
-    path_at, nominal, kp, kv, eps, snap, plant = _unpack(cfg, p)
+    path_at, nominal, kp, kv, eps, snap, plant, constants = _unpack(cfg, p)
 
     def ctrl(s, sd, q, v):
         f, fd, fdd = path_at(s)
@@ -340,7 +343,7 @@ def build_step(cfg: LoopConfig) -> ca.Function:
     if cfg.mode == "continuous":
         def rhs(zq, zv, zs, zsd, zxf, zt):
             sdd, xf_dot, tau_cmd, extra = _law_terms(cfg, ctrl, nominal, eps, zq, zv, zs, zsd,
-                                                     zxf)
+                                                     zxf, constants)
             tau = applied(tau_cmd)
             return (zv, fd(zq, zv, tau, zs), zsd, sdd, xf_dot, tau_cmd, tau, sdd, extra)
 
@@ -358,7 +361,8 @@ def build_step(cfg: LoopConfig) -> ca.Function:
             qm, vm = z[4 + 2 * n:4 + 3 * n], z[4 + 3 * n:4 + 4 * n]
         else:
             qm, vm = q + noise_q, v + noise_v
-        sdd, xf_dot, tau_cmd, extra = _law_terms(cfg, ctrl, nominal, eps, qm, vm, s, sd, xf)
+        sdd, xf_dot, tau_cmd, extra = _law_terms(cfg, ctrl, nominal, eps, qm, vm, s, sd, xf,
+                                                 constants)
         tau = applied(tau_cmd)
         y = ca.vertcat(tau_cmd, tau, sdd, extra)
         dt = h / cfg.substeps
@@ -387,7 +391,7 @@ _BY_CONTENT: dict[int, object] = {}
 
 def _structure(cfg: LoopConfig) -> tuple:
     """What the generated step depends on: everything but the path's and the profile's
-    numbers, the gains and the tolerances (which are data)."""
+    numbers, the gains, the loop's constants and the tolerances (which are data)."""
     path = cfg.path
     path_cap, prof_cap = _layout(cfg)
     path_key = (id(path),) if path_cap is None else ("spline", path_cap, path.s0, path.sf)
@@ -395,7 +399,8 @@ def _structure(cfg: LoopConfig) -> tuple:
                                                      id(cfg.plant_switch[1]))
     plant = (("parametric", cfg.plant.tree.structure()) if cfg.parametric_plant
              else id(cfg.plant))
-    return (id(cfg.model), plant, switch, cfg.controller, cfg.loop, cfg.mode, cfg.dt,
+    return (id(cfg.model), plant, switch, cfg.controller, cfg.loop.kind, cfg.loop.conflict,
+            cfg.mode, cfg.dt,
             cfg.substeps, cfg.delay, tuple(cfg.scaler_limits), path_key, prof_cap,
             cfg.n_state)
 

@@ -55,7 +55,7 @@ def online_function(cfg: LoopConfig) -> ca.Function:
     cfg = dataclasses.replace(cfg, parametric_plant=False)  # the plant is not exported
     n = cfg.n
     p = ca.SX.sym("p", loop_parameters(cfg).size)
-    path_at, nominal, kp, kv, eps, snap_coef, _ = _unpack(cfg, p)
+    path_at, nominal, kp, kv, eps, snap_coef, _, constants = _unpack(cfg, p)
     q, qd = ca.SX.sym("q", n), ca.SX.sym("qd", n)
     state, dt = ca.SX.sym("state", 3), ca.SX.sym("dt")
     s, sd, xf = state[0], state[1], state[2]
@@ -64,7 +64,7 @@ def online_function(cfg: LoopConfig) -> ca.Function:
         f, fd, fdd = path_at(s_)
         return controller_terms(cfg.controller, cfg.model, kp, kv, f, fd, fdd, sd_, q_, v_)
 
-    sdd, xf_dot, tau, extra = _law_terms(cfg, ctrl, nominal, eps, q, qd, s, sd, xf)
+    sdd, xf_dot, tau, extra = _law_terms(cfg, ctrl, nominal, eps, q, qd, s, sd, xf, constants)
     sf = cfg.path.sf
     s1, sd1, xf1 = _sample_update(s, sd, xf, sdd, xf_dot, dt)
     s1, sd1 = _settled(s, s1, sd1, sf, snap_coef * dt**2)

@@ -107,23 +107,32 @@ class SecondaryLoop:
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
                 raise TimescaleError(f"{name} = {value!r}: expected a finite number >= 0")
 
-    def sx(self, sd, xf, sdn, sddn, smin, smax):
-        """``(s'', x_f', gamma, u_s)`` as SX, from the state and the bounds."""
+    @property
+    def constants(self) -> tuple[float, float, float, float]:
+        """``(alpha, beta, k, a)``: the numbers the generated step takes as data."""
+        return (self.alpha, self.beta, self.k, self.a)
+
+    def sx(self, sd, xf, sdn, sddn, smin, smax, constants=None):
+        """``(s'', x_f', gamma, u_s)`` as SX, from the state and the bounds.
+
+        ``constants``: ``(alpha, beta, k, a)`` as SX (the step's data), default this
+        loop's numbers."""
+        alpha, beta, k, a = self.constants if constants is None else constants
         if self.kind == "nominal":
-            us = sddn + 0.5 * self.alpha * (sdn**2 - sd**2)
+            us = sddn + 0.5 * alpha * (sdn**2 - sd**2)
             return us, ca.SX(0), ca.SX(1), us
         # (gamma held at >= 0: below, gamma^2 would speed the reference up again)
-        gamma = ca.fmax(1 + self.k * xf, 0) if self.kind == "alg2" else ca.SX(1)
-        us = self.beta * gamma**2 * sddn + 0.5 * self.alpha * (gamma**2 * sdn**2 - sd**2)
+        gamma = ca.fmax(1 + k * xf, 0) if self.kind == "alg2" else ca.SX(1)
+        us = beta * gamma**2 * sddn + 0.5 * alpha * (gamma**2 * sdn**2 - sd**2)
         # at rest the reference cannot brake: its braking feedforward is dropped, and the
         # speed term carries it on (else it stops for good short of a braking end)
-        us = ca.if_else(sd <= 0, ca.fmax(us, 0.5 * self.alpha * gamma**2 * sdn**2), us)
+        us = ca.if_else(sd <= 0, ca.fmax(us, 0.5 * alpha * gamma**2 * sdn**2), us)
         conflict = smin > smax
         pick = ca.fmin(ca.fmax(us, smax), smin) if self.conflict == "pareto" else us
         sdd = ca.if_else(conflict, pick, ca.fmin(ca.fmax(us, smin), smax))
         if self.kind == "alg2":
             lag = gamma * sdn > sd  # gamma s'_n / s' > 1, written without dividing by s'
-            xf_dot = -self.a * sd * xf + ca.if_else(lag, sd - gamma * sdn, 0)
+            xf_dot = -a * sd * xf + ca.if_else(lag, sd - gamma * sdn, 0)
         else:
             xf_dot = ca.SX(0)
         return sdd, xf_dot, gamma, us
