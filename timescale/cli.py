@@ -19,6 +19,7 @@ EPILOG = """examples:
   timescale plan --robot ur5 --path ur5-demo --acceleration-limits 8,8,8,10,10,10 --json -
   timescale plan --robot panda --path my_waypoints.csv --out nominal.csv --dt 0.002
   timescale project --robot lab2 --path paper-ellipse --grid 9
+  timescale sweep paper-mass --workers 2
 """
 
 PLAN_EPILOG = """examples:
@@ -32,6 +33,18 @@ name (paper-ellipse, ur5-demo, panda-demo) or a CSV of joint-space waypoints
 ends.  Limits: the robot's torque limits times --torque-scale; the URDF joint
 velocity limits unless --no-velocity-limits; acceleration limits only if given.
 Every plan is re-checked densely through Pinocchio (max_torque_ratio)."""
+
+
+SWEEP_EPILOG = """examples:
+  timescale sweep paper-mass --workers 2
+  timescale sweep ur5-payload --out ur5-sweep
+  timescale sweep my-spec.toml --out big --resume
+  timescale sweep my-spec.toml --scheduler tcp://10.0.0.5:8786
+
+SPEC is a shipped spec name (paper-mass, ur5-payload: models/sweeps/) or a TOML
+file.  A real cluster: 'dask scheduler' on one machine, 'dask worker
+tcp://HOST:8786' on each machine (timescale installed there), then
+--scheduler tcp://HOST:8786."""
 
 
 class _Parser(argparse.ArgumentParser):
@@ -122,6 +135,26 @@ def _parser() -> argparse.ArgumentParser:
     pr.add_argument("--out", metavar="FILE.csv",
                     help="write s, q, dq, ddq, a1..a4 per grid point as CSV")
     pr.add_argument("--json", metavar="FILE|-", help="write a summary as JSON ('-': stdout)")
+    sw = sub.add_parser(
+        "sweep", help="run a robustness sweep on Dask: thousands of closed-loop runs, Parquet",
+        description="Run every case of a sweep spec (a base scenario and the axes it varies "
+                    "along: mass, payload, friction, limits, noise, delay, algorithm, gains, "
+                    "loop constants) on Dask distributed - a local cluster of processes by "
+                    "default, or a running scheduler - one compiled closed loop for every "
+                    "plant.  Results: OUT/results/ (Parquet, one row per case, written as "
+                    "batches finish), summary.md and one PNG per axis.",
+        epilog=SWEEP_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    sw.add_argument("spec", metavar="SPEC", help="sweep spec name or TOML file")
+    sw.add_argument("--out", metavar="DIR", help="output folder (default sweep-<name>/)")
+    sw.add_argument("--scheduler", metavar="ADDRESS",
+                    help="a running Dask scheduler (default: a local cluster)")
+    sw.add_argument("--workers", type=int, metavar="N",
+                    help="local worker processes (default: the number of cores)")
+    sw.add_argument("--resume", action="store_true",
+                    help="finish the sweep in --out: skip the cases already written")
+    sw.add_argument("--no-plots", action="store_true", help="write no PNG plots")
+    sw.add_argument("--json", metavar="FILE|-", help="write the outcome as JSON ('-': stdout)")
     ex = sub.add_parser(
         "export-c", help="write a plan's on-line time scaling as self-contained C99",
         description="Write timescale_online.c/.h for a saved plan: the primary controller, the "
@@ -344,6 +377,44 @@ def _cmd_export_c(args: argparse.Namespace) -> int:
                                    f"{written['work_doubles']} of work)"])
 
 
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from .errors import TimescaleError
+    from .sweep import SweepIncomplete, run_sweep
+    from .sweep_report import summary_rows, write_report
+    from .sweep_spec import load_sweep_spec
+
+    if args.workers is not None and args.workers < 1:
+        raise TimescaleError(f"--workers {args.workers}: expected an integer >= 1")
+    if args.workers is not None and args.scheduler:
+        raise TimescaleError("--workers sizes the local cluster: with --scheduler the "
+                             "cluster's own workers run the sweep")
+    spec = load_sweep_spec(args.spec)          # every key checked before any work starts
+    out = args.out or f"sweep-{spec.name}"
+    try:
+        outcome = run_sweep(spec, out, scheduler=args.scheduler, workers=args.workers,
+                            resume=args.resume, progress=args.json != "-")
+    except SweepIncomplete as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    if args.no_plots:
+        from .sweep import read_results
+        from .sweep_report import SUMMARY_HEAD, format_table
+
+        text = format_table(SUMMARY_HEAD, summary_rows(
+            read_results(out), spec.scenario.spec["loop"]["algorithm"]))
+        files = []
+    else:
+        text, files = write_report(spec, out)
+    summary = {"spec": spec.name, "out": str(outcome.out), "cases": outcome.total,
+               "ran": outcome.ran, "skipped": outcome.skipped,
+               "unfinished": outcome.unfinished, "workers": outcome.workers,
+               "wall_time": outcome.wall_time, "files": [str(f) for f in files]}
+    lines = [f"sweep {spec.name}: {outcome.ran} cases run, {outcome.skipped} already done, "
+             f"{outcome.workers} workers, {outcome.wall_time:.1f} s -> {outcome.out}/results/",
+             text, *(f"wrote {f}" for f in files)]
+    return _report(args, summary, lines)
+
+
 def _cmd_paper(args: argparse.Namespace) -> int:
     from .paper import format_table, run_paper
 
@@ -354,7 +425,8 @@ def _cmd_paper(args: argparse.Namespace) -> int:
 
 
 COMMANDS = {"paper": _cmd_paper, "robots": _cmd_robots, "plan": _cmd_plan,
-            "simulate": _cmd_simulate, "project": _cmd_project, "export-c": _cmd_export_c}
+            "simulate": _cmd_simulate, "project": _cmd_project, "export-c": _cmd_export_c,
+            "sweep": _cmd_sweep}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

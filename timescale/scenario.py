@@ -143,6 +143,28 @@ def _per_joint(value, n, what, file):
     return arr
 
 
+def plant_of(table: dict[str, Any], model, file: str = "scenario"):
+    """The true plant of a ``[plant]`` table (validated, defaults filled in): the
+    model with its links' inertias scaled, a payload, and its friction replaced."""
+    n = model.n
+    plant = model.with_scaled_inertia(_per_joint(table["inertia_scale"], n,
+                                                 "[plant] inertia_scale", file))
+    if table["payload_mass"]:
+        plant = plant.with_payload(float(table["payload_mass"]), table["payload_com"])
+    if table["damping"] is not None:
+        plant = plant.with_friction(_per_joint(table["damping"], n, "[plant] damping", file))
+    return plant
+
+
+def limits_of(spec: dict[str, Any]):
+    """The planner's :class:`~timescale.constraints.Limits` of a scenario's ``[limits]``."""
+    from .constraints import Limits
+
+    lim = spec["limits"]
+    return Limits(torque_scale=float(lim["torque_scale"]), velocity=lim["velocity"],
+                  acceleration=lim["acceleration"])
+
+
 def build(scenario: Scenario, algorithm: str | None = None):
     """Everything a run needs: ``(config, plan or None)``.
 
@@ -150,7 +172,6 @@ def build(scenario: Scenario, algorithm: str | None = None):
     a hand-made ``[profile]``.  ``algorithm`` overrides ``[loop] algorithm``.
     """
     from .closed_loop import LoopConfig
-    from .constraints import Limits
     from .controllers import Gains
     from .online import SecondaryLoop
     from .paths import load_path
@@ -162,23 +183,14 @@ def build(scenario: Scenario, algorithm: str | None = None):
     r = spec["robot"]
     model = load_robot(r["name"], damping=r["damping"], torque_limits=r["torque_limits"])
     n = model.n
-    p = spec["plant"]
-    plant = model.with_scaled_inertia(_per_joint(p["inertia_scale"], n, "[plant] inertia_scale",
-                                                 file))
-    if p["payload_mass"]:
-        plant = plant.with_payload(float(p["payload_mass"]), p["payload_com"])
-    if p["damping"] is not None:
-        plant = plant.with_friction(_per_joint(p["damping"], n, "[plant] damping", file))
+    plant = plant_of(spec["plant"], model, file)
     path = load_path(spec["path"]["name"])
     result = None
     if spec["profile"] is not None:
         profile = ReferenceProfile.piecewise_linear(spec["profile"]["s"],
                                                     spec["profile"]["sdot"])
     else:
-        lim = spec["limits"]
-        limits = Limits(torque_scale=float(lim["torque_scale"]), velocity=lim["velocity"],
-                        acceleration=lim["acceleration"])
-        result = plan(model, path, limits, method=spec["planner"]["method"],
+        result = plan(model, path, limits_of(spec), method=spec["planner"]["method"],
                       grid=spec["planner"]["grid"])
         profile = ReferenceProfile.from_trajectory(result.trajectory)
     c = spec["controller"]
