@@ -46,12 +46,21 @@ def test_path_error_matches_brute_force(name):
     on = path(s)[0]
     scale = np.abs(on).max()
     # near the curve (a tracking error), moderately off, and far (another branch may win)
-    q = np.vstack([on + rng.normal(0, 1e-4 * scale, on.shape),
+    ends = path(np.concatenate([path.s0 + (path.sf - path.s0) * rng.uniform(0, 0.01, 10),
+                                path.sf - (path.sf - path.s0) * rng.uniform(0, 0.01, 10)]))[0]
+    q = np.vstack([ends + rng.normal(0, 1e-6 * scale, ends.shape),  # where f' -> 0 (splines)
+                   on + rng.normal(0, 1e-4 * scale, on.shape),
                    on + rng.normal(0, 3e-2 * scale, on.shape),
                    rng.uniform(-scale, scale, (30, path.dim)),
                    path(np.array([path.s0, path.sf]))[0]])  # on the curve: distance 0
-    ours = path_error(path, q)
     ref = _brute_force(path, q)
-    # the same distance to 1e-9 of the path's size: both searches have converged
-    assert np.abs(ours - ref).max() <= 1e-9 * scale, np.abs(ours - ref).max()
-    assert ours[-2:].max() <= 1e-12
+    # a hint near the foot point (a reference's s), and a misleading one (random)
+    hints = {"none": None,
+             "near": np.concatenate([rng.uniform(path.s0, path.sf, 20), s, s,
+                                     rng.uniform(path.s0, path.sf, 32)]),
+             "random": rng.uniform(path.s0, path.sf, len(q))}
+    for name_, hint in hints.items():
+        ours = path_error(path, q, hint)
+        # the same distance to 1e-9 of the path's size: both searches have converged
+        assert np.abs(ours - ref).max() <= 1e-9 * scale, (name_, np.abs(ours - ref).max())
+        assert ours[-2:].max() <= 1e-12

@@ -79,8 +79,11 @@ def test_results_equal_independent_runs(tmp_path, client):
 
         true_plant = build(plant)[0].plant
         own = plan(true_plant, load_path("paper-ellipse")).traversal_time
-        assert r["plant_min_time"] == pytest.approx(own, rel=1e-9)
-        assert r["reference_time_ratio"] == pytest.approx(r["reference_arrival_time"] / own)
+        # the sweeps' time, uncertified between nodes: under the certified plan's, by
+        # less than 1e-4 relative (measured 2e-6)
+        assert own * (1 - 1e-4) <= r["plant_min_time"] <= own * (1 + 1e-12)
+        assert r["reference_time_ratio"] == pytest.approx(r["reference_arrival_time"] / own,
+                                                          rel=1e-4)
         assert r["version_casadi"] and r["worker"] and r["wall_time"] > 0
     table = read_results(tmp_path / "out")
     summary = {row[0]: row for row in summary_rows(table, "alg2")}
@@ -237,3 +240,21 @@ def test_cli_sweep_writes_results_summary_and_plots(tmp_path):
     r = subprocess.run([sys.executable, "-m", "timescale", "sweep", str(file), "--out",
                         str(out)], capture_output=True, text=True)
     assert r.returncode == 2 and "pass --resume" in r.stderr
+
+
+@pytest.mark.parametrize("mass", [0.0, 5.0])
+def test_sweep_time_is_the_certified_plans_within_1e4(mass):
+    """The plant minimum time a sweep records (the sweeps' time, not certified between
+    nodes) against plan() on ur5 with a payload: never slower, within 1e-4 relative
+    (measured 2.6e-5 / 5.4e-5)."""
+    from timescale import load_robot
+    from timescale.constraints import Limits, PathConstraints
+    from timescale.phase_plane import sweep_time
+    from timescale.projection import project
+
+    robot = load_robot("ur5", damping=0.5)
+    plant = robot.with_payload(mass, com=[0, 0.05, 0]) if mass else robot
+    path = load_path("ur5-demo")
+    t = sweep_time(PathConstraints(project(plant, path, parametric=True), Limits()), 1000)
+    own = plan(plant, path).traversal_time
+    assert own * (1 - 1e-4) <= t <= own * (1 + 1e-12)

@@ -28,21 +28,43 @@ from .tolerances import (
     STALL_WINDOW,
 )
 
-#: Samples of the curve for the coarse nearest-point search, and Newton iterations on
-#: ``s`` from the best sample (each doubles the correct digits once near the curve).
-CURVE_SAMPLES = 1001
-NEWTON_ITERATIONS = 4
+#: Samples of the curve for the coarse nearest-point search, and the iterations of the
+#: bracketed Newton search on ``s`` that refines each candidate.
+CURVE_SAMPLES = 401
+REFINE_ITERATIONS = 10
 
 
-def path_error(path: Path, q: np.ndarray) -> np.ndarray:
+def _refine(path: Path, q: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """The nearest point of ``f`` on ``[lo, hi]`` to each ``q``, from the middle: Newton on
+    ``g(s) = d/ds |q - f(s)|^2 / 2`` kept inside a bracket that every step shrinks by the
+    sign of ``g``, bisecting where Newton would leave it or the curvature is negative
+    (near a clamped end ``f'`` vanishes and Newton alone stalls).  Returns the least
+    distance met."""
+    best = np.full(q.shape[0], np.inf)
+    u = 0.5 * (lo + hi)  # (not an end: where f' = 0 there, the sign of g is round-off)
+    for _ in range(REFINE_ITERATIONS):
+        f, fd, fdd = path(u)
+        r = q - f
+        best = np.minimum(best, (r * r).sum(axis=1))
+        g = -(r * fd).sum(axis=1)
+        h = (fd * fd).sum(axis=1) - (r * fdd).sum(axis=1)
+        lo, hi = np.where(g < 0, u, lo), np.where(g < 0, hi, u)
+        newton = u - g / np.where(h > 0, h, 1.0)
+        ok = (h > 0) & (newton >= lo) & (newton <= hi)
+        u = np.where(ok, newton, 0.5 * (lo + hi))
+    return np.sqrt(np.minimum(best, ((q - path(u)[0]) ** 2).sum(axis=1)))
+
+
+def path_error(path: Path, q: np.ndarray, s_hint: np.ndarray | None = None) -> np.ndarray:
     """Distance (N,) from each ``q`` (N, n) to the curve ``{f(s) : s0 <= s <= sf}``.
 
     Coarse search on :data:`CURVE_SAMPLES` points (squared distances by one matrix
-    product), then :data:`NEWTON_ITERATIONS` safeguarded Newton steps on
-    ``|q - f(s)|^2`` inside the two coarse cells around the best point.  Every
-    candidate is a point of the curve, so the result never under-estimates the
-    distance; where Newton has converged it is the distance to round-off
-    (``tests/test_metrics.py`` holds it to a brute-force search on 10^5 samples).
+    product), then a bracketed Newton search (:data:`REFINE_ITERATIONS` steps) in each of
+    the two coarse cells beside the best point, and another around ``s_hint`` (N,) if given
+    (the reference's ``s``: the nearest point is mostly near it).  Every candidate is a
+    point of the curve, so the result never under-estimates the distance;
+    ``tests/test_metrics.py`` holds it to a brute-force search on 10^5 samples to 1e-9
+    of the path's size, clamped ends included.
     """
     q = np.atleast_2d(np.asarray(q, float))
     s = path.grid(CURVE_SAMPLES)
@@ -52,18 +74,15 @@ def path_error(path: Path, q: np.ndarray) -> np.ndarray:
     for a in range(0, q.shape[0], 4096):  # chunks keep memory small
         qa = q[a:a + 4096]
         best[a:a + 4096] = np.argmin(cc[None, :] - 2.0 * qa @ curve.T, axis=1)
-    lo = s[np.maximum(best - 1, 0)]
-    hi = s[np.minimum(best + 1, s.size - 1)]
-    dist = np.sqrt(((q - curve[best]) ** 2).sum(axis=1))
-    u = s[best]
-    for _ in range(NEWTON_ITERATIONS):
-        f, fd, fdd = path(u)
-        r = q - f
-        grad = -(r * fd).sum(axis=1)
-        hess = (fd * fd).sum(axis=1) - (r * fdd).sum(axis=1)
-        step = np.where(hess > 0, -grad / np.where(hess > 0, hess, 1.0), 0.0)
-        u = np.clip(u + step, lo, hi)
-    dist = np.minimum(dist, np.sqrt(((q - path(u)[0]) ** 2).sum(axis=1)))
+    at = s[best]
+    dist = np.minimum.reduce([np.sqrt(((q - curve[best]) ** 2).sum(axis=1)),
+                              _refine(path, q, s[np.maximum(best - 1, 0)], at),
+                              _refine(path, q, at, s[np.minimum(best + 1, s.size - 1)])])
+    if s_hint is not None:
+        cell = 2.0 * (path.sf - path.s0) / (CURVE_SAMPLES - 1)
+        hint = np.clip(np.asarray(s_hint, float).reshape(-1), path.s0, path.sf)
+        dist = np.minimum(dist, _refine(path, q, np.maximum(hint - cell, path.s0),
+                                        np.minimum(hint + cell, path.sf)))
     return dist
 
 
@@ -111,7 +130,7 @@ def run_metrics(cfg: LoopConfig, rec: RunRecord) -> dict:
              else stall if stall is not None else rec.t.size - 1)
     t = rec.t[:k_end + 1]
     q = rec.q[:k_end + 1]
-    pe = path_error(path, q)
+    pe = path_error(path, q, rec.s[:k_end + 1])
     ref = path(np.clip(rec.s[:k_end + 1], path.s0, path.sf))[0]
     tracking = np.linalg.norm(ref - q, axis=1)
     steps = max(k_end, 1)

@@ -602,6 +602,27 @@ def plan_phase_plane(constraints: PathConstraints, grid: int = 1000) -> PathProf
     return profile
 
 
+def sweep_time(constraints: PathConstraints, grid: int = 1000) -> float:
+    """The minimum traversal time (s) of the sweeps on :func:`plan_phase_plane`'s grid,
+    before its cells are certified between the nodes (no refining, no backing off): a
+    quarter of the planner's cost or less, for a number - a plant's own minimum time in
+    a sweep - rather than a trajectory.  It differs from the certified plan's time by
+    that plan's ``info["backoff"]["relative_time_cost"]`` and refining: it was the faster,
+    by 2e-6 (lab2, masses 0.85-1.5x) to 5e-5 (ur5, payloads 0-8 kg) relative
+    (``tests/test_sweep.py`` holds it under the certified plan's time, within 1e-4).
+
+    Raises:
+        InfeasiblePathError: as :func:`plan_phase_plane`.
+    """
+    if not (isinstance(grid, (int, np.integer)) and grid >= 4):
+        raise TimescaleError(f"grid {grid!r}: expected an integer >= 4")
+    singular = zero_inertia_points(constraints, int(grid))
+    sub = SubGrid.build(_grid(constraints.dynamics.path, int(grid), singular))
+    profile = _solve(sub, constraints.rows(sub.points), constraints.zero_inertia_eps,
+                     constraints, constraints.rows)
+    return float(profile.traversal_time)
+
+
 def _solve(sub: SubGrid, rows_all: ConstraintRows, eps: np.ndarray,
            constraints: PathConstraints, rows_at=None) -> PathProfile:
     """Sweeps and assembly on ``sub``'s grid with the (possibly tightened) rows."""

@@ -6,12 +6,13 @@ the plant (``LoopConfig(parametric_plant=True)``: inertial parameters, friction,
 actuator limits), the gains, the loop's constants and the noise.  The algorithm and
 the delay select one of a few compiled steps, built or loaded once per process.
 
-Each case also records its plant's own minimum time on the path (the phase-plane
-planner through the tree's parametric projection, the planner's limits of the base
-scenario, the plant's own actuator limits; without the dense re-check, which
-``plan()`` runs): time ratios are against that physical limit.  It is cached per
-plant within a process (cases that differ only in the algorithm or the gains share
-it).
+Each case also records its plant's own minimum time on the path: time ratios are
+against that physical limit.  It is the phase-plane sweeps' time
+(:func:`timescale.phase_plane.sweep_time`: the tree's parametric projection, the base
+scenario's planner limits and grid, the plant's own actuator limits), without the
+certification between nodes that ``plan()`` adds (a fifth of the cost; the certified
+plan is at most 1e-4 slower, measured 2e-6 to 5e-5).  It is cached per plant within a
+process (cases that differ only in the algorithm or the gains share it).
 
 A case that fails (an infeasible plant, a bad combination) is a row with its
 ``error``, not a failed sweep.
@@ -96,7 +97,7 @@ def plant_min_time(scenario: Scenario, cfg) -> float | None:
     feasible for it.  Cached by the plant's parameters."""
     from .constraints import PathConstraints
     from .errors import TimescaleError
-    from .phase_plane import plan_phase_plane
+    from .phase_plane import sweep_time
     from .projection import project
 
     plant = cfg.plant
@@ -108,9 +109,8 @@ def plant_min_time(scenario: Scenario, cfg) -> float | None:
             _MIN_TIMES.clear()
         try:
             dyn = project(plant, cfg.path, parametric=True)
-            profile = plan_phase_plane(PathConstraints(dyn, limits_of(scenario.spec)),
-                                       scenario.spec["planner"]["grid"])
-            _MIN_TIMES[key] = float(profile.traversal_time)
+            _MIN_TIMES[key] = sweep_time(PathConstraints(dyn, limits_of(scenario.spec)),
+                                         scenario.spec["planner"]["grid"])
         except TimescaleError:
             _MIN_TIMES[key] = None
     return _MIN_TIMES[key]

@@ -15,8 +15,10 @@ DUPLICATE_WAYPOINT_DISTANCE: float = 1e-12
 POSITION_LIMIT_SLACK: float = 1e-9
 
 #: A path evaluated on more points than this at once is compiled to C first
-#: (cached on disk); smaller batches run in CasADi's virtual machine.
-COMPILE_PATH_ABOVE_POINTS: int = 5000
+#: (cached on disk); smaller batches run in CasADi's virtual machine.  (A run's
+#: metrics evaluate the path about ten times on every recorded state: in the VM that
+#: is 1.3 ms per call for a 3000-step lab2 run, in C 0.1 ms.)
+COMPILE_PATH_ABOVE_POINTS: int = 1000
 
 #: Number of points on which a path is sampled to check it against the joint
 #: position limits between waypoints.
