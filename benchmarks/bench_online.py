@@ -8,10 +8,12 @@ a 5 % inertia error and computed torque):
 * one Algorithm 2 step (controller b1, b2 + bounds eqs. 10-13 + saturation +
   gamma filter): generated C called from C (the library's batch loop over 10^5
   states, time per state) and called from Python (one ``casadi.external`` call);
-* the closed loop for 5 s at 1 kHz (RK4, controller at every stage): (i) a plain
-  Python loop with Pinocchio (rnea for b1, b2, aba for the plant, the secondary
-  loop in Python) and (ii) our generated-C rollout (one call); steps per second,
-  real-time factor (simulated / wall time), and the ratio; and (iii) the same
+* the closed loop for 5 s at 1 kHz (RK4, controller at every stage): (i) the loop
+  as a user writes it by hand - plain Python, Pinocchio's rnea for b1, b2 and aba for
+  the plant, the path and profile tabulated and interpolated, the secondary loop in
+  Python - (i') the same loop calling timescale's path and profile objects per point,
+  and (ii) our generated-C rollout (one call); steps per second, real-time factor
+  (simulated / wall time), and the ratio to (i); and (iii) the same
   rollout in sampled mode, a 1 kHz digital controller (torque held over the
   millisecond, the plant integrated by one RK4 step).
 """
@@ -58,8 +60,74 @@ def scaler_function(cfg: LoopConfig) -> ca.Function:
                        [b1 * sdd + b2, sdd, xf_dot])
 
 
+#: points of the tables the hand-written loop interpolates the path and the profile on
+USER_TABLE_POINTS = 100_001
+
+
+def user_loop(cfg: LoopConfig, steps: int) -> float:
+    """The closed loop as a user writes it by hand: plain Python, Pinocchio's ``rnea`` and
+    ``aba`` called directly, the path ``f, f', f''`` and the profile ``s'_n, s''_n``
+    tabulated once and interpolated linearly (``bisect``) - no CasADi in the loop; the
+    same RK4, bounds and Algorithm 2.  Returns the wall time (s)."""
+    from bisect import bisect_right
+
+    model_m, model_p = cfg.model.pinocchio_model, cfg.plant.pinocchio_model
+    dm, dp = model_m.createData(), model_p.createData()
+    n, h = cfg.n, cfg.dt
+    Dm, Dp = cfg.model.damping, cfg.plant.damping
+    kp, kv = cfg.gains.kp, cfg.gains.kv
+    tmax, tlim = cfg.model.torque_limits, cfg.plant.torque_limits
+    eps, loop, path = cfg.eps, cfg.loop, cfg.path
+    grid = path.grid(USER_TABLE_POINTS)
+    F, FD, FDD = path(grid)
+    SD, SDD = (np.asarray(v, float) for v in cfg.profile.at(grid))
+    knots = grid.tolist()
+    s0, sf, last = path.s0, path.sf, USER_TABLE_POINTS - 2
+    zero = np.zeros(n)
+
+    def same(q):
+        return q
+    # (revolute joints only: Pinocchio's configuration is q itself)
+    conf_m = same if model_m.nq == n else cfg.model.to_pinocchio_configuration
+    conf_p = same if model_p.nq == n else cfg.plant.to_pinocchio_configuration
+
+    def rhs(q, v, s, sd, xf):
+        sc = min(max(s, s0), sf)
+        k = min(bisect_right(knots, sc) - 1, last)
+        w = (sc - knots[k]) / (knots[k + 1] - knots[k])
+        f = F[k] + w * (F[k + 1] - F[k])
+        fd = FD[k] + w * (FD[k + 1] - FD[k])
+        fdd = FDD[k] + w * (FDD[k + 1] - FDD[k])
+        sdn = SD[k] + w * (SD[k + 1] - SD[k])
+        sddn = SDD[k] + w * (SDD[k + 1] - SDD[k])
+        qm = conf_m(q)
+        g = pin.rnea(model_m, dm, qm, zero, zero)
+        b1 = pin.rnea(model_m, dm, qm, zero, fd) - g
+        e, ed = f - q, fd * sd - v
+        b2 = pin.rnea(model_m, dm, qm, v, fdd * sd**2 + kp * e + kv * ed) + Dm * v
+        smin, smax = bounds_reference(b1, b2, -tmax, tmax, eps)
+        sdd, xf_dot, _, _ = loop.reference(sd, xf, float(sdn), float(sddn), smin, smax)
+        tau = np.clip(b1 * sdd + b2, -tlim, tlim)
+        a = pin.aba(model_p, dp, conf_p(q), v, tau - Dp * v)
+        return [v, a, sd, sdd, xf_dot]
+
+    z = [initial_state(cfg)[:n], np.zeros(n), path.s0, 0.0, 0.0]
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        k1 = rhs(*z)
+        k2 = rhs(*[a + 0.5 * h * b for a, b in zip(z, k1)])
+        k3 = rhs(*[a + 0.5 * h * b for a, b in zip(z, k2)])
+        k4 = rhs(*[a + h * b for a, b in zip(z, k3)])
+        z = [a + h / 6 * (b1 + 2 * b2 + 2 * b3 + b4) for a, b1, b2, b3, b4 in
+             zip(z, k1, k2, k3, k4)]
+        z[3] = max(z[3], 0.0)
+    return time.perf_counter() - t0
+
+
 def python_loop(cfg: LoopConfig, steps: int) -> float:
-    """The closed loop in plain Python + Pinocchio; returns the wall time (s)."""
+    """The closed loop in plain Python + Pinocchio, the path and the profile evaluated
+    through timescale's own objects per call (CasADi / numpy on one point); returns the
+    wall time (s)."""
     model_m, model_p = cfg.model.pinocchio_model, cfg.plant.pinocchio_model
     dm, dp = model_m.createData(), model_p.createData()
     n, h = cfg.n, cfg.dt
@@ -180,7 +248,8 @@ def main() -> None:
         s_time = time.perf_counter() - t
         py_steps = steps if name == "lab2" else steps // 5
         py_time = python_loop(cfg, py_steps) * steps / py_steps
-        rows_loop.append((name, py_time, c_time, s_time))
+        user_time = user_loop(cfg, py_steps) * steps / py_steps
+        rows_loop.append((name, user_time, py_time, c_time, s_time))
     print("| robot | Algorithm 2 step, C from C | from Python | ratio | export-c ts_step "
           "(path + profile lookup, controller, bounds, Alg. 2) |")
     print("|---|---:|---:|---:|---:|")
@@ -191,11 +260,13 @@ def main() -> None:
     print(f"| robot | closed loop {SECONDS:g} s at {1 / DT:g} Hz | steps/s | real-time factor "
           "| ratio |")
     print("|---|---|---:|---:|---:|")
-    for name, py, c, sampled in rows_loop:
-        for label, wall in (("Python + Pinocchio loop", py), ("timescale generated C", c),
+    for name, user, py, c, sampled in rows_loop:
+        for label, wall in (("Python + Pinocchio, by hand (tables, no CasADi)", user),
+                            ("Python + Pinocchio, timescale's path/profile per call", py),
+                            ("timescale generated C", c),
                             ("timescale generated C, sampled 1 kHz", sampled)):
             print(f"| {name} | {label} | {steps / wall:,.0f} | {SECONDS / wall:,.1f} | "
-                  f"{py / wall:.0f}× |")
+                  f"{user / wall:.1f}× |")
 
 
 if __name__ == "__main__":

@@ -56,8 +56,9 @@ FAULTS = {
                          name="fault_step"), 0.1, "measured 0.050; rests 1.3 mrad off f(sf)"),
     "torque disturbance step (lab2, 5 % of the limit from t = 1 s)": (
         lambda: _lab_cfg(disturbance=np.array([0.01, -0.01]), disturbance_from=1.0,
-                         name="fault_step_5"), None,
-        "stalls 7e-5 short of sf: at rest there, the bounds allow no s'' > 0"),
+                         name="fault_step_5"), 0.15,
+        "measured 0.076: at rest 7e-5 short of sf, where the bounds allow no s'' > 0, the "
+        "reference is put on sf (END_SNAP_Q; it stalled there before); rests 2.5 mrad off"),
     "measurement noise (sampled experiment)": (
         lambda: _scenario("paper-experiment", noise=(1e-4, 1e-3), name="fault_noise"), 0.04,
         "measured 0.019"),

@@ -118,3 +118,27 @@ def test_hold_records_the_robot_settling():
     assert run.record.t[-1] == pytest.approx(end + 1.0, abs=2e-3)
     assert np.abs(run.record.q[-1] - path(path.sf)[0]).max() <= 1e-6
     assert np.abs(run.record.qd[-1]).max() <= 1e-5
+
+
+def test_reference_at_rest_next_to_the_end_arrives():
+    """Frozen from the paper-mass sweep: lab2 at +28 % mass, the paper-fig5 loop
+    (Algorithm 2, the paper's conflict rule).  Near the end the bounds allow no forward
+    s'' at rest, and the reference used to wait 6e-5 short of sf for good (a stall)
+    with the robot already 2e-5 from f(sf).  A reference at rest whose f(s) is within
+    END_SNAP_Q of f(sf) is put on sf: the run reaches the end."""
+    import dataclasses
+
+    from timescale.scenario import build, load_scenario
+    from timescale.simulation import run_config
+    from timescale.tolerances import END_SNAP_Q
+
+    cfg, _ = build(load_scenario("paper-fig5"))
+    cfg = dataclasses.replace(cfg, plant=cfg.model.with_scaled_inertia(1.28), name="snap_q")
+    # the snap distance holds what it says, on the path itself (not on the step's data)
+    s = cfg.path.sf - np.linspace(0, cfg.end_snap_q, 50)
+    assert np.abs(cfg.path(s)[0] - cfg.path(cfg.path.sf)[0]).max() <= END_SNAP_Q
+    far = cfg.path.sf - 1.1 * cfg.end_snap_q
+    assert np.abs(cfg.path(far)[0] - cfg.path(cfg.path.sf)[0]).max() > 0.95 * END_SNAP_Q
+    rec, m = run_config(cfg, 8.0)
+    assert m["end_reason"] == "reached the end", m["end_reason"]
+    assert m["end_error"] <= 1e-3 and rec.s[-1] == cfg.path.sf

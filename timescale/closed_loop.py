@@ -47,6 +47,7 @@ from .paths import Path
 from .reference_profile import ReferenceProfile
 from .robot import Robot
 from .tolerances import (
+    END_SNAP_Q,
     END_SNAP_STEPS,
     PATH_LIMIT_CHECK_POINTS,
     PROFILE_MIN_CAPACITY,
@@ -158,12 +159,31 @@ class LoopConfig:
         return 2 * self.n + 4 + (2 * self.n if self.delay and self.mode == "sampled" else 0)
 
     @property
-    def end_snap(self) -> float:
-        """Distance before ``sf`` at which a reference come to rest is put on ``sf``
+    def end_snap_coefficient(self) -> float:
+        """``END_SNAP_STEPS |s''_n(sf)|``: times ``h^2``, the distance before ``sf`` at which
+        a reference come to rest is put on ``sf``
         (:data:`~timescale.tolerances.END_SNAP_STEPS`)."""
         last = abs(float(self.profile.profile.sddot(np.array([self.profile.sf]),
                                                      side="left")[0]))
-        return END_SNAP_STEPS * self.dt**2 * last
+        return END_SNAP_STEPS * last
+
+    @property
+    def end_snap(self) -> float:
+        """Distance before ``sf`` at which a reference come to rest is put on ``sf``: the
+        larger of ``end_snap_coefficient * dt^2`` and :attr:`end_snap_q`."""
+        return max(self.end_snap_coefficient * self.dt**2, self.end_snap_q)
+
+    @cached_property
+    def end_snap_q(self) -> float:
+        """The largest ``d`` such that ``|f(s) - f(sf)|_inf <= END_SNAP_Q`` for every ``s`` in
+        ``[sf - d, sf]`` (:data:`~timescale.tolerances.END_SNAP_Q`; sampled at distances
+        from 1e-9 to 1e-2 of the path's length, 1.6 % apart)."""
+        path = self.path
+        s = path.sf - (path.sf - path.s0) * np.concatenate([[0.0], np.logspace(-9, -2, 1001)])
+        gap = np.abs(path(s)[0] - path(path.sf)[0]).max(axis=1)
+        over = np.flatnonzero(np.maximum.accumulate(gap) > END_SNAP_Q)
+        k = (over[0] - 1) if over.size else s.size - 1
+        return float(path.sf - s[max(k, 0)])
 
     @cached_property
     def eps(self) -> np.ndarray:
@@ -212,12 +232,13 @@ def _layout(cfg: LoopConfig) -> tuple[int | None, int]:
 
 def loop_parameters(cfg: LoopConfig) -> np.ndarray:
     """The step's data input: packed path (splines), packed profile, ``kp``, ``kv``,
-    ``eps`` (n each), the secondary loop's ``alpha, beta, k, a``, the end snap distance
-    [, the plant (:func:`plant_parameters`)]."""
+    ``eps`` (n each), the secondary loop's ``alpha, beta, k, a``, the end snap's
+    coefficient of ``h^2`` and its distance from the path [, the plant
+    (:func:`plant_parameters`)]."""
     path_cap, prof_cap = _layout(cfg)
     parts = [] if path_cap is None else [spline_of(cfg.path).pack(path_cap)]
     parts += [ProfileData(cfg.profile.profile).pack(prof_cap), cfg.gains.kp, cfg.gains.kv,
-              cfg.eps, cfg.loop.constants, [cfg.end_snap]]
+              cfg.eps, cfg.loop.constants, [cfg.end_snap_coefficient, cfg.end_snap_q]]
     if cfg.parametric_plant:
         parts.append(plant_parameters(cfg.plant))
     return np.concatenate(parts)
@@ -233,7 +254,7 @@ def plant_parameters(plant: Robot) -> np.ndarray:
 
 def _unpack(cfg: LoopConfig, p: ca.SX):
     """SX views of :func:`loop_parameters`: path evaluator, profile evaluator, kp, kv, eps,
-    end snap, plant (or None) and the loop's constants."""
+    end snap (coefficient of h^2, distance), plant (or None) and the loop's constants."""
     n = cfg.n
     path_cap, prof_cap = _layout(cfg)
     at = 0
@@ -251,8 +272,8 @@ def _unpack(cfg: LoopConfig, p: ca.SX):
     at += size
     kp, kv, eps = (p[at + j * n:at + (j + 1) * n] for j in range(3))
     constants = tuple(p[at + 3 * n + j] for j in range(4))
-    snap = p[at + 3 * n + 4]
-    at += 3 * n + 5
+    snap = (p[at + 3 * n + 4], p[at + 3 * n + 5])  # (coefficient of h^2, distance)
+    at += 3 * n + 6
     plant = None
     if cfg.parametric_plant:
         m = cfg.plant.tree.LINK_PARAMETERS * n
@@ -377,7 +398,7 @@ def build_step(cfg: LoopConfig) -> ca.Function:
         s1, sd1, xf1 = _sample_update(s, sd, xf, sdd, xf_dot, h)
         extra_state = [q + noise_q, v + noise_v] if cfg.delay else []
     t1 = t + h
-    s1, sd1 = _settled(s, s1, sd1, sf, snap)
+    s1, sd1 = _settled(s, s1, sd1, sf, ca.fmax(snap[0] * h**2, snap[1]))
     z1 = ca.vertcat(q1, v1, s1, sd1, xf1, t1, *extra_state)
     z1, y = ca.cse([z1, y])  # controller and plant share the transforms of q
     return ca.Function("closed_loop", [z, w, p], [z1, y], ["z", "w", "p"], ["z_next", "y"])

@@ -42,7 +42,6 @@ from .closed_loop import (
 )
 from .controllers import controller_terms
 from .errors import TimescaleError
-from .tolerances import END_SNAP_STEPS
 
 #: ``ts_step``'s return values.
 STATUS = {"following": 0, "arrived": 1, "conflict": 2, "bad input": -1}
@@ -67,7 +66,7 @@ def online_function(cfg: LoopConfig) -> ca.Function:
     sdd, xf_dot, tau, extra = _law_terms(cfg, ctrl, nominal, eps, q, qd, s, sd, xf, constants)
     sf = cfg.path.sf
     s1, sd1, xf1 = _sample_update(s, sd, xf, sdd, xf_dot, dt)
-    s1, sd1 = _settled(s, s1, sd1, sf, snap_coef * dt**2)
+    s1, sd1 = _settled(s, s1, sd1, sf, ca.fmax(snap_coef[0] * dt**2, snap_coef[1]))
     status = ca.if_else(s >= sf, STATUS["arrived"],
                         ca.if_else(extra[0] > extra[1], STATUS["conflict"], STATUS["following"]))
     return ca.Function("ts_online_step", [q, qd, state, dt, p],
@@ -79,12 +78,9 @@ def online_function(cfg: LoopConfig) -> ca.Function:
 
 
 def export_parameters(cfg: LoopConfig) -> np.ndarray:
-    """:func:`~timescale.closed_loop.loop_parameters` with the end snap as a coefficient
-    of ``dt^2`` (the exported step takes ``dt`` at run time)."""
-    p = loop_parameters(dataclasses.replace(cfg, parametric_plant=False)).copy()
-    prof = cfg.profile.profile
-    p[-1] = END_SNAP_STEPS * abs(float(prof.sddot(np.array([prof.sf]), side="left")[0]))
-    return p
+    """:func:`~timescale.closed_loop.loop_parameters` of the controller side (the end
+    snap's coefficient of ``dt^2`` is data: the exported step takes ``dt`` at run time)."""
+    return loop_parameters(dataclasses.replace(cfg, parametric_plant=False)).copy()
 
 
 _HEADER = """\

@@ -150,6 +150,14 @@ STALL_SPEED_FRACTION: float = 0.01
 #: own ``s''`` is (seen: lab2 stalled 2.3e-6 short of ``sf``).
 END_SNAP_STEPS: float = 10.0
 
+#: A reference at rest whose ``f(s)`` lies within this of ``f(sf)`` in every joint (rad
+#: or m) is put on ``sf`` too: near the end of a heavier plant's path the on-line bounds
+#: may forbid any forward ``s''`` at rest (the tracking torque near its limit), and the
+#: reference would wait there for good with the robot already at the end point (seen
+#: in the paper-mass sweep: lab2 at +28 % mass, Algorithm 2, at rest 6e-5 short of
+#: ``sf``, 2e-5 rad from ``f(sf)``).  A tenth of END_TOLERANCE_Q.
+END_SNAP_Q: float = 1e-4
+
 #: The closed-loop step holds the profile as data in a table padded to a power of two
 #: of cells, at least this many (a plan of 1000 grid cells refines to 1000-2000).
 PROFILE_MIN_CAPACITY: int = 2048
