@@ -107,3 +107,22 @@ def test_loop_constants_and_gains_are_data(lab2):
         runs.append(c)
     assert stats["compiled"] + stats["loaded_from_cache"] == before
     assert np.abs(runs[0].z - runs[1].z).max() > 1e-3  # the numbers did change the run
+
+
+def test_execute_with_a_parametric_plant(lab2):
+    """execute(..., parametric_plant=True): the metrics of the per-plant compiled loop
+    (1e-10), and a second plant compiles nothing."""
+    from timescale import execute
+
+    robot, p = lab2
+    rng = np.random.default_rng(21)
+    plants = [_variation(robot, rng) for _ in range(2)]
+    execute(p, plants[0], kp=81.0, kv=18.0, parametric_plant=True)
+    before = stats["compiled"] + stats["loaded_from_cache"]
+    for plant in plants:
+        a = execute(p, plant, kp=81.0, kv=18.0, parametric_plant=True).metrics
+        assert stats["compiled"] + stats["loaded_from_cache"] == before
+        b = execute(p, plant, kp=81.0, kv=18.0).metrics
+        for key in ("max_path_error", "end_error", "min_gamma"):
+            assert a[key] == pytest.approx(b[key], abs=1e-10), key
+        before = stats["compiled"] + stats["loaded_from_cache"]

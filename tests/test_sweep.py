@@ -134,7 +134,7 @@ def test_resume_runs_only_the_missing_cases(tmp_path, client):
         assert again[k]["max_path_error"] == r["max_path_error"]
     assert run_sweep(spec, out, client=client, progress=False, resume=True).ran == 0
     other = load_sweep_spec(_spec(tmp_path, num=4))
-    with pytest.raises(SweepError, match="results of another spec"):
+    with pytest.raises(SweepError, match="holds the results of other cases"):
         run_sweep(other, out, client=client, progress=False, resume=True)
 
 
@@ -176,6 +176,7 @@ BAD = [
     ('[sample]\nmode = "random"\n[axes]\nkp = [81.0]', "[sample] count is None"),
     ('[sample]\nmode = "grid"\ncount = 3\n[axes]\nkp = [81.0]', "[sample] count is not read"),
     ('colour = 1\n[axes]\nkp = [81.0]', "top-level key 'colour' is unknown"),
+    ('[axes]\ninertia_scale = [1.0, 1.0]', "[axes] inertia_scale lists 1.0 twice"),
 ]
 
 
@@ -195,6 +196,30 @@ def test_bad_spec_exits_2_naming_the_key(tmp_path, body, message):
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("error: bad.toml: ") and message in lines[0]
     assert not out.exists() and time.perf_counter() - t0 < 30
+
+
+def test_outputs_checked_before_any_work(tmp_path):
+    """--out naming a file, --json into a missing folder: exit 2, one line, at once."""
+    spec = _spec(tmp_path)
+    a_file = tmp_path / "taken"
+    a_file.write_text("")
+    for extra, message in ((["--out", str(a_file)], "is a file: expected a folder"),
+                           (["--out", str(tmp_path / "o"), "--json",
+                             str(tmp_path / "missing" / "x.json")], "does not exist")):
+        r = subprocess.run([sys.executable, "-m", "timescale", "sweep", str(spec), *extra],
+                           capture_output=True, text=True, timeout=60)
+        lines = r.stderr.strip().splitlines()
+        assert r.returncode == 2 and len(lines) == 1 and message in lines[0], r.stderr
+    assert not (tmp_path / "o").exists()
+
+
+def test_random_draws_are_cases_of_their_own(tmp_path):
+    """Two random draws with the same values are two cases (two keys)."""
+    text = SPEC.format(num=1).replace('mode = "grid"', 'mode = "random"\ncount = 9')
+    text = text.replace("inertia_scale = { from = 0.9, to = 1.3, num = 1 }",
+                        "inertia_scale = [1.0, 1.1]")
+    spec = load_sweep_spec(_spec(tmp_path, text=text))
+    assert len({tuple(c.items()) for c in spec.cases}) <= 4 < len(set(spec.keys())) == 9
 
 
 def test_unknown_base_scenario_and_spec(tmp_path):

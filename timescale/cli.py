@@ -153,7 +153,8 @@ def _parser() -> argparse.ArgumentParser:
                     help="local worker processes (default: the number of cores)")
     sw.add_argument("--resume", action="store_true",
                     help="finish the sweep in --out: skip the cases already written")
-    sw.add_argument("--no-plots", action="store_true", help="write no PNG plots")
+    sw.add_argument("--no-plots", action="store_true",
+                    help="write no PNG plots (summary.md is still written)")
     sw.add_argument("--json", metavar="FILE|-", help="write the outcome as JSON ('-': stdout)")
     ex = sub.add_parser(
         "export-c", help="write a plan's on-line time scaling as self-contained C99",
@@ -274,6 +275,28 @@ def _check_outputs(args: argparse.Namespace, out_suffixes: tuple[str, ...]) -> N
                                  f"{' or '.join(suffixes)}")
 
 
+def _check_writable(option: str, target, folder: bool) -> None:
+    """Refuse, before any work, an output that cannot be written: a folder option naming
+    a file, or a place under no writable existing folder."""
+    import os
+
+    from .errors import TimescaleError
+
+    if folder and target.exists() and not target.is_dir():
+        raise TimescaleError(f"{option} {str(target)!r} is a file: expected a folder")
+    if not folder and target.is_dir():
+        raise TimescaleError(f"{option} {str(target)!r} is a folder: expected a file name")
+    base = target if folder else target.parent
+    while not base.exists():
+        if not folder:
+            raise TimescaleError(f"{option} {str(target)!r}: the folder {str(base)!r} does "
+                                 "not exist")
+        base = base.parent
+    if not (base.is_dir() and os.access(base, os.W_OK)):
+        raise TimescaleError(f"{option} {str(target)!r}: {str(base)!r} is not a writable "
+                             "folder")
+
+
 def _parse_floats(text: str, what: str) -> list[float]:
     from .errors import TimescaleError
 
@@ -378,9 +401,11 @@ def _cmd_export_c(args: argparse.Namespace) -> int:
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
     from .errors import TimescaleError
     from .sweep import SweepIncomplete, run_sweep
-    from .sweep_report import summary_rows, write_report
+    from .sweep_report import write_report
     from .sweep_spec import load_sweep_spec
 
     if args.workers is not None and args.workers < 1:
@@ -389,22 +414,21 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         raise TimescaleError("--workers sizes the local cluster: with --scheduler the "
                              "cluster's own workers run the sweep")
     spec = load_sweep_spec(args.spec)          # every key checked before any work starts
-    out = args.out or f"sweep-{spec.name}"
+    out = Path(args.out or f"sweep-{spec.name}")
+    _check_writable("--out", out, folder=True)
+    if args.json not in (None, "-"):
+        _check_writable("--json", Path(args.json), folder=False)
     try:
         outcome = run_sweep(spec, out, scheduler=args.scheduler, workers=args.workers,
                             resume=args.resume, progress=args.json != "-")
     except SweepIncomplete as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1
-    if args.no_plots:
-        from .sweep import read_results
-        from .sweep_report import SUMMARY_HEAD, format_table
-
-        text = format_table(SUMMARY_HEAD, summary_rows(
-            read_results(out), spec.scenario.spec["loop"]["algorithm"]))
-        files = []
-    else:
-        text, files = write_report(spec, out)
+    except KeyboardInterrupt:
+        print(f"error: interrupted; the batches finished so far are in {out}/results/: "
+              "run the same command with --resume to finish", file=sys.stderr)
+        return 130
+    text, files = write_report(spec, out, plots=not args.no_plots)
     summary = {"spec": spec.name, "out": str(outcome.out), "cases": outcome.total,
                "ran": outcome.ran, "skipped": outcome.skipped,
                "unfinished": outcome.unfinished, "workers": outcome.workers,

@@ -120,7 +120,7 @@ def execute(plan: Plan, plant, *, algorithm: str = "alg2", kp: float = 2500.0,
             kv: float = 100.0, controller: str = "computed-torque", alpha: float = 20.0,
             beta: float = 1.0, k: float = 4.0, a: float = 0.05, dt: float = 1e-3,
             duration: float | None = None, conflict: str = "pareto",
-            hold: float = 0.0) -> SimulationResult:
+            hold: float = 0.0, parametric_plant: bool = False) -> SimulationResult:
     """Execute a plan on a (true) plant in closed loop, continuous time, generated C.
 
     Args:
@@ -132,6 +132,9 @@ def execute(plan: Plan, plant, *, algorithm: str = "alg2", kp: float = 2500.0,
         conflict: the ``s''`` where the on-line bounds conflict, ``"pareto"`` or the
             paper's ``"paper"`` (:mod:`timescale.online`).
         hold: keep recording this long (s) after the run ended, to see the robot settle.
+        parametric_plant: the plant's inertial parameters, friction and torque limits as
+            data of the generated step: one compiled loop for every variant of the
+            robot (a study over plants compiles once; each step costs a little more).
     """
     from .controllers import Gains
     from .online import SecondaryLoop
@@ -139,7 +142,8 @@ def execute(plan: Plan, plant, *, algorithm: str = "alg2", kp: float = 2500.0,
     dyn = plan.constraints.dynamics
     cfg = LoopConfig.from_plan(plan, plant, controller, Gains.of(kp, kv, dyn.robot.n),
                                SecondaryLoop(algorithm, alpha, beta, k, a, conflict), dt=dt,
-                               name=f"{dyn.robot.name}_{algorithm}")
+                               name=f"{dyn.robot.name}_{algorithm}",
+                               parametric_plant=parametric_plant)
     horizon = 3 * plan.traversal_time if duration is None else duration
     record, metrics = run_config(cfg, horizon, hold=hold)
     metrics["plan_traversal_time"] = plan.traversal_time

@@ -73,6 +73,7 @@ def schema(spec: SweepSpec):
              "vector3": pa.list_(pa.float64())}
     fields = [("case_key", pa.string()), ("case_index", pa.int64())]
     fields += [(axis, kinds[AXES[axis][0]]) for axis in spec.axes]
+    fields += [("seed", pa.int64())]
     metric_types = {"reached_end": pa.bool_(), "end_reason": pa.string()}
     fields += [(k, metric_types.get(k, pa.float64())) for k in RESULT_KEYS]
     fields += [("error", pa.string()), ("wall_time", pa.float64()), ("worker", pa.string())]
@@ -142,18 +143,26 @@ def _prepare(out: FilePath, spec: SweepSpec, resume: bool) -> set[str]:
     meta = {"spec": spec.name, "source": spec.source, "cases": len(spec.cases),
             "digest": _spec_digest(spec)}
     done: set[str] = set()
-    if meta_file.is_file() or results_dir(out).is_dir():
+    if out.exists() and not out.is_dir():
+        raise SweepError(f"--out {str(out)!r} is a file: expected a folder (new or of "
+                         "this sweep)")
+    parts = list(results_dir(out).glob("part-*.parquet")) if results_dir(out).is_dir() else []
+    if parts:
         if not resume:
             raise SweepError(f"{str(out)!r} already holds sweep results: pass --resume to "
                              "finish them, or choose another --out")
         old = json.loads(meta_file.read_text()) if meta_file.is_file() else {}
         if old.get("digest") not in (None, meta["digest"]):
-            raise SweepError(f"{str(out)!r} holds the results of another spec "
-                             f"({old.get('spec')!r}, {old.get('cases')} cases): choose "
-                             "another --out")
+            raise SweepError(f"{str(out)!r} holds the results of other cases (spec "
+                             f"{old.get('spec')!r} with {old.get('cases')} cases; this "
+                             f"spec {spec.name!r} has {len(spec.cases)}, or other values "
+                             "or base scenario): choose another --out")
         done = finished_keys(out) & set(spec.keys())
-    results_dir(out).mkdir(parents=True, exist_ok=True)
-    meta_file.write_text(json.dumps(meta, indent=2) + "\n")
+    try:
+        results_dir(out).mkdir(parents=True, exist_ok=True)
+        meta_file.write_text(json.dumps(meta, indent=2) + "\n")
+    except OSError as exc:
+        raise SweepError(f"--out {str(out)!r}: cannot write there ({exc.strerror})") from exc
     return done
 
 
@@ -232,17 +241,18 @@ def run_sweep(spec: SweepSpec, out: str | FilePath, *, scheduler: str | None = N
 
     t0 = time.perf_counter()
     out = FilePath(out)
-    done = _prepare(out, spec, resume)
-    keys = spec.keys()
-    pending = [(k, i, c) for i, (k, c) in enumerate(zip(keys, spec.cases)) if k not in done]
-    batches = [pending[i:i + spec.batch] for i in range(0, len(pending), spec.batch)]
-    bar = progress if isinstance(progress, Progress) else \
-        Progress(len(pending), quiet=not progress)
     own_cluster = None
-    if client is None:
+    if client is None:  # (first: a scheduler that does not answer leaves no folder behind)
         client, own_cluster = _client(scheduler, workers)
     failed: list[str] = []
     try:
+        done = _prepare(out, spec, resume)
+        keys = spec.keys()
+        pending = [(k, i, c) for i, (k, c) in enumerate(zip(keys, spec.cases))
+                   if k not in done]
+        batches = [pending[i:i + spec.batch] for i in range(0, len(pending), spec.batch)]
+        bar = progress if isinstance(progress, Progress) else \
+            Progress(len(pending), quiet=not progress)
         n_workers = len(client.scheduler_info().get("workers", {}))
         futures = client.map(run_batch, [spec.scenario] * len(batches), batches, pure=False)
         for future in as_completed(futures):
@@ -264,5 +274,5 @@ def run_sweep(spec: SweepSpec, out: str | FilePath, *, scheduler: str | None = N
                            time.perf_counter() - t0, n_workers)
     if failed:
         raise SweepIncomplete(f"{len(failed)} batch(es) could not be run ({failed[0]}); "
-                         f"{unfinished} case(s) unfinished: run again with --resume")
+                              f"{unfinished} case(s) unfinished: run again with --resume")
     return outcome

@@ -15,12 +15,14 @@ import numpy as np
 from .online import ALGORITHMS
 from .sweep_spec import AXES
 
-#: bins of a random axis in the plots (a grid axis is plotted at its own values)
+#: bins of a random axis in the plots, and the fewest samples per bin (a grid axis is
+#: plotted at its own values)
 PLOT_BINS = 15
+MIN_PER_BIN = 8
 
 SUMMARY_HEAD = ("algorithm", "cases", "errors", "arrived", "reached end",
-                "path error median (rad)", "path error max (rad)", "time ratio median",
-                "time ratio max")
+                "path error median (rad)", "path error max (rad)",
+                "arrival / min. time, median", "arrival / min. time, max")
 
 
 def _algorithms(columns: dict[str, list], default: str) -> list[str]:
@@ -40,8 +42,10 @@ def _num(values: list) -> np.ndarray:
 def summary_rows(table, default_algorithm: str) -> list[list[str]]:
     """One row per algorithm: cases, failed cases, the fraction whose reference arrived at
     ``sf`` and the fraction that reached the end (the robot within the end tolerance),
-    median and max of the max path error (rad) and of the time ratio (the reference's
-    arrival time over the plant's own minimum time, over the cases that arrived)."""
+    median and max of the max path error (rad) and of the reference's arrival time over
+    the plant's own minimum time (the rows' ``reference_time_ratio``, over the cases that
+    arrived; ``time_ratio`` is the robot's traversal time, within the end tolerance,
+    over the same)."""
     cols = table.to_pydict()
     algs = np.array(_algorithms(cols, default_algorithm))
     pe, ratio = _num(cols["max_path_error"]), _num(cols["reference_time_ratio"])
@@ -70,15 +74,17 @@ def format_table(head: tuple[str, ...] | list[str], rows: list[list[str]]) -> st
 
 
 def _curve(x: np.ndarray, y: np.ndarray, grid: bool) -> tuple[np.ndarray, np.ndarray]:
-    """Median of ``y`` at each value of ``x`` (a grid axis) or in quantile bins."""
+    """Median of ``y`` at each value of ``x`` (a grid axis) or in quantile bins of at
+    least :data:`MIN_PER_BIN` samples (random samples)."""
     ok = np.isfinite(x) & np.isfinite(y)
     x, y = x[ok], y[ok]
     if x.size == 0:
         return x, y
-    if grid or np.unique(x).size <= PLOT_BINS:
+    bins = min(PLOT_BINS, max(1, x.size // MIN_PER_BIN))
+    if grid or np.unique(x).size <= bins:
         ux = np.unique(x)
         return ux, np.array([np.median(y[x == v]) for v in ux])
-    edges = np.unique(np.quantile(x, np.linspace(0, 1, PLOT_BINS + 1)))
+    edges = np.unique(np.quantile(x, np.linspace(0, 1, bins + 1)))
     idx = np.clip(np.searchsorted(edges, x, side="right") - 1, 0, edges.size - 2)
     keep = [b for b in range(edges.size - 1) if np.any(idx == b)]
     return (np.array([np.median(x[idx == b]) for b in keep]),
@@ -86,9 +92,10 @@ def _curve(x: np.ndarray, y: np.ndarray, grid: bool) -> tuple[np.ndarray, np.nda
 
 
 def plot_axes(table, spec: Any, out: str | FilePath) -> list[FilePath]:
-    """``plot_<axis>.png`` in ``out`` for each numeric axis: max path error (log) and
-    time ratio against the axis, the median over the other axes, one line per
-    algorithm.  Returns the files written."""
+    """``plot_<axis>.png`` in ``out`` for each numeric axis (not ``payload_com``,
+    ``delay`` or ``algorithm``): max path error (log) and arrival time over the plant's
+    minimum time against the axis, the median over the other axes (random samples: in
+    bins, with the samples behind), one line per algorithm.  Returns the files written."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -108,10 +115,12 @@ def plot_axes(table, spec: Any, out: str | FilePath) -> list[FilePath]:
             m = algs == alg
             for target, y in ((ax1, pe), (ax2, ratio)):
                 cx, cy = _curve(x[m], y[m], spec.mode == "grid")
-                target.plot(cx, cy, marker="o", ms=3, label=alg)
+                line, = target.plot(cx, cy, marker="o", ms=3, label=alg)
+                if spec.mode == "random":  # the samples behind the binned medians
+                    target.plot(x[m], y[m], ".", ms=2, alpha=0.35, color=line.get_color())
         unit = " (kg)" if axis == "payload_mass" else ""
         ax1.set(xlabel=f"{axis}{unit}", ylabel="max path error (rad)", yscale="log",
-                title="path error (median)")
+                title="path error (median over the other axes)")
         ax2.set(xlabel=f"{axis}{unit}", ylabel="arrival time / plant's minimum time",
                 title="time ratio (median, runs whose reference arrived)")
         ax2.axhline(1.0, color="0.6", lw=0.8, ls="--")
@@ -126,14 +135,17 @@ def plot_axes(table, spec: Any, out: str | FilePath) -> list[FilePath]:
     return files
 
 
-def write_report(spec: Any, out: str | FilePath) -> tuple[str, list[FilePath]]:
-    """Read ``out``'s results; write ``summary.md`` and the plots; return the table's
-    text and the files."""
+def write_report(spec: Any, out: str | FilePath,
+                 plots: bool = True) -> tuple[str, list[FilePath]]:
+    """Read ``out``'s results; write ``summary.md`` and (``plots``) the plots; return the
+    table's text and the files."""
     from .sweep import read_results
 
     table = read_results(out)
     text = format_table(SUMMARY_HEAD, summary_rows(table, spec.scenario.spec["loop"][
         "algorithm"]))
     file = FilePath(out) / "summary.md"
-    file.write_text(f"# sweep {spec.name}: {table.num_rows} cases\n\n{text}\n")
-    return text, [file, *plot_axes(table, spec, out)]
+    file.write_text(f"# sweep {spec.name}: {table.num_rows} cases\n\n{text}\n\n"
+                    "arrival / min. time: the reference's arrival at the path's end over "
+                    "the plant's own minimum time on the path.\n")
+    return text, [file, *(plot_axes(table, spec, out) if plots else [])]

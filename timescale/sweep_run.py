@@ -145,7 +145,8 @@ def run_case(scenario: Scenario, case: dict[str, Any], seed: int = 0) -> dict[st
 
 
 def case_seed(key: str) -> int:
-    """The noise seed of a case, from its key (reproducible, independent per case)."""
+    """The noise seed of a case (``run_config(..., seed)``, the row's ``seed``): from its
+    key, so reproducible and independent per case."""
     return int(key[:8], 16)
 
 
@@ -160,8 +161,9 @@ def run_batch(scenario: Scenario,
     rows = []
     for key, index, case in cases:
         t0 = time.perf_counter()
-        row = {"case_key": key, "case_index": index, **case}
-        row.update(run_case(scenario, case, case_seed(key)))
+        seed = case_seed(key)
+        row = {"case_key": key, "case_index": index, **case, "seed": seed}
+        row.update(run_case(scenario, case, seed))
         row["wall_time"] = time.perf_counter() - t0
         row["worker"] = worker
         row.update({f"version_{k}": v for k, v in versions.items()})

@@ -100,14 +100,17 @@ class SweepSpec:
 
     def keys(self) -> list[str]:
         """:func:`case_key` of every case, in order."""
-        return [case_key(self.scenario, c) for c in self.cases]
+        random = self.mode == "random"
+        return [case_key(self.scenario, c, i if random else None)
+                for i, c in enumerate(self.cases)]
 
 
-def case_key(scenario: Scenario, case: dict[str, Any]) -> str:
-    """A case's identity: a hash of the base scenario's validated content and the
-    case's axis values (16 hex digits)."""
-    blob = json.dumps({"scenario": scenario.spec, "case": case}, sort_keys=True,
-                      default=str)
+def case_key(scenario: Scenario, case: dict[str, Any], draw: int | None = None) -> str:
+    """A case's identity: a hash of the base scenario's validated content, the case's
+    axis values and, for random samples, the draw's number (two draws may pick the same
+    values; each is a case of its own) - 16 hex digits."""
+    blob = json.dumps({"scenario": scenario.spec, "case": case, "draw": draw},
+                      sort_keys=True, default=str)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
@@ -152,7 +155,14 @@ def _axis(file: str, axis: str, raw: Any, mode: str) -> dict[str, Any]:
             raise _fail(file, where, "is an empty list: expected at least one value")
         if kind == "vector3" and not isinstance(raw[0], list):
             raw = [raw]  # one com, written as a single 3-vector
-        return {"values": [_check_value(file, axis, v) for v in raw]}
+        values = [_check_value(file, axis, v) for v in raw]
+        seen: list[Any] = []
+        for v in values:
+            if v in seen:
+                raise _fail(file, where, f"lists {v!r} twice: expected distinct values "
+                            "(each case is run once)")
+            seen.append(v)
+        return {"values": values}
     if isinstance(raw, dict):
         if kind != "number":
             raise _fail(file, where, "is a range: expected a list of values "
