@@ -35,3 +35,104 @@ def test_regressor_equals_pinocchio(name):
         assert np.abs(y - y_pin).max() <= 1e-10 * scale
         tau = pin.rnea(model, data, qp, v, a)
         assert np.abs(y @ pi + tau_a - tau).max() <= 1e-10 * max(1.0, np.abs(tau).max())
+
+
+def _applied_acceleration(plant, rec):
+    """q'' the plant had at each recorded state under the applied torque (Pinocchio's
+    ABA: independent of the estimator's differencing)."""
+    model, data = plant.pinocchio_model, plant.pinocchio_model.createData()
+    return np.array([pin.aba(model, data, plant.to_pinocchio_configuration(q), v,
+                             tau - plant.damping * v)
+                     for q, v, tau in zip(rec.q[:-1], rec.qd[:-1], rec.tau)])
+
+
+def test_lab2_mass_error_estimated():
+    """The paper's robot 28 % heavier than its model, Algorithm 2: both link scales to
+    2e-3 of the truth (measured 1e-5) from q, q' and the applied torque alone."""
+    from timescale import execute, load_path, plan
+    from timescale.estimation import ParameterMap, RecursiveEstimator
+
+    robot = load_robot("lab2")
+    plant = robot.with_scaled_inertia(1.28)
+    run = execute(plan(robot, load_path("paper-ellipse")), plant, kp=81.0, kv=18.0)
+    rec = run.record
+    est = RecursiveEstimator(ParameterMap.of(robot), dt=run.config.dt, noise_std=1e-3)
+    out = est.run(rec.q[:-1], rec.qd[:-1], rec.tau)
+    assert np.abs(out[-1] - 0.28).max() <= 2e-3, out[-1]
+    assert np.abs(out[len(out) // 4:] - 0.28).max() <= 5e-3  # and held from a quarter on
+
+
+def test_ur5_payload_estimated_and_torque_predicted():
+    """ur5 with an unmodelled 3 kg payload 5 cm out (README gains, Algorithm 2): its mass
+    to 2 % (measured 0.25 %), its first moment m c_y to 5 % (measured 0.1 %), and the
+    estimated model predicts the applied torque on the run, with q'' from Pinocchio's
+    ABA of the true plant, 100x better than the nominal model (measured 1000x)."""
+    from timescale import execute, load_path, plan
+    from timescale.estimation import ParameterMap, RecursiveEstimator
+    from timescale.regressor import regressor
+
+    robot = load_robot("ur5", damping=0.5)
+    plant = robot.with_payload(3.0, com=[0, 0.05, 0])
+    run = execute(plan(robot, load_path("ur5-demo")), plant, kp=2500.0, kv=100.0)
+    rec = run.record
+    params = ParameterMap.of(robot, payload_max=10.0)
+    est = RecursiveEstimator(params, dt=run.config.dt)
+    phi = est.run(rec.q[:-1], rec.qd[:-1], rec.tau)[-1]
+    got = dict(zip(params.names, phi))
+    assert got["payload_m"] == pytest.approx(3.0, rel=0.02)
+    assert got["payload_mcy"] == pytest.approx(0.15, rel=0.05)
+    a = _applied_acceleration(plant, rec)
+    y, tau_a = regressor(robot.tree)(rec.q[:-1], rec.qd[:-1], a)
+    v = rec.qd[:-1]
+
+    def rms(pi, damping):
+        return np.sqrt(np.mean((y @ pi + tau_a + damping * v - rec.tau) ** 2))
+    nominal = rms(params.pi(np.zeros_like(phi)), robot.damping)
+    estimated = rms(params.pi(phi), params.damping(phi))
+    assert estimated * 100 <= nominal, (estimated, nominal)
+
+
+def test_payload_picked_up_mid_path_is_followed():
+    """A 2 kg payload picked up at s = 0.5 (plant_switch): the estimate stays near 0
+    before (measured <= 0.012 kg) and reaches 2 kg within 0.25 s after (measured 0.12 s)."""
+    from timescale import load_path, plan
+    from timescale.closed_loop import LoopConfig
+    from timescale.controllers import Gains
+    from timescale.estimation import ParameterMap, RecursiveEstimator
+    from timescale.online import SecondaryLoop
+    from timescale.simulation import run_config
+
+    robot = load_robot("ur5", damping=0.5)
+    after = robot.with_payload(2.0, com=[0, 0.05, 0])
+    cfg = LoopConfig.from_plan(plan(robot, load_path("ur5-demo")), robot, "computed-torque",
+                               Gains.of(2500.0, 100.0, 6), SecondaryLoop(),
+                               plant_switch=(0.5, after), name="estimate_switch")
+    rec, _ = run_config(cfg, 3.0)
+    est = RecursiveEstimator(ParameterMap.of(robot, payload_max=10.0), dt=cfg.dt)
+    mass = est.run(rec.q[:-1], rec.qd[:-1], rec.tau)[:, est.params.names.index("payload_m")]
+    t = rec.t[:-1]
+    t_switch = t[np.argmax(rec.s[:-1] >= 0.5)]
+    assert np.abs(mass[t < t_switch]).max() <= 0.05
+    assert np.abs(mass[t > t_switch + 0.25] - 2.0).max() <= 0.1
+
+
+def test_no_excitation_no_change_and_bounded():
+    """Bounded and safe where the data say nothing: a robot at rest without gravity
+    (every regressor row zero) for 10 s leaves the estimate at its prior and the
+    covariance under the prior's; absurd torques keep the estimate in its box."""
+    from timescale.estimation import ParameterMap, RecursiveEstimator
+
+    robot = load_robot("ur5", damping=0.5).with_gravity([0, 0, 0])
+    params = ParameterMap.of(robot, payload_max=5.0, friction=True)
+    est = RecursiveEstimator(params, dt=1e-3)
+    n, steps = robot.n, 10_000
+    q = np.tile(np.linspace(-1, 1, n), (steps, 1))
+    out = est.run(q, np.zeros((steps, n)), np.zeros((steps, n)))
+    assert np.abs(out).max() == 0.0 and est.updates == 0
+    w = params.prior_std
+    assert np.linalg.eigvalsh(est.P / np.outer(w, w)).max() <= 1 + 1e-9
+    rng = np.random.default_rng(1)
+    wild = RecursiveEstimator(params, dt=1e-3)
+    qs = rng.uniform(-2, 2, (2000, n))
+    out = wild.run(qs, rng.uniform(-3, 3, (2000, n)), 1e3 * rng.normal(size=(2000, n)))
+    assert (out >= params.lower - 1e-12).all() and (out <= params.upper + 1e-12).all()

@@ -1,0 +1,258 @@
+"""On-line estimation of the model error from the measured motion and the torque.
+
+The inverse dynamics is linear in the links' dynamic parameters
+(:mod:`timescale.regressor`): ``tau = Y(q, q', q'') pi + tau_a + D q'``.  The error
+is parametrised by a few numbers ``phi`` (:class:`ParameterMap`), each mapping
+linearly into ``pi`` and ``D``:
+
+* ``scale_<link>``: the link's mass and inertia times ``1 + phi`` (the error of the
+  paper's lab robot, and of any mis-weighed link);
+* ``payload``: a rigid body on the last link, its 10 dynamic parameters (mass, first
+  moment ``m c``, inertia about the joint frame) - linear, unlike mass and centre of
+  mass; the last link's own scale is then left out (it lies in the payload's span);
+* ``friction_<joint>``: viscous friction added to the model's.
+
+The estimator is recursive least squares in its Kalman-filter form (a random-walk
+model of ``phi``), chosen over gradient (Slotine-Li) adaptation because its gain is
+set by the data's own information, not by a tuning gain per parameter, and over
+exponential forgetting because forgetting inflates the covariance in every direction
+the data do not excite (``P / lambda`` grows without bound when the robot stops,
+"estimator windup").  The policy:
+
+* **drift** ``Q`` per sample (:data:`DRIFT_PER_SECOND` of the prior variance per
+  second): the estimate can follow a change (a payload picked up) at that rate;
+* **bounded covariance**: ``P`` is kept under the prior ``P0`` (eigenvalues clipped),
+  so a parameter the data never excite keeps its prior and a bounded gain;
+* **excitation gate**: a sample updates only where its regressor carries information
+  (``|Y_phi|`` above :data:`EXCITATION_FLOOR` of the largest seen);
+* **bounds**: ``phi`` is projected onto its box after each update (a scale stays in
+  ``[SCALE_MIN, SCALE_MAX]``, a payload mass in ``[0, payload_max]``);
+* **torque steps**: for :data:`SETTLING_PERIODS` filter periods after a step of the
+  torque above :data:`TORQUE_JUMP` of its limit, samples do not update (measured on
+  lab2 at +28 % mass: the reference's arrival alone moved a converged scale by 2.6 %).
+
+``q''`` is not measured: :meth:`RecursiveEstimator.run` differentiates the measured
+``q'`` and low-passes both sides of the (linear) regression equation with the same
+second-order filter, so that the filter lag cancels and the differencing noise is cut
+above :data:`FILTER_HZ`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import TimescaleError
+from .regressor import LINK_DYNAMIC_PARAMETERS, dynamic_parameters, regressor
+from .robot import Robot
+
+#: random-walk variance per second, as a fraction of the prior variance
+DRIFT_PER_SECOND = 1e-3
+#: samples whose regressor norm is below this fraction of the largest seen do not update
+EXCITATION_FLOOR = 1e-3
+#: corner frequency of the low-pass applied to both sides (Hz), damping ratio
+FILTER_HZ = 20.0
+FILTER_DAMPING = 0.7
+#: bounds of an inertia scale's factor ``1 + phi``
+SCALE_MIN, SCALE_MAX = 0.2, 5.0
+#: a torque step larger than this fraction of the limit in one sample (a switch of the
+#: profile's s'', the reference's arrival) makes the differenced q'' disagree with the
+#: torque for the filter's settling time: those samples do not update
+TORQUE_JUMP = 0.02
+SETTLING_PERIODS = 1.5
+
+
+@dataclass(frozen=True)
+class ParameterMap:
+    """``pi = pi0 + B_pi phi`` and ``D = D0 + B_d phi`` (module doc).
+
+    Build one with :meth:`of`.  ``names`` label the entries of ``phi``; ``prior_std``
+    is the prior standard deviation of each; ``lower, upper`` their box.
+    """
+
+    robot: Robot
+    names: tuple[str, ...]
+    b_pi: np.ndarray
+    b_d: np.ndarray
+    prior_std: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+
+    @classmethod
+    def of(cls, robot: Robot, *, scales: bool = True, payload_max: float = 0.0,
+           payload_radius: float = 0.2, friction: bool = False,
+           scale_std: float = 0.5) -> ParameterMap:
+        """The error model of ``robot``.
+
+        Args:
+            scales: one inertia scale per link (the last left out when a payload is
+                estimated).
+            payload_max: the heaviest payload expected (kg); 0: no payload.
+            payload_radius: the farthest its centre of mass may lie from the last joint's
+                frame (m), which bounds its first moment and inertia.
+            friction: estimate an added viscous friction per joint.
+            scale_std: prior standard deviation of a scale.
+        """
+        n, k = robot.n, LINK_DYNAMIC_PARAMETERS
+        pi0 = dynamic_parameters(robot.tree)
+        names, cols_pi, cols_d, std, lo, hi = [], [], [], [], [], []
+        for i in range(n if (scales and payload_max <= 0) else n - 1 if scales else 0):
+            col = np.zeros(n * k)
+            col[i * k:(i + 1) * k] = pi0[i * k:(i + 1) * k]
+            names.append(f"scale_{robot.joint_names[i]}")
+            cols_pi.append(col)
+            cols_d.append(np.zeros(n))
+            std.append(scale_std)
+            lo.append(SCALE_MIN - 1)
+            hi.append(SCALE_MAX - 1)
+        if payload_max > 0:
+            m, r = payload_max, payload_radius
+            bounds = [m, m * r, m * r, m * r, *(m * r * r,) * 6]
+            for j, label in enumerate(("m", "mcx", "mcy", "mcz", "ixx", "ixy", "iyy", "ixz",
+                                       "iyz", "izz")):
+                col = np.zeros(n * k)
+                col[(n - 1) * k + j] = 1.0
+                names.append(f"payload_{label}")
+                cols_pi.append(col)
+                cols_d.append(np.zeros(n))
+                std.append(bounds[j] / 2)
+                lo.append(0.0 if j == 0 else -bounds[j])
+                hi.append(bounds[j])
+        if friction:
+            top = max(float(np.max(robot.damping)), 1e-3)
+            for i in range(n):
+                col = np.zeros(n)
+                col[i] = 1.0
+                names.append(f"friction_{robot.joint_names[i]}")
+                cols_pi.append(np.zeros(n * k))
+                cols_d.append(col)
+                std.append(top)
+                lo.append(-float(robot.damping[i]))
+                hi.append(10 * top)
+        if not names:
+            raise TimescaleError("ParameterMap: nothing to estimate (scales=False, "
+                                 "payload_max=0, friction=False)")
+        return cls(robot, tuple(names), np.array(cols_pi).T, np.array(cols_d).T,
+                   np.array(std, float), np.array(lo, float), np.array(hi, float))
+
+    @property
+    def size(self) -> int:
+        return len(self.names)
+
+    def pi(self, phi: np.ndarray) -> np.ndarray:
+        """The dynamic parameters (10 n,) of the estimated robot."""
+        return dynamic_parameters(self.robot.tree) + self.b_pi @ phi
+
+    def damping(self, phi: np.ndarray) -> np.ndarray:
+        """Its viscous friction (n,)."""
+        return self.robot.damping + self.b_d @ phi
+
+
+@dataclass
+class RecursiveEstimator:
+    """RLS in Kalman form over a :class:`ParameterMap` (the policy: module doc).
+
+    ``phi`` (m,) the estimate, ``P`` (m, m) its covariance; ``noise_std`` the torque
+    noise expected per joint (N m), which weighs the samples.
+    """
+
+    params: ParameterMap
+    dt: float
+    noise_std: float = 0.05
+    phi: np.ndarray = field(init=False)
+    P: np.ndarray = field(init=False)
+    updates: int = field(default=0, init=False)
+    _largest: float = field(default=0.0, init=False)
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.dt) and self.dt > 0):
+            raise TimescaleError(f"dt {self.dt!r}: expected a sample period > 0 (s)")
+        self.phi = np.zeros(self.params.size)
+        self.P0 = np.diag(self.params.prior_std**2)
+        self.P = self.P0.copy()
+        self.Q = self.P0 * DRIFT_PER_SECOND * self.dt
+        self._regressor = regressor(self.params.robot.tree)
+
+    def rows(self, q: np.ndarray, v: np.ndarray, a: np.ndarray,
+             tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The regression ``z = H phi`` of one sample (or of N): ``H`` (n, m), ``z`` (n,)
+        with ``z = tau - Y pi0 - tau_a - D0 q'``."""
+        y, tau_a = self._regressor(q, v, a)
+        pm = self.params
+        h = y @ pm.b_pi + v[..., None] * pm.b_d
+        z = tau - y @ dynamic_parameters(pm.robot.tree) - tau_a - pm.robot.damping * v
+        return h, z
+
+    def update(self, h: np.ndarray, z: np.ndarray, use: bool = True) -> None:
+        """One filtered sample ``z = H phi + noise`` (``H`` (n, m), ``z`` (n,)); ``use``
+        False: time passes (drift, bounds) but the sample does not update."""
+        self.P = self.P + self.Q
+        size = float(np.abs(h).max())
+        self._largest = max(self._largest, size)
+        if use and size > EXCITATION_FLOOR * self._largest and size > 0:
+            r = self.noise_std**2 * np.eye(h.shape[0])
+            s = h @ self.P @ h.T + r
+            gain = np.linalg.solve(s, h @ self.P).T
+            self.phi = self.phi + gain @ (z - h @ self.phi)
+            self.P = self.P - gain @ h @ self.P
+            self.updates += 1
+        self.P = _clipped(0.5 * (self.P + self.P.T), self.P0)
+        self.phi = np.clip(self.phi, self.params.lower, self.params.upper)
+
+    def run(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """Feed a record sampled every ``dt``: ``q, v, tau`` (N, n) measured positions,
+        velocities and applied torques.  Returns the estimate after each sample (N, m).
+
+        ``q''`` is the central difference of ``v`` (an off-line record; on-line, the
+        backward one); both sides of ``z = H phi`` are low-passed with the same filter
+        (module doc)."""
+        q, v, tau = (np.atleast_2d(np.asarray(x, float)) for x in (q, v, tau))
+        if not (q.shape == v.shape == tau.shape and q.shape[1] == self.params.robot.n):
+            raise TimescaleError(f"run: q, v, tau must be (N, {self.params.robot.n}) each, "
+                                 f"got {q.shape}, {v.shape}, {tau.shape}")
+        a = np.gradient(v, self.dt, axis=0)
+        h, z = self.rows(q, v, a, tau)
+        hf, zf = _low_pass(h, self.dt), _low_pass(z, self.dt)
+        limit = self.params.robot.torque_limits
+        jump = np.zeros(len(a), bool)
+        jump[0] = True  # the filters start up from the first sample
+        jump[1:] = (np.abs(np.diff(tau, axis=0)) > TORQUE_JUMP * limit).any(axis=1)
+        hold = int(np.ceil(SETTLING_PERIODS / (FILTER_HZ * self.dt)))
+        quiet = np.convolve(jump, np.ones(hold + 1), mode="full")[:len(a)] == 0
+        out = np.empty((len(a), self.params.size))
+        for k in range(len(a)):
+            self.update(hf[k], zf[k], use=bool(quiet[k]))
+            out[k] = self.phi
+        return out
+
+
+def _clipped(P: np.ndarray, P0: np.ndarray) -> np.ndarray:
+    """``P`` with its eigenvalues clipped to the largest of ``P0`` and, in the metric of
+    ``P0``, to 1: the covariance never exceeds the prior."""
+    w = np.sqrt(np.diag(P0))
+    scaled = P / np.outer(w, w)
+    vals, vecs = np.linalg.eigh(scaled)
+    if vals.max() <= 1.0:
+        return P
+    scaled = (vecs * np.minimum(vals, 1.0)) @ vecs.T
+    return scaled * np.outer(w, w)
+
+
+def _low_pass(x: np.ndarray, dt: float) -> np.ndarray:
+    """Second-order low-pass (:data:`FILTER_HZ`, :data:`FILTER_DAMPING`, unit DC gain) along
+    axis 0, discretised by the bilinear transform, started at the first sample."""
+    w = 2 * np.pi * FILTER_HZ
+    k = 2 / dt
+    zeta = FILTER_DAMPING
+    a0 = k * k + 2 * zeta * w * k + w * w
+    b = np.array([w * w, 2 * w * w, w * w]) / a0
+    a1, a2 = (2 * w * w - 2 * k * k) / a0, (k * k - 2 * zeta * w * k + w * w) / a0
+    y = np.empty_like(x)
+    x1 = x2 = x[0]
+    y1 = y2 = x[0]
+    for i in range(len(x)):
+        y[i] = b[0] * x[i] + b[1] * x1 + b[2] * x2 - a1 * y1 - a2 * y2
+        x2, x1 = x1, x[i]
+        y2, y1 = y1, y[i]
+    return y
