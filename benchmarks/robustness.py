@@ -9,10 +9,13 @@ Run:  python benchmarks/robustness.py [--markdown]
   0 .. 8 kg at 5 cm from the flange.
 
 Each cell: max path error (rad) / reference arrival time (s), or how the run ended
-if the reference never arrived.  The last column is the true plant's own minimum time
-on the path (the physical limit).  The lab2 rows run one parametric closed loop for
-every plant (``LoopConfig(parametric_plant=True)``: the plant is data); the ur5 rows go
-through ``execute()``, one library per plant.
+if the reference never arrived.  A second table: the exact model, Algorithm 2 on a
+plan at 100 % and at 99.5 % of the torque limits (the scaler keeps the full limits):
+arrival against the full-limit plan's time / max path error.  In the first, the last
+column is the true plant's own minimum time on the path (the physical limit).  The
+lab2 rows run one parametric closed loop for every plant
+(``LoopConfig(parametric_plant=True)``: the plant is data); the ur5 rows go through
+``execute()``, one library per plant.
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ import argparse
 import dataclasses
 
 from timescale import execute, load_path, load_robot, plan
+from timescale.constraints import Limits
 from timescale.scenario import build, load_scenario
 from timescale.simulation import run_config
 
@@ -64,14 +68,41 @@ def ur5_rows() -> list[list[str]]:
     return rows
 
 
-def main() -> None:
-    argparse.ArgumentParser(description=__doc__.splitlines()[0]).parse_args()
-    head = ["plant", "nominal", "Algorithm 1", "Algorithm 2", "true min. time"]
-    rows = lab2_rows() + ur5_rows()
+def headroom_rows() -> list[list[str]]:
+    """The exact model, Algorithm 2 (``execute`` defaults, the full torque limits on-line)
+    on a plan at 100 % and at 99.5 % of the torque limits: arrival against the full-limit
+    plan's time, and max path error."""
+    cases = (("lab2", {}, "paper-ellipse", 81.0, 18.0),
+             ("ur5", {"damping": 0.5}, "ur5-demo", 2500.0, 100.0),
+             ("panda", {}, "panda-demo", 2500.0, 100.0))
+    rows = []
+    for name, options, path_name, kp, kv in cases:
+        robot, path = load_robot(name, **options), load_path(path_name)
+        full = plan(robot, path)
+        cells = [name, f"{full.traversal_time:.4f}"]
+        for scale in (1.0, 0.995):
+            p = full if scale == 1.0 else plan(robot, path, Limits(torque_scale=scale))
+            m = execute(p, robot, algorithm="alg2", kp=kp, kv=kv).metrics
+            ratio = m["reference_arrival_time"] / full.traversal_time - 1
+            cells.append(f"{ratio * 100:+.3f} % / {m['max_path_error']:.2g}")
+        rows.append(cells)
+    return rows
+
+
+def _table(head: list[str], rows: list[list[str]]) -> None:
     print("| " + " | ".join(head) + " |")
     print("|" + "|".join("---" for _ in head) + "|")
     for r in rows:
         print("| " + " | ".join(r) + " |")
+
+
+def main() -> None:
+    argparse.ArgumentParser(description=__doc__.splitlines()[0]).parse_args()
+    _table(["plant", "nominal", "Algorithm 1", "Algorithm 2", "true min. time"],
+           lab2_rows() + ur5_rows())
+    print()
+    _table(["robot (exact model)", "minimum time (s)", "Algorithm 2, plan at 100 %",
+            "Algorithm 2, plan at 99.5 %"], headroom_rows())
 
 
 if __name__ == "__main__":

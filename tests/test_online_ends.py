@@ -77,7 +77,8 @@ def test_exact_model_comes_to_rest_on_the_end(name, algorithm, mode):
         "measured +1.03 %: the plan brakes on its lower bound into a zero-inertia point of "
         "joint 2 (s = 0.475); the reference, a hair above that braking arc, cannot get back "
         "under it, the bounds conflict and Algorithm 2 reads the tracking error after as a "
-        "model error")))])
+        "model error; a plan with 0.5 % torque headroom arrives at +0.10 % "
+        "(test_plan_with_headroom_executes_at_the_minimum_time)")))])
 def test_algorithm2_exact_model_keeps_the_plans_time(name):
     """No lag at the start (f'(s0) = 0 on the clamped splines: the robot is at rest
     whatever s' is, and the reference starts on its profile): Algorithm 2 arrives within
@@ -91,6 +92,26 @@ def test_algorithm2_exact_model_keeps_the_plans_time(name):
     # - the last two where the reference crosses a zero-inertia point on the MVC, whose
     # bounds conflict for a few steps there (a hair above the MVC, the plant saturates)
     assert path_error(cfg.path, rec.q).max() < (1e-4 if name == "ur5" else 2e-2)
+
+
+@pytest.mark.parametrize("name", ["lab2", "ur5", "panda"])
+def test_plan_with_headroom_executes_at_the_minimum_time(name):
+    """A plan made at 99.5 % of the torque limits, run by Algorithm 2 with the full
+    limits (the exact model): the reference never meets a braking arc it cannot follow,
+    arrives within 1 % of the full-limit plan's time (measured +0.28 % lab2, +0.24 % ur5,
+    +0.10 % panda, against +0.61 / +0.003 / +1.03 % for the full-limit plan itself) and
+    the robot stays on the path (measured <= 4e-7, against 2.9e-3 / 3e-7 / 1.4e-2)."""
+    from timescale.constraints import Limits
+
+    robot, path, full, (kp, kv) = _planned(name)
+    p = plan(robot, path, Limits(torque_scale=0.995))
+    cfg = LoopConfig.from_plan(p, robot, "computed-torque", Gains.of(kp, kv, robot.n),
+                               SecondaryLoop("alg2"), dt=1e-3, name=f"headroom_{name}")
+    assert np.array_equal(cfg.scaler_limits, robot.torque_limits)  # the full limits on-line
+    rec = rollout(cfg, int((1.3 * p.traversal_time + 0.2) / cfg.dt))
+    arrival = rec.t[np.flatnonzero(rec.s >= cfg.path.sf)[0]]
+    assert arrival <= 1.01 * full.traversal_time
+    assert path_error(cfg.path, rec.q).max() <= 1e-5
 
 
 def test_readme_payload_stays_stable():
