@@ -12,6 +12,13 @@ linearly into ``pi`` and ``D``:
   mass; the last link's own scale is then left out (it lies in the payload's span);
 * ``friction_<joint>``: viscous friction added to the model's.
 
+The regression is written in joint space, with the measured ``q, q'`` in the
+regressor, not in the path-projected form ``tau = a1(s) s'' + a2(s) s'^2 + a3 s' + a4(s)``
+evaluated at the reference: the two agree only while the robot is on the path, and a
+model error is exactly what moves it off.  The projected coefficients of the estimate,
+for re-planning, are the parametric projection (:meth:`timescale.robot.Robot.
+parametric_projection`) at the estimated parameters.
+
 The estimator is recursive least squares in its Kalman-filter form (a random-walk
 model of ``phi``), chosen over gradient (Slotine-Li) adaptation because its gain is
 set by the data's own information, not by a tuning gain per parameter, and over
