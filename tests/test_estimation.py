@@ -94,7 +94,8 @@ def test_ur5_payload_estimated_and_torque_predicted():
 
 def test_payload_picked_up_mid_path_is_followed():
     """A 2 kg payload picked up at s = 0.5 (plant_switch): the estimate stays near 0
-    before (measured <= 0.012 kg) and reaches 2 kg within 0.25 s after (measured 0.12 s)."""
+    before (measured <= 0.012 kg) and is within 0.15 kg of 2 kg from 0.25 s after on
+    (measured 0.115: the noise level read from the innovations slows a sudden change)."""
     from timescale import load_path, plan
     from timescale.closed_loop import LoopConfig
     from timescale.controllers import Gains
@@ -113,7 +114,7 @@ def test_payload_picked_up_mid_path_is_followed():
     t = rec.t[:-1]
     t_switch = t[np.argmax(rec.s[:-1] >= 0.5)]
     assert np.abs(mass[t < t_switch]).max() <= 0.05
-    assert np.abs(mass[t > t_switch + 0.25] - 2.0).max() <= 0.1
+    assert np.abs(mass[t > t_switch + 0.25] - 2.0).max() <= 0.15
 
 
 def test_no_excitation_no_change_and_bounded():
@@ -136,3 +137,24 @@ def test_no_excitation_no_change_and_bounded():
     qs = rng.uniform(-2, 2, (2000, n))
     out = wild.run(qs, rng.uniform(-3, 3, (2000, n)), 1e3 * rng.normal(size=(2000, n)))
     assert (out >= params.lower - 1e-12).all() and (out <= params.upper + 1e-12).all()
+
+
+@pytest.mark.parametrize("noise_q,noise_qd,tol", [(0.0, 1e-3, 0.02), (1e-3, 1e-2, 0.05)])
+def test_payload_estimated_through_measurement_noise(noise_q, noise_qd, tol):
+    """Frozen from an outside audit: 1e-3 rad/s of noise on q' took the 3 kg payload
+    estimate to 1.1 kg while the estimator trusted its fixed noise_std; the noise level
+    from the innovations keeps it within 2 % (measured 0.23 %), and within 5 % with
+    1e-3 rad + 1e-2 rad/s (measured 1.9 %), for three noise seeds."""
+    from timescale import execute, load_path, plan
+    from timescale.estimation import ParameterMap, RecursiveEstimator
+
+    robot = load_robot("ur5", damping=0.5)
+    plant = robot.with_payload(3.0, com=[0, 0.05, 0])
+    rec = execute(plan(robot, load_path("ur5-demo")), plant, kp=2500.0, kv=100.0).record
+    params = ParameterMap.of(robot, payload_max=10.0)
+    for seed in range(3):
+        rng = np.random.default_rng(seed)
+        q = rec.q[:-1] + rng.normal(0, noise_q, rec.q[:-1].shape)
+        v = rec.qd[:-1] + rng.normal(0, noise_qd, rec.qd[:-1].shape)
+        phi = RecursiveEstimator(params, dt=1e-3).run(q, v, rec.tau)[-1]
+        assert phi[params.names.index("payload_m")] == pytest.approx(3.0, rel=tol), seed

@@ -447,6 +447,12 @@ def compiled_step(cfg: LoopConfig):
 class RunRecord:
     """Raw traces of a run: ``t`` (N+1,), ``z`` (N+1, n_state), ``y`` (N, n_out).
 
+    ``tau_cmd``, ``tau`` (commanded, applied) and the ``s''`` columns are the values at
+    the start of each step, at state ``k``: in ``continuous`` mode the controller runs
+    at every RK4 stage, so the plant integrates a torque that changes within the step
+    (replaying ``tau`` held over the step does not reproduce the motion where the torque
+    switches); in ``sampled`` mode they are held over the sample.
+
     ``sddot_min, sddot_max`` are -inf / +inf where no joint bounds ``s''`` (every
     ``|b1_i|`` under its zero-inertia tolerance: where ``f'(s) = 0``, at a clamped
     spline's ends, and after arrival, where the reference rests)."""

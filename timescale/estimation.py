@@ -32,6 +32,15 @@ the data do not excite (``P / lambda`` grows without bound when the robot stops,
   so a parameter the data never excite keeps its prior and a bounded gain;
 * **excitation gate**: a sample updates only where its regressor carries information
   (``|Y_phi|`` above :data:`EXCITATION_FLOOR` of the largest seen);
+* **noise from the data**: the measurement noise is the larger of ``noise_std`` and
+  the running RMS of the innovations (:data:`NOISE_WINDOW`), per joint.  The price: a
+  sudden change reads as noise for a while (a 2 kg payload picked up is within 6 % after
+  0.25 s, against 1 % after 0.12 s with a fixed level; the residuals after the update
+  instead of the innovations under-estimate the noise, and the noisy cases below fail
+  again).  Measured noise
+  on ``q'``, which the differenced ``q''`` amplifies by ``1/dt``, lowers the gain
+  instead of being fitted (an outside audit: 1e-3 rad/s of velocity noise took a 3 kg
+  payload estimate to 1.1 kg with a fixed ``noise_std``);
 * **bounds**: ``phi`` is projected onto its box after each update (a scale stays in
   ``[SCALE_MIN, SCALE_MAX]``, a payload mass in ``[0, payload_max]``);
 * **torque steps**: for :data:`SETTLING_PERIODS` filter periods after a step of the
@@ -58,6 +67,9 @@ from .robot import Robot
 DRIFT_PER_SECOND = 1e-3
 #: samples whose regressor norm is below this fraction of the largest seen do not update
 EXCITATION_FLOOR = 1e-3
+#: time constant (s) of the running mean of the squared innovations that sets the
+#: measurement noise (never below ``noise_std``)
+NOISE_WINDOW = 0.2
 #: corner frequency of the low-pass applied to both sides (Hz), damping ratio
 FILTER_HZ = 20.0
 FILTER_DAMPING = 0.7
@@ -175,7 +187,12 @@ class RecursiveEstimator:
     def __post_init__(self) -> None:
         if not (np.isfinite(self.dt) and self.dt > 0):
             raise TimescaleError(f"dt {self.dt!r}: expected a sample period > 0 (s)")
+        if not (np.isfinite(self.noise_std) and self.noise_std > 0):
+            raise TimescaleError(f"noise_std {self.noise_std!r}: expected a torque noise "
+                                 "> 0 (N m)")
         self.phi = np.zeros(self.params.size)
+        self.noise_var = np.full(self.params.robot.n, self.noise_std**2)
+        self._forget = min(1.0, self.dt / NOISE_WINDOW)
         self.P0 = np.diag(self.params.prior_std**2)
         self.P = self.P0.copy()
         self.Q = self.P0 * DRIFT_PER_SECOND * self.dt
@@ -198,10 +215,13 @@ class RecursiveEstimator:
         size = float(np.abs(h).max())
         self._largest = max(self._largest, size)
         if use and size > EXCITATION_FLOOR * self._largest and size > 0:
-            r = self.noise_std**2 * np.eye(h.shape[0])
-            s = h @ self.P @ h.T + r
+            innovation = z - h @ self.phi
+            self.noise_var = np.maximum(
+                (1 - self._forget) * self.noise_var + self._forget * innovation**2,
+                self.noise_std**2)
+            s = h @ self.P @ h.T + np.diag(self.noise_var)
             gain = np.linalg.solve(s, h @ self.P).T
-            self.phi = self.phi + gain @ (z - h @ self.phi)
+            self.phi = self.phi + gain @ innovation
             self.P = self.P - gain @ h @ self.P
             self.updates += 1
         self.P = _clipped(0.5 * (self.P + self.P.T), self.P0)
