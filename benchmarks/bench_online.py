@@ -64,6 +64,46 @@ def scaler_function(cfg: LoopConfig) -> ca.Function:
 USER_TABLE_POINTS = 100_001
 
 
+def _closed_loop(cfg: LoopConfig, steps: int, reference, conf_m, conf_p) -> float:
+    """The closed loop in plain Python + Pinocchio (rnea for b1, b2, aba for the plant, the
+    bounds and Algorithm 2 eq. by eq., RK4): ``reference(s) -> f, f', f'', s'_n, s''_n``
+    and ``conf_m, conf_p`` (q -> Pinocchio's configuration) are what the two variants
+    differ in.  Returns the wall time (s)."""
+    model_m, model_p = cfg.model.pinocchio_model, cfg.plant.pinocchio_model
+    dm, dp = model_m.createData(), model_p.createData()
+    n, h = cfg.n, cfg.dt
+    Dm, Dp = cfg.model.damping, cfg.plant.damping
+    kp, kv = cfg.gains.kp, cfg.gains.kv
+    tmax, tlim = cfg.model.torque_limits, cfg.plant.torque_limits
+    eps, loop = cfg.eps, cfg.loop
+    zero = np.zeros(n)
+
+    def rhs(q, v, s, sd, xf):
+        f, fd, fdd, sdn, sddn = reference(s)
+        qm = conf_m(q)
+        g = pin.rnea(model_m, dm, qm, zero, zero)
+        b1 = pin.rnea(model_m, dm, qm, zero, fd) - g
+        e, ed = f - q, fd * sd - v
+        b2 = pin.rnea(model_m, dm, qm, v, fdd * sd**2 + kp * e + kv * ed) + Dm * v
+        smin, smax = bounds_reference(b1, b2, -tmax, tmax, eps)
+        sdd, xf_dot, _, _ = loop.reference(sd, xf, float(sdn), float(sddn), smin, smax)
+        tau = np.clip(b1 * sdd + b2, -tlim, tlim)
+        a = pin.aba(model_p, dp, conf_p(q), v, tau - Dp * v)
+        return [v, a, sd, sdd, xf_dot]
+
+    z = [initial_state(cfg)[:n], np.zeros(n), cfg.path.s0, 0.0, 0.0]
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        k1 = rhs(*z)
+        k2 = rhs(*[a + 0.5 * h * b for a, b in zip(z, k1)])
+        k3 = rhs(*[a + 0.5 * h * b for a, b in zip(z, k2)])
+        k4 = rhs(*[a + h * b for a, b in zip(z, k3)])
+        z = [a + h / 6 * (b1 + 2 * b2 + 2 * b3 + b4) for a, b1, b2, b3, b4 in
+             zip(z, k1, k2, k3, k4)]
+        z[3] = max(z[3], 0.0)
+    return time.perf_counter() - t0
+
+
 def user_loop(cfg: LoopConfig, steps: int) -> float:
     """The closed loop as a user writes it by hand: plain Python, Pinocchio's ``rnea`` and
     ``aba`` called directly, the path ``f, f', f''`` and the profile ``s'_n, s''_n``
@@ -71,100 +111,39 @@ def user_loop(cfg: LoopConfig, steps: int) -> float:
     same RK4, bounds and Algorithm 2.  Returns the wall time (s)."""
     from bisect import bisect_right
 
-    model_m, model_p = cfg.model.pinocchio_model, cfg.plant.pinocchio_model
-    dm, dp = model_m.createData(), model_p.createData()
-    n, h = cfg.n, cfg.dt
-    Dm, Dp = cfg.model.damping, cfg.plant.damping
-    kp, kv = cfg.gains.kp, cfg.gains.kv
-    tmax, tlim = cfg.model.torque_limits, cfg.plant.torque_limits
-    eps, loop, path = cfg.eps, cfg.loop, cfg.path
+    path, n = cfg.path, cfg.n
     grid = path.grid(USER_TABLE_POINTS)
     F, FD, FDD = path(grid)
     SD, SDD = (np.asarray(v, float) for v in cfg.profile.at(grid))
     knots = grid.tolist()
     s0, sf, last = path.s0, path.sf, USER_TABLE_POINTS - 2
-    zero = np.zeros(n)
+
+    def reference(s):
+        sc = min(max(s, s0), sf)
+        k = min(bisect_right(knots, sc) - 1, last)
+        w = (sc - knots[k]) / (knots[k + 1] - knots[k])
+        return tuple(T[k] + w * (T[k + 1] - T[k]) for T in (F, FD, FDD, SD, SDD))
 
     def same(q):
         return q
     # (revolute joints only: Pinocchio's configuration is q itself)
-    conf_m = same if model_m.nq == n else cfg.model.to_pinocchio_configuration
-    conf_p = same if model_p.nq == n else cfg.plant.to_pinocchio_configuration
-
-    def rhs(q, v, s, sd, xf):
-        sc = min(max(s, s0), sf)
-        k = min(bisect_right(knots, sc) - 1, last)
-        w = (sc - knots[k]) / (knots[k + 1] - knots[k])
-        f = F[k] + w * (F[k + 1] - F[k])
-        fd = FD[k] + w * (FD[k + 1] - FD[k])
-        fdd = FDD[k] + w * (FDD[k + 1] - FDD[k])
-        sdn = SD[k] + w * (SD[k + 1] - SD[k])
-        sddn = SDD[k] + w * (SDD[k + 1] - SDD[k])
-        qm = conf_m(q)
-        g = pin.rnea(model_m, dm, qm, zero, zero)
-        b1 = pin.rnea(model_m, dm, qm, zero, fd) - g
-        e, ed = f - q, fd * sd - v
-        b2 = pin.rnea(model_m, dm, qm, v, fdd * sd**2 + kp * e + kv * ed) + Dm * v
-        smin, smax = bounds_reference(b1, b2, -tmax, tmax, eps)
-        sdd, xf_dot, _, _ = loop.reference(sd, xf, float(sdn), float(sddn), smin, smax)
-        tau = np.clip(b1 * sdd + b2, -tlim, tlim)
-        a = pin.aba(model_p, dp, conf_p(q), v, tau - Dp * v)
-        return [v, a, sd, sdd, xf_dot]
-
-    z = [initial_state(cfg)[:n], np.zeros(n), path.s0, 0.0, 0.0]
-    t0 = time.perf_counter()
-    for _ in range(steps):
-        k1 = rhs(*z)
-        k2 = rhs(*[a + 0.5 * h * b for a, b in zip(z, k1)])
-        k3 = rhs(*[a + 0.5 * h * b for a, b in zip(z, k2)])
-        k4 = rhs(*[a + h * b for a, b in zip(z, k3)])
-        z = [a + h / 6 * (b1 + 2 * b2 + 2 * b3 + b4) for a, b1, b2, b3, b4 in
-             zip(z, k1, k2, k3, k4)]
-        z[3] = max(z[3], 0.0)
-    return time.perf_counter() - t0
+    conf_m = same if cfg.model.pinocchio_model.nq == n else cfg.model.to_pinocchio_configuration
+    conf_p = same if cfg.plant.pinocchio_model.nq == n else cfg.plant.to_pinocchio_configuration
+    return _closed_loop(cfg, steps, reference, conf_m, conf_p)
 
 
 def python_loop(cfg: LoopConfig, steps: int) -> float:
     """The closed loop in plain Python + Pinocchio, the path and the profile evaluated
     through timescale's own objects per call (CasADi / numpy on one point); returns the
     wall time (s)."""
-    model_m, model_p = cfg.model.pinocchio_model, cfg.plant.pinocchio_model
-    dm, dp = model_m.createData(), model_p.createData()
-    n, h = cfg.n, cfg.dt
-    Dm, Dp = cfg.model.damping, cfg.plant.damping
-    kp, kv = cfg.gains.kp, cfg.gains.kv
-    tmax, tlim = cfg.model.torque_limits, cfg.plant.torque_limits
-    eps = cfg.eps
-    path, prof, loop = cfg.path, cfg.profile, cfg.loop
-    zero = np.zeros(n)
-    conf_m = cfg.model.to_pinocchio_configuration
-    conf_p = cfg.plant.to_pinocchio_configuration
+    path, prof = cfg.path, cfg.profile
 
-    def rhs(q, v, s, sd, xf):
+    def reference(s):
         f, fd, fdd = path(min(max(s, path.s0), path.sf))
-        qm = conf_m(q)
-        g = pin.rnea(model_m, dm, qm, zero, zero)
-        b1 = pin.rnea(model_m, dm, qm, zero, fd) - g
-        e, ed = f - q, fd * sd - v
-        b2 = pin.rnea(model_m, dm, qm, v, fdd * sd**2 + kp * e + kv * ed) + Dm * v
-        smin, smax = bounds_reference(b1, b2, -tmax, tmax, eps)
         sdn, sddn = prof.at(s)
-        sdd, xf_dot, _, _ = loop.reference(sd, xf, float(sdn), float(sddn), smin, smax)
-        tau = np.clip(b1 * sdd + b2, -tlim, tlim)
-        a = pin.aba(model_p, dp, conf_p(q), v, tau - Dp * v)
-        return [v, a, sd, sdd, xf_dot]
-
-    z = [initial_state(cfg)[:n], np.zeros(n), path.s0, 0.0, 0.0]
-    t0 = time.perf_counter()
-    for _ in range(steps):
-        k1 = rhs(*z)
-        k2 = rhs(*[a + 0.5 * h * b for a, b in zip(z, k1)])
-        k3 = rhs(*[a + 0.5 * h * b for a, b in zip(z, k2)])
-        k4 = rhs(*[a + h * b for a, b in zip(z, k3)])
-        z = [a + h / 6 * (b1 + 2 * b2 + 2 * b3 + b4) for a, b1, b2, b3, b4 in
-             zip(z, k1, k2, k3, k4)]
-        z[3] = max(z[3], 0.0)
-    return time.perf_counter() - t0
+        return f, fd, fdd, sdn, sddn
+    return _closed_loop(cfg, steps, reference, cfg.model.to_pinocchio_configuration,
+                        cfg.plant.to_pinocchio_configuration)
 
 
 _TIMING_MAIN = r"""
