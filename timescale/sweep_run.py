@@ -95,14 +95,14 @@ def case_config(scenario: Scenario, case: dict[str, Any]):
 def plant_min_time(scenario: Scenario, cfg) -> float | None:
     """The plant's own minimum time along the path (s), None where the path is not
     feasible for it.  Cached by the plant's parameters."""
+    from .closed_loop import plant_parameters
     from .constraints import PathConstraints
     from .errors import TimescaleError
     from .phase_plane import sweep_time
     from .projection import project
 
     plant = cfg.plant
-    blob = np.concatenate([plant.tree.inertial_parameters(), plant.damping,
-                           plant.torque_limits]).tobytes()
+    blob = plant_parameters(plant).tobytes()  # what the parametric step reads
     key = _scenario_key(scenario) + hashlib.sha256(blob).hexdigest()
     if key not in _MIN_TIMES:
         if len(_MIN_TIMES) >= _MIN_TIME_CACHE_SIZE:
