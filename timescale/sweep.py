@@ -255,6 +255,7 @@ def run_sweep(spec: SweepSpec, out: str | FilePath, *, scheduler: str | None = N
             Progress(len(pending), quiet=not progress)
         n_workers = len(client.scheduler_info().get("workers", {}))
         futures = client.map(run_batch, [spec.scenario] * len(batches), batches, pure=False)
+        written = 0
         for future in as_completed(futures):
             try:
                 rows = future.result()
@@ -262,6 +263,7 @@ def run_sweep(spec: SweepSpec, out: str | FilePath, *, scheduler: str | None = N
                 failed.append(f"{type(exc).__name__}: {exc}")
                 continue
             part = _write_part(out, spec, rows)
+            written += len(rows)
             bar.advance(len(rows))
             if on_part is not None:
                 on_part(part)
@@ -269,8 +271,8 @@ def run_sweep(spec: SweepSpec, out: str | FilePath, *, scheduler: str | None = N
         if own_cluster is not None:
             client.close()
             own_cluster.close()
-    unfinished = len(set(keys) - finished_keys(out))
-    outcome = SweepOutcome(out, len(keys), len(pending) - unfinished, len(done), unfinished,
+    unfinished = len(pending) - written  # (each batch's rows are written once, above)
+    outcome = SweepOutcome(out, len(keys), written, len(done), unfinished,
                            time.perf_counter() - t0, n_workers)
     if failed:
         raise SweepIncomplete(f"{len(failed)} batch(es) could not be run ({failed[0]}); "
