@@ -543,6 +543,7 @@ def reference_run(cfg: LoopConfig, steps: int, z0: np.ndarray | None = None,
     tmax = cfg.scaler_limits
     tlim = cfg.plant.torque_limits
     eps = cfg.eps
+    snap = cfg.end_snap  # (a profile evaluation: once, not per step)
     s0, sf = cfg.path.s0, cfg.path.sf
     z = initial_state(cfg) if z0 is None else np.asarray(z0, float).copy()
     w = disturbance_inputs(cfg, steps) if w is None else np.asarray(w, float)
@@ -610,7 +611,7 @@ def reference_run(cfg: LoopConfig, steps: int, z0: np.ndarray | None = None,
             extra_state = [q + w[k, :n], v + w[k, n:2 * n]] if cfg.delay else []
         t1 = t + h
         s1 = min(max(s1, s), sf)
-        if sd1 <= 0 and s1 >= sf - cfg.end_snap:  # at rest just short of the end
+        if sd1 <= 0 and s1 >= sf - snap:  # at rest just short of the end
             s1 = sf
         sd1 = 0.0 if s1 >= sf else max(sd1, 0.0)
         z = np.concatenate([q1, v1, [s1, sd1, xf1, t1], *extra_state])
