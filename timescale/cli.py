@@ -118,7 +118,7 @@ def _parser() -> argparse.ArgumentParser:
                "  timescale simulate ur5-payload --algorithm nominal --out run.npz",
         formatter_class=argparse.RawDescriptionHelpFormatter)
     sm.add_argument("scenario", help="scenario name in models/ or a TOML file")
-    sm.add_argument("--algorithm", choices=["nominal", "alg1", "alg2"],
+    sm.add_argument("--algorithm", choices=["nominal", "alg1", "alg2", "alg3"],
                     help="override the scenario's secondary loop")
     sm.add_argument("--json", metavar="FILE|-", help="write the metrics as JSON ('-': stdout)")
     sm.add_argument("--plot", metavar="FILE.png", help="write the paper's panels")
@@ -373,7 +373,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
         plot_run(result, args.plot)
     summary, m = result.summary(), result.metrics
-    lines = [f"{result.scenario} ({result.config.loop.kind}): {m['end_reason']}"]
+    lines = [f"{result.scenario} ({m.get('algorithm', result.config.loop.kind)}): "
+             f"{m['end_reason']}"]
     lines += [f"  {key:<20} {summary[key]}" for key in summary]
     return _report(args, summary, lines)
 

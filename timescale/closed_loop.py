@@ -80,6 +80,12 @@ class LoopConfig:
         parametric_plant: the plant's inertial parameters, friction and torque limits
             enter the generated step as data (:func:`plant_parameters`): one compiled
             library serves every plant of the same kinematic tree.
+        model_parameters: the controller's model as data of the generated step: its links'
+            inertial parameters and its viscous friction (:func:`model_parameters`); the
+            model's tree gives the structure.  Algorithm 3 puts its estimate here.
+        profile_capacity: the cells the step's profile table holds (default: the
+            profile's own, rounded up to a power of two); a loop that swaps profiles
+            (Algorithm 3's re-plans) fixes it so that one compiled step reads them all.
         torque_limits: the bounds the on-line scaler uses (default: the model's).
         zero_inertia_eps: per joint, the ``|b1_i|`` below which ``b1_i = 0`` (default:
             the plan's own, by :meth:`from_plan`; else relative to the model's ``a1``).
@@ -101,6 +107,8 @@ class LoopConfig:
     disturbance_from: float = 0.0
     plant_switch: tuple[float, Robot] | None = None
     parametric_plant: bool = False
+    model_parameters: np.ndarray | None = None
+    profile_capacity: int | None = None
     torque_limits: np.ndarray | None = None
     name: str = "run"
     zero_inertia_eps: np.ndarray | None = None
@@ -143,6 +151,17 @@ class LoopConfig:
                 f"model, plant and path must have the same number of joints: the model "
                 f"{self.model.name!r} has {self.model.n}, the plant {self.plant.name!r} "
                 f"{self.plant.n}, the path {self.path.name!r} {self.path.dim}")
+        if self.model_parameters is not None:
+            size = (self.model.tree.LINK_PARAMETERS + 1) * self.model.n
+            mp = np.asarray(self.model_parameters, float)
+            if mp.shape != (size,) or not np.all(np.isfinite(mp)):
+                raise TimescaleError(f"model_parameters: expected {size} finite numbers (the "
+                                     f"links' inertial parameters and the friction), got "
+                                     f"shape {mp.shape}")
+        if (self.profile_capacity is not None
+                and self.profile_capacity < self.profile.profile.cells):
+            raise TimescaleError(f"profile_capacity {self.profile_capacity}: the profile has "
+                                 f"{self.profile.profile.cells} cells")
         if self.loop.kind == "nominal" and not self.profile.timed:
             raise TimescaleError("nominal execution needs a profile with a time law")
 
@@ -227,21 +246,30 @@ def _layout(cfg: LoopConfig) -> tuple[int | None, int]:
     """Capacities of the packed path (None: an analytic path, kept symbolic) and profile."""
     spline = spline_of(cfg.path)
     path_cap = None if spline is None else capacity(spline.segments)
-    return path_cap, capacity(cfg.profile.profile.cells, PROFILE_MIN_CAPACITY)
+    cells = cfg.profile.profile.cells if cfg.profile_capacity is None else cfg.profile_capacity
+    return path_cap, capacity(cells, PROFILE_MIN_CAPACITY)
 
 
 def loop_parameters(cfg: LoopConfig) -> np.ndarray:
     """The step's data input: packed path (splines), packed profile, ``kp``, ``kv``,
     ``eps`` (n each), the secondary loop's ``alpha, beta, k, a``, the end snap's
     coefficient of ``h^2`` and its distance from the path [, the plant
-    (:func:`plant_parameters`)]."""
+    (:func:`plant_parameters`)] [, the model (``cfg.model_parameters``)]."""
     path_cap, prof_cap = _layout(cfg)
     parts = [] if path_cap is None else [spline_of(cfg.path).pack(path_cap)]
     parts += [ProfileData(cfg.profile.profile).pack(prof_cap), cfg.gains.kp, cfg.gains.kv,
               cfg.eps, cfg.loop.constants, [cfg.end_snap_coefficient, cfg.end_snap_q]]
     if cfg.parametric_plant:
         parts.append(plant_parameters(cfg.plant))
+    if cfg.model_parameters is not None:
+        parts.append(np.asarray(cfg.model_parameters, float))
     return np.concatenate(parts)
+
+
+def model_parameters(robot: Robot) -> np.ndarray:
+    """A controller's model as data (``LoopConfig.model_parameters``): its links' inertial
+    parameters and its viscous friction (n,)."""
+    return np.concatenate([robot.tree.inertial_parameters(), robot.damping])
 
 
 def plant_parameters(plant: Robot) -> np.ndarray:
@@ -254,7 +282,8 @@ def plant_parameters(plant: Robot) -> np.ndarray:
 
 def _unpack(cfg: LoopConfig, p: ca.SX):
     """SX views of :func:`loop_parameters`: path evaluator, profile evaluator, kp, kv, eps,
-    end snap (coefficient of h^2, distance), plant (or None) and the loop's constants."""
+    end snap (coefficient of h^2, distance), plant (or None), the loop's constants and the
+    model (or None)."""
     n = cfg.n
     path_cap, prof_cap = _layout(cfg)
     at = 0
@@ -278,10 +307,33 @@ def _unpack(cfg: LoopConfig, p: ca.SX):
     if cfg.parametric_plant:
         m = cfg.plant.tree.LINK_PARAMETERS * n
         plant = (p[at:at + m], p[at + m:at + m + n], p[at + m + n:at + m + 2 * n])
+        at += m + 2 * n
+    model = None
+    if cfg.model_parameters is not None:
+        m = cfg.model.tree.LINK_PARAMETERS * n
+        model = (p[at:at + m], p[at + m:at + m + n])
 
     def nominal(s):
         return ProfileData.sx(s, prof_data, prof_cap)
-    return path_at, nominal, kp, kv, eps, snap, plant, constants
+    return path_at, nominal, kp, kv, eps, snap, plant, constants, model
+
+
+def controller_model(cfg: LoopConfig, parameters=None):
+    """What :func:`~timescale.controllers.controller_terms` reads the model from: the
+    robot, or its parametric projection at ``parameters`` ((theta, D): SX views of the
+    step's data, or ``cfg.model_parameters``'s numbers by default)."""
+    if cfg.model_parameters is None:
+        return cfg.model
+    if parameters is None:
+        m = cfg.model.tree.LINK_PARAMETERS * cfg.n
+        mp = np.asarray(cfg.model_parameters, float)
+        parameters = (ca.DM(mp[:m]), ca.DM(mp[m:]))
+    proj = cfg.model.parametric_projection_function()
+    theta, damping = parameters
+
+    def projection(q, w1, w2):
+        return proj(q, w1, w2, theta, damping)
+    return projection
 
 
 # -- the symbolic step ----------------------------------------------------------------
@@ -326,11 +378,12 @@ def build_step(cfg: LoopConfig) -> ca.Function:
     ``p`` is :func:`loop_parameters` (the path, the profile, the gains as data)."""
     n = cfg.n
     p = ca.SX.sym("p", loop_parameters(cfg).size)
-    path_at, nominal, kp, kv, eps, snap, plant, constants = _unpack(cfg, p)
+    path_at, nominal, kp, kv, eps, snap, plant, constants, model = _unpack(cfg, p)
+    ctrl_model = controller_model(cfg, model)
 
     def ctrl(s, sd, q, v):
         f, fd, fdd = path_at(s)
-        return controller_terms(cfg.controller, cfg.model, kp, kv, f, fd, fdd, sd, q, v)
+        return controller_terms(cfg.controller, ctrl_model, kp, kv, f, fd, fdd, sd, q, v)
 
     if plant is None:
         fd_plant = cfg.plant.functions["forward_dynamics"]
@@ -420,7 +473,9 @@ def _structure(cfg: LoopConfig) -> tuple:
                                                      id(cfg.plant_switch[1]))
     plant = (("parametric", cfg.plant.tree.structure()) if cfg.parametric_plant
              else id(cfg.plant))
-    return (id(cfg.model), plant, switch, cfg.controller, cfg.loop.kind, cfg.loop.conflict,
+    model = (id(cfg.model) if cfg.model_parameters is None
+             else ("parametric", cfg.model.tree.structure()))
+    return (model, plant, switch, cfg.controller, cfg.loop.kind, cfg.loop.conflict,
             cfg.mode, cfg.dt,
             cfg.substeps, cfg.delay, tuple(cfg.scaler_limits), path_key, prof_cap,
             cfg.n_state)
@@ -529,7 +584,7 @@ def reference_run(cfg: LoopConfig, steps: int, z0: np.ndarray | None = None,
     n, h = cfg.n, cfg.dt
     sym = {k: ca.SX.sym(k, n) for k in ("f", "fd", "fdd", "q", "v")}
     sd_sym = ca.SX.sym("sd")
-    b1s, b2s = controller_terms(cfg.controller, cfg.model, ca.DM(cfg.gains.kp),
+    b1s, b2s = controller_terms(cfg.controller, controller_model(cfg), ca.DM(cfg.gains.kp),
                                 ca.DM(cfg.gains.kv), sym["f"], sym["fd"], sym["fdd"], sd_sym,
                                 sym["q"], sym["v"])
     ctrl_fn = ca.Function("controller_ref", [sym["f"], sym["fd"], sym["fdd"], sd_sym, sym["q"],

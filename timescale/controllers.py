@@ -17,7 +17,7 @@ so no mass matrix is formed.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -52,7 +52,7 @@ class Gains:
         return cls(*out)
 
 
-def controller_terms(kind: str, model: Robot, kp, kv, f, fd, fdd, sd, q, v):
+def controller_terms(kind: str, model: Robot | Callable, kp, kv, f, fd, fdd, sd, q, v):
     """``b1, b2`` (n,) of eq. (5) from the reference ``f(s), f'(s), f''(s)``, the path speed
     ``s'`` and the measured ``q, q'`` (SX or numbers alike).
 
@@ -62,12 +62,14 @@ def controller_terms(kind: str, model: Robot, kp, kv, f, fd, fdd, sd, q, v):
 
     Args:
         kind: ``"computed-torque"`` or ``"feedforward-pd"``.
-        model: the controller's (nominal) robot model.
+        model: the controller's (nominal) robot model, or its projection function
+            ``(q, q', q'') -> a1..a4`` itself (a parametric model at given parameters:
+            :meth:`timescale.robot.Robot.parametric_projection_function`).
         kp, kv: the diagonal gains (n,).
     """
     if kind not in CONTROLLERS:
         raise TimescaleError(f"controller {kind!r}: expected one of {', '.join(CONTROLLERS)}")
-    proj = model.projection_function()
+    proj = model.projection_function() if isinstance(model, Robot) else model
     e = f - q
     ed = fd * sd - v
     if kind == "computed-torque":

@@ -254,6 +254,77 @@ class RecursiveEstimator:
         return out
 
 
+    def feed(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """On-line :meth:`run`: feed the next samples (N, n) of a stream, in pieces of any
+        length; returns the estimate after each sample processed (N, m).
+
+        Sample ``k`` is processed when sample ``k + 1`` arrives (its ``q''`` is the central
+        difference, as in :meth:`run`): the estimate lags the stream by one sample, and
+        the pieces fed so far give exactly :meth:`run`'s estimates on the whole record
+        but its last sample.  The filters and the hold-off carry over between pieces."""
+        q, v, tau = (np.atleast_2d(np.asarray(x, float)) for x in (q, v, tau))
+        n = self.params.robot.n
+        if not (q.shape == v.shape == tau.shape and q.shape[1] == n):
+            raise TimescaleError(f"feed: q, v, tau must be (N, {n}) each, got {q.shape}, "
+                                 f"{v.shape}, {tau.shape}")
+        st = self._stream
+        out = []
+        for k in range(q.shape[0]):
+            st["window"].append((q[k], v[k], tau[k]))
+            if len(st["window"]) < 2:
+                continue
+            if len(st["window"]) > 3:
+                st["window"].pop(0)
+            w = st["window"]
+            if len(w) == 2:  # the first sample: one-sided, as np.gradient
+                (qc, vc, tc), (_, vn, _) = w
+                a = (vn - vc) / self.dt
+                jump = True
+            else:
+                (_, vp, tp), (qc, vc, tc), (_, vn, _) = w
+                a = (vn - vp) / (2 * self.dt)
+                jump = bool((np.abs(tc - tp) > TORQUE_JUMP * self.params.robot.torque_limits)
+                            .any())
+            h, z = self.rows(qc, vc, a, tc)
+            hf, zf = st["filter_h"].step(h), st["filter_z"].step(z)
+            st["quiet"] = 0 if jump else st["quiet"] + 1
+            hold = int(np.ceil(SETTLING_PERIODS / (FILTER_HZ * self.dt)))
+            self.update(hf, zf, use=st["quiet"] > hold)
+            out.append(self.phi.copy())
+        return np.array(out).reshape(-1, self.params.size)
+
+    @property
+    def _stream(self) -> dict:
+        if "_stream_state" not in self.__dict__:
+            self.__dict__["_stream_state"] = {
+                "window": [], "quiet": 0,
+                "filter_h": _LowPass(self.dt), "filter_z": _LowPass(self.dt)}
+        return self.__dict__["_stream_state"]
+
+
+class _LowPass:
+    """:func:`_low_pass` one sample at a time (started at the first sample)."""
+
+    def __init__(self, dt: float) -> None:
+        w = 2 * np.pi * FILTER_HZ
+        k = 2 / dt
+        zeta = FILTER_DAMPING
+        a0 = k * k + 2 * zeta * w * k + w * w
+        self.b = np.array([w * w, 2 * w * w, w * w]) / a0
+        self.a1 = (2 * w * w - 2 * k * k) / a0
+        self.a2 = (k * k - 2 * zeta * w * k + w * w) / a0
+        self.state = None
+
+    def step(self, x: np.ndarray) -> np.ndarray:
+        if self.state is None:
+            self.state = [x, x, x, x]  # x1, x2, y1, y2
+        x1, x2, y1, y2 = self.state
+        b = self.b
+        y = b[0] * x + b[1] * x1 + b[2] * x2 - self.a1 * y1 - self.a2 * y2
+        self.state = [x, x1, y, y1]
+        return y
+
+
 def _clipped(P: np.ndarray, P0: np.ndarray) -> np.ndarray:
     """``P`` with its eigenvalues clipped to the largest of ``P0`` and, in the metric of
     ``P0``, to 1: the covariance never exceeds the prior."""
@@ -269,17 +340,5 @@ def _clipped(P: np.ndarray, P0: np.ndarray) -> np.ndarray:
 def _low_pass(x: np.ndarray, dt: float) -> np.ndarray:
     """Second-order low-pass (:data:`FILTER_HZ`, :data:`FILTER_DAMPING`, unit DC gain) along
     axis 0, discretised by the bilinear transform, started at the first sample."""
-    w = 2 * np.pi * FILTER_HZ
-    k = 2 / dt
-    zeta = FILTER_DAMPING
-    a0 = k * k + 2 * zeta * w * k + w * w
-    b = np.array([w * w, 2 * w * w, w * w]) / a0
-    a1, a2 = (2 * w * w - 2 * k * k) / a0, (k * k - 2 * zeta * w * k + w * w) / a0
-    y = np.empty_like(x)
-    x1 = x2 = x[0]
-    y1 = y2 = x[0]
-    for i in range(len(x)):
-        y[i] = b[0] * x[i] + b[1] * x1 + b[2] * x2 - a1 * y1 - a2 * y2
-        x2, x1 = x1, x[i]
-        y2, y1 = y1, y[i]
-    return y
+    f = _LowPass(dt)
+    return np.array([f.step(xi) for xi in x]).reshape(x.shape)

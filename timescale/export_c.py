@@ -37,6 +37,7 @@ from .closed_loop import (
     _sample_update,
     _settled,
     _unpack,
+    controller_model,
     initial_state,
     loop_parameters,
 )
@@ -54,14 +55,15 @@ def online_function(cfg: LoopConfig) -> ca.Function:
     cfg = dataclasses.replace(cfg, parametric_plant=False)  # the plant is not exported
     n = cfg.n
     p = ca.SX.sym("p", loop_parameters(cfg).size)
-    path_at, nominal, kp, kv, eps, snap_coef, _, constants = _unpack(cfg, p)
+    path_at, nominal, kp, kv, eps, snap_coef, _, constants, model = _unpack(cfg, p)
+    ctrl_model = controller_model(cfg, model)
     q, qd = ca.SX.sym("q", n), ca.SX.sym("qd", n)
     state, dt = ca.SX.sym("state", 3), ca.SX.sym("dt")
     s, sd, xf = state[0], state[1], state[2]
 
     def ctrl(s_, sd_, q_, v_):
         f, fd, fdd = path_at(s_)
-        return controller_terms(cfg.controller, cfg.model, kp, kv, f, fd, fdd, sd_, q_, v_)
+        return controller_terms(cfg.controller, ctrl_model, kp, kv, f, fd, fdd, sd_, q_, v_)
 
     sdd, xf_dot, tau, extra = _law_terms(cfg, ctrl, nominal, eps, q, qd, s, sd, xf, constants)
     sf = cfg.path.sf

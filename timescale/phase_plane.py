@@ -624,8 +624,12 @@ def sweep_time(constraints: PathConstraints, grid: int = 1000) -> float:
 
 
 def _solve(sub: SubGrid, rows_all: ConstraintRows, eps: np.ndarray,
-           constraints: PathConstraints, rows_at=None) -> PathProfile:
-    """Sweeps and assembly on ``sub``'s grid with the (possibly tightened) rows."""
+           constraints: PathConstraints, rows_at=None, clamp_start: bool = False
+           ) -> PathProfile:
+    """Sweeps and assembly on ``sub``'s grid with the (possibly tightened) rows;
+    ``clamp_start``: a start speed above what the limits allow to still reach the end
+    becomes the highest one allowed (a re-plan from a state the new model cannot brake
+    from in time: the best it can do) instead of an error."""
     s = sub.s
     rows = _subset(rows_all, sub.nodes)
     x_mvc = max_velocity_curve_c(rows, eps)
@@ -650,6 +654,8 @@ def _solve(sub: SubGrid, rows_all: ConstraintRows, eps: np.ndarray,
     free_ends = [bool(np.all(np.abs(rows.A[k]) <= eps)) for k in (0, -1)]
     if free_ends[1]:
         x_end = x_mvc[-1]
+    if clamp_start:
+        x_start = min(x_start, x_mvc[0])
     for what, x0, k in (("start", x_start, 0), ("end", x_end, -1)):
         if x0 > x_mvc[k] * (1 + 1e-12):
             raise InfeasiblePathError(
@@ -666,12 +672,14 @@ def _solve(sub: SubGrid, rows_all: ConstraintRows, eps: np.ndarray,
                                         np.ascontiguousarray(x_mvc[:-1][::-1]))
     K = np.concatenate([K_rev[::-1], [x_end]])
     K_free = np.concatenate([Kfree_rev[::-1], [x_end]])  # backward step before the MVC clamp
+    if clamp_start:
+        x_start = min(x_start, K[0])
     if x_start > K[0] * (1 + 1e-9) + 1e-300:
         raise InfeasiblePathError(
             f"start speed {np.sqrt(x_start):.6g} 1/s is too high: from s = {s[0]:.6g} the "
             f"limits allow at most {np.sqrt(K[0]):.6g} 1/s and still reach the end at "
             f"{lim.end_speed:.6g} 1/s")
-    if free_ends[0]:
+    if free_ends[0] and not clamp_start:
         x_start = K[0]
     x_next, x_free, stiff_f = _scan(fwd, x_start, coef_f, rows, eps, h,
                                     np.ascontiguousarray(K[1:]))

@@ -74,16 +74,24 @@ class ProjectedDynamics:
         parametric: evaluate through the tree's parametric projection
             (:meth:`~timescale.robot.Robot.parametric_projection`): a variant of a robot
             (payload, inertia, friction) then compiles nothing.
+        parameters: with ``parametric``, the links' inertial parameters and the friction
+            ``(theta, D)`` to evaluate at (default: the robot's own) - an estimated model
+            (Algorithm 3's re-plans).
     """
 
     def __init__(self, robot: Robot, path: Path, *, compiled: bool = True,
-                 cache_dir: str | FilePath | None = None, parametric: bool = False) -> None:
+                 cache_dir: str | FilePath | None = None, parametric: bool = False,
+                 parameters: tuple[np.ndarray, np.ndarray] | None = None) -> None:
+        if parameters is not None and not parametric:
+            raise TimescaleError("ProjectedDynamics: parameters need parametric=True")
         path.check_fits(robot)
         self.robot, self.path, self.n = robot, path, robot.n
         self.compiled = compiled
         if parametric:  # one function for every variant of the robot's tree
             shared = robot.parametric_projection(compiled=compiled, cache_dir=cache_dir)
-            theta, damping = robot.tree.inertial_parameters(), robot.damping
+            theta, damping = ((robot.tree.inertial_parameters(), robot.damping)
+                              if parameters is None else
+                              (np.asarray(parameters[0], float), np.asarray(parameters[1], float)))
 
             def batch(q, dq, ddq):
                 return shared(q, dq, ddq, theta, damping)

@@ -21,6 +21,7 @@ import numpy as np
 
 from .batch import BatchFunction
 from .compile import c_identifier, compile_function
+from .errors import TimescaleError
 from .rigid_body import KinematicTree
 
 #: dynamic parameters per link
@@ -37,6 +38,23 @@ def dynamic_parameters(tree: KinematicTree) -> np.ndarray:
         inertia = np.asarray(j.inertia, float) + m * (c @ c * np.eye(3) - np.outer(c, c))
         out += [m, *(m * c), inertia[0, 0], inertia[0, 1], inertia[1, 1], inertia[0, 2],
                 inertia[1, 2], inertia[2, 2]]
+    return np.array(out, float)
+
+
+def inertial_parameters(pi: np.ndarray) -> np.ndarray:
+    """The inverse of :func:`dynamic_parameters`: per link mass, centre of mass and inertia
+    about it, in :meth:`~timescale.rigid_body.KinematicTree.inertial_parameters`' order
+    (what the parametric algorithms read), from ``pi`` (10 n,).  A link's mass must be
+    > 0 (its centre of mass is ``m c / m``)."""
+    pi = np.asarray(pi, float).reshape(-1, LINK_DYNAMIC_PARAMETERS)
+    out = []
+    for i, (m, mcx, mcy, mcz, ixx, ixy, iyy, ixz, iyz, izz) in enumerate(pi):
+        if not m > 0:
+            raise TimescaleError(f"link {i}: mass {m!r}, expected > 0 (kg)")
+        c = np.array([mcx, mcy, mcz]) / m
+        about_joint = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+        r = about_joint - m * (c @ c * np.eye(3) - np.outer(c, c))
+        out += [m, *c, r[0, 0], r[0, 1], r[0, 2], r[1, 1], r[1, 2], r[2, 2]]
     return np.array(out, float)
 
 

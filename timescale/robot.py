@@ -51,7 +51,7 @@ class JointLimits:
 
 
 #: parametric projections by kinematic-tree structure (shared by every variant of a robot)
-_PARAMETRIC_PROJECTIONS: dict[tuple, BatchFunction] = {}
+_PARAMETRIC_PROJECTIONS: dict[tuple, Any] = {}
 
 class Robot:
     """A robot arm with 1-DoF joints, its limits, viscous friction and symbolic dynamics.
@@ -170,13 +170,13 @@ class Robot:
             self._projections[key] = BatchFunction(fn)
         return self._projections[key]
 
-    def parametric_projection(self, compiled: bool = True, cache_dir=None) -> BatchFunction:
-        """``(q, q', q'', theta, D) -> a1..a4``: :meth:`projection_function` with the links'
+    def parametric_projection_function(self) -> ca.Function:
+        """``(q, q', q'', theta, D) -> a1..a4`` as an SX function (dense): the
+        :meth:`projection_function` of every robot of this kinematic tree, with the links'
         inertial parameters ``theta``
-        (:meth:`~timescale.rigid_body.KinematicTree.inertial_parameters`) and the friction
-        ``D`` as inputs - one compiled function for every robot of this kinematic tree
-        (payloads, inertia errors, friction: a new variant compiles nothing)."""
-        key = (self.tree.structure(), compiled, None if cache_dir is None else str(cache_dir))
+        (:meth:`~timescale.rigid_body.KinematicTree.inertial_parameters`) and the viscous
+        friction ``D`` (n,) as inputs (symbolic or numbers alike)."""
+        key = ("sx", self.tree.structure())
         if key not in _PARAMETRIC_PROJECTIONS:
             n = self.n
             f, fd, fdd = (ca.SX.sym(name, n) for name in ("f", "fd", "fdd"))
@@ -188,9 +188,18 @@ class Robot:
             a1 = tree.rnea(f, zero, fd, gravity=False)
             a2 = tree.rnea(f, fd, fdd, gravity=False)
             name = f"{_c_name(self.name)}_projection_parametric"
-            fn = dense_function(name, [f, fd, fdd, theta, D], list(ca.cse([a1, a2, D * fd, a4])),
-                                ["f", "df_ds", "d2f_ds2", "theta", "damping"],
-                                ["a1", "a2", "a3", "a4"])
+            _PARAMETRIC_PROJECTIONS[key] = dense_function(
+                name, [f, fd, fdd, theta, D], list(ca.cse([a1, a2, D * fd, a4])),
+                ["f", "df_ds", "d2f_ds2", "theta", "damping"], ["a1", "a2", "a3", "a4"])
+        return _PARAMETRIC_PROJECTIONS[key]
+
+    def parametric_projection(self, compiled: bool = True, cache_dir=None) -> BatchFunction:
+        """:meth:`parametric_projection_function` as a numeric evaluator - one compiled
+        function for every robot of this kinematic tree (payloads, inertia errors,
+        friction: a new variant compiles nothing)."""
+        key = (self.tree.structure(), compiled, None if cache_dir is None else str(cache_dir))
+        if key not in _PARAMETRIC_PROJECTIONS:
+            fn = self.parametric_projection_function()
             if compiled:
                 fn = compile_functions([fn], f"projection_parametric_{_c_name(self.name)}",
                                        directory=cache_dir)[0]

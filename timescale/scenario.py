@@ -26,7 +26,7 @@ SCHEMA: dict[str, dict[str, tuple[tuple, bool, Any]]] = {
          "path": ((dict,), True, None), "limits": ((dict,), False, {}),
          "planner": ((dict,), False, {}), "profile": ((dict,), False, None),
          "controller": ((dict,), True, None), "loop": ((dict,), True, None),
-         "simulation": ((dict,), True, None)},
+         "adaptation": ((dict,), False, {}), "simulation": ((dict,), True, None)},
     "robot": {"name": ((str,), True, None), "damping": ((list, *NUM), False, None),
               "torque_limits": ((list, *NUM), False, None)},
     "plant": {"inertia_scale": ((list, *NUM), False, 1.0), "payload_mass": (NUM, False, 0.0),
@@ -43,6 +43,11 @@ SCHEMA: dict[str, dict[str, tuple[tuple, bool, Any]]] = {
     "loop": {"algorithm": ((str,), True, None), "alpha": (NUM, False, 20.0),
              "beta": (NUM, False, 1.0), "k": (NUM, False, 4.0), "a": (NUM, False, 0.05),
              "conflict": ((str,), False, "pareto")},
+    # Algorithm 3 (timescale.adaptive.Adaptation): read when [loop] algorithm = "alg3"
+    "adaptation": {"period": (NUM, False, 0.05), "headroom": (NUM, False, 0.995),
+                   "scales": ((bool,), False, True), "payload_max": (NUM, False, 0.0),
+                   "payload_radius": (NUM, False, 0.2), "friction": ((bool,), False, False),
+                   "noise_std": (NUM, False, 0.05), "replan_change": (NUM, False, 1e-3)},
     "simulation": {"mode": ((str,), False, "continuous"), "dt": (NUM, True, None),
                    "substeps": ((int,), False, 4), "duration": (NUM, True, None),
                    "delay": ((bool,), False, False), "noise_q": (NUM, False, 0.0),
@@ -156,6 +161,21 @@ def plant_of(table: dict[str, Any], model, file: str = "scenario"):
     return plant
 
 
+def adaptation_of(scenario: Scenario, algorithm: str | None = None):
+    """Algorithm 3's :class:`~timescale.adaptive.Adaptation` from ``[adaptation]`` when the
+    run is Algorithm 3 (``algorithm``, else ``[loop] algorithm``, is ``"alg3"``), else None."""
+    from .adaptive import Adaptation
+
+    if (algorithm or scenario.spec["loop"]["algorithm"]) != "alg3":
+        return None
+    a = scenario.spec["adaptation"]
+    try:
+        return Adaptation(**{k: (float(v) if isinstance(v, (int, float))
+                                 and not isinstance(v, bool) else v) for k, v in a.items()})
+    except TimescaleError as exc:
+        raise ScenarioError(f"{FilePath(scenario.source).name}: [adaptation] {exc}") from exc
+
+
 def limits_of(spec: dict[str, Any]):
     """The planner's :class:`~timescale.constraints.Limits` of a scenario's ``[limits]``."""
     from .constraints import Limits
@@ -196,8 +216,10 @@ def build(scenario: Scenario, algorithm: str | None = None):
     c = spec["controller"]
     gains = Gains.of(c["kp"], c["kv"], n)
     lp = spec["loop"]
-    loop = SecondaryLoop(algorithm or lp["algorithm"], float(lp["alpha"]), float(lp["beta"]),
-                         float(lp["k"]), float(lp["a"]), lp["conflict"])
+    kind = algorithm or lp["algorithm"]
+    # Algorithm 3 runs over Algorithm 2 (timescale.adaptive)
+    loop = SecondaryLoop("alg2" if kind == "alg3" else kind, float(lp["alpha"]),
+                         float(lp["beta"]), float(lp["k"]), float(lp["a"]), lp["conflict"])
     sim = spec["simulation"]
     dist = None if sim["disturbance"] is None else _per_joint(sim["disturbance"], n,
                                                                "[simulation] disturbance", file)
@@ -205,7 +227,7 @@ def build(scenario: Scenario, algorithm: str | None = None):
                      dt=float(sim["dt"]), substeps=sim["substeps"], delay=sim["delay"],
                      noise=(float(sim["noise_q"]), float(sim["noise_qd"])), disturbance=dist,
                      disturbance_from=float(sim["disturbance_from"]),
-                     name=f"{scenario.name}_{loop.kind}",
+                     name=f"{scenario.name}_{kind}",
                      zero_inertia_eps=None if result is None
                      else result.constraints.zero_inertia_eps[:n])  # the plan's own
     return cfg, result

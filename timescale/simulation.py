@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from .adaptive import run_adaptive
 from .closed_loop import (
     LoopConfig,
     RunRecord,
@@ -26,7 +27,7 @@ from .closed_loop import (
 from .errors import TimescaleError
 from .metrics import run_ended, run_metrics
 from .planning import Plan
-from .scenario import Scenario, build, load_scenario
+from .scenario import Scenario, adaptation_of, build, load_scenario
 
 #: Length of one rolled-out chunk (s of simulated time).
 CHUNK_SECONDS = 1.0
@@ -47,9 +48,13 @@ class SimulationResult:
     metrics: dict[str, Any]
 
     def summary(self) -> dict[str, Any]:
-        """The metrics of ``timescale simulate --json`` (exactly :data:`METRIC_KEYS`;
-        ``plan_traversal_time`` is None for a hand-made profile)."""
-        return {k: self.metrics.get(k) for k in METRIC_KEYS}
+        """The metrics of ``timescale simulate --json``: :data:`METRIC_KEYS`
+        (``plan_traversal_time`` is None for a hand-made profile), and for Algorithm 3
+        its ``adaptation`` (final estimate, re-plans and their wall times)."""
+        out = {k: self.metrics.get(k) for k in METRIC_KEYS}
+        if "adaptation" in self.metrics:
+            out["adaptation"] = self.metrics["adaptation"]
+        return out
 
     def save(self, file: str | FilePath) -> None:
         """Write the traces and metrics to ``.npz``."""
@@ -110,9 +115,18 @@ def simulate(scenario: Scenario | str | FilePath, algorithm: str | None = None) 
         scenario = load_scenario(scenario)
     cfg, plan = build(scenario, algorithm)
     sim = scenario.spec["simulation"]
-    record, metrics = run_config(cfg, float(sim["duration"]), sim["seed"])
+    adaptation = adaptation_of(scenario, algorithm)
+    if adaptation is None:
+        record, metrics = run_config(cfg, float(sim["duration"]), sim["seed"])
+    else:
+        if plan is None:
+            raise TimescaleError(f"scenario {scenario.name!r}: Algorithm 3 re-plans, so it "
+                                 "needs a planned trajectory, not a hand-made [profile]")
+        record, metrics, _ = run_adaptive(cfg, plan.constraints, plan.grid, adaptation,
+                                          float(sim["duration"]), sim["seed"])
     if plan is not None:
         metrics["plan_traversal_time"] = plan.traversal_time
+    metrics["algorithm"] = "alg3" if adaptation is not None else cfg.loop.kind
     return SimulationResult(scenario.name, cfg, plan, record, metrics)
 
 
