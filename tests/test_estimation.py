@@ -158,3 +158,33 @@ def test_payload_estimated_through_measurement_noise(noise_q, noise_qd, tol):
         v = rec.qd[:-1] + rng.normal(0, noise_qd, rec.qd[:-1].shape)
         phi = RecursiveEstimator(params, dt=1e-3).run(q, v, rec.tau)[-1]
         assert phi[params.names.index("payload_m")] == pytest.approx(3.0, rel=tol), seed
+
+
+def test_physical_makes_the_payload_a_rigid_body_within_its_radius():
+    """``ParameterMap.physical``: a rigid payload within the radius is left as it is; an
+    estimate with the centre of mass too far out or a negative inertia becomes one
+    (checked by rebuilding the body: Pinocchio's Inertia of the result has a centre of mass
+    within the radius and a positive semi-definite rotational inertia)."""
+    import pinocchio as pin
+
+    from timescale.estimation import ParameterMap
+
+    robot = load_robot("ur5")
+    pm = ParameterMap.of(robot, scales=False, payload_max=10.0, payload_radius=0.2)
+    k = pm.names.index("payload_m")
+
+    def body(phi):
+        return pin.Inertia.FromDynamicParameters(np.asarray(phi[k:k + 10], float))
+
+    good = np.zeros(pm.size)
+    good[k:k + 10] = pin.Inertia(3.0, np.array([0.0, 0.05, 0.0]),
+                                 np.diag([0.01, 0.02, 0.03])).toDynamicParameters()
+    assert np.allclose(pm.physical(good.copy()), good, atol=1e-14)
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        phi = rng.uniform(pm.lower, pm.upper)
+        out = pm.physical(phi.copy())
+        b = body(out)
+        assert np.linalg.norm(b.lever) <= 0.2 * (1 + 1e-9)
+        assert np.linalg.eigvalsh(b.inertia).min() >= -1e-12
+        assert np.all(out >= pm.lower - 1e-12) and np.all(out <= pm.upper + 1e-12)

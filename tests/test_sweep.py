@@ -177,6 +177,12 @@ BAD = [
     ('[sample]\nmode = "grid"\ncount = 3\n[axes]\nkp = [81.0]', "[sample] count is not read"),
     ('colour = 1\n[axes]\nkp = [81.0]', "top-level key 'colour' is unknown"),
     ('[axes]\ninertia_scale = [1.0, 1.0]', "[axes] inertia_scale lists 1.0 twice"),
+    ('[sample]\nmode = "random"\ncount = 2\ncross = ["kp"]\n[axes]\nkv = [1.0]',
+     "[sample] cross names 'kp': expected an axis of [axes]"),
+    ('[sample]\nmode = "random"\ncount = 2\ncross = ["kp"]\n[axes]\n'
+     'kp = { from = 1.0, to = 2.0 }', "[sample] cross names 'kp'"),
+    ('[sample]\nmode = "random"\ncount = 2\ncross = "kp"\n[axes]\nkp = [1.0]',
+     "[sample] cross is 'kp', expected a list"),
 ]
 
 
@@ -238,12 +244,36 @@ def test_shipped_specs_are_valid():
 
     assert sweep_names() == ["paper-mass", "ur5-payload"]
     paper = load_sweep_spec("paper-mass")
-    assert len(paper.cases) == 108 and paper.mode == "grid"
+    assert len(paper.cases) == 144 and paper.mode == "grid"
     x = sorted({c["inertia_scale"] for c in paper.cases})
     assert x[0] == pytest.approx(0.8) and x[-1] == pytest.approx(1.5)
     ur5 = load_sweep_spec("ur5-payload")
-    assert ur5.mode == "random" and len(ur5.cases) == 60
+    assert ur5.mode == "random" and len(ur5.cases) == 240
     assert max(c["payload_mass"] for c in ur5.cases) <= 8.0
+    # each of the 60 drawn plants is run by every algorithm
+    plants = {}
+    for c in ur5.cases:
+        plants.setdefault((c["payload_mass"], tuple(c["payload_com"])), []).append(
+            c["algorithm"])
+    assert len(plants) == 60
+    assert all(sorted(a) == ["alg1", "alg2", "alg3", "nominal"] for a in plants.values())
+
+
+def test_crossed_axes_run_every_draw_with_each_value(tmp_path):
+    """``[sample] cross``: the axis is not drawn; every draw runs with each of its values
+    (same plant values, one key per case); the other axes' draws are those of a spec
+    without that axis."""
+    text = (SPEC.format(num=1).replace('mode = "grid"',
+                                       'mode = "random"\ncount = 7\nseed = 3\n'
+                                       'cross = ["algorithm"]').replace(", num = 1 }", " }"))
+    spec = load_sweep_spec(_spec(tmp_path, text=text))
+    assert len(spec.cases) == 14 and len(set(spec.keys())) == 14
+    assert [c["algorithm"] for c in spec.cases] == ["nominal", "alg2"] * 7
+    pairs = [c["inertia_scale"] for c in spec.cases]
+    assert pairs[0::2] == pairs[1::2]
+    alone = load_sweep_spec(_spec(tmp_path, text=text.replace('\ncross = ["algorithm"]', "")
+                                  .replace('algorithm = ["nominal", "alg2"]\n', "")))
+    assert [c["inertia_scale"] for c in alone.cases] == pairs[0::2]
 
 
 def test_cli_sweep_writes_results_summary_and_plots(tmp_path):

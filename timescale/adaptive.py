@@ -7,7 +7,10 @@ Algorithm 3 does, every ``period`` seconds of the loop:
    commanded (clipped to the actuators' limits: what it knows was applied), with the
    recursive least squares of :mod:`timescale.estimation` - fed sample by sample
    (:meth:`~timescale.estimation.RecursiveEstimator.feed`), so the estimate lags the
-   loop by one sample and one period;
+   loop by one sample and one period - and make it a rigid body
+   (:meth:`~timescale.estimation.ParameterMap.physical`: a payload's centre of mass
+   within its radius, its inertia positive; else the estimated mass matrix may lose
+   its definiteness and the computed-torque loop diverge);
 2. **adopt** the estimate in the controller: the generated step reads its model's
    inertial parameters and friction as data (``LoopConfig.model_parameters``), so the
    computed-torque law and the on-line bounds ``b1, b2`` use the estimated robot;
@@ -82,6 +85,13 @@ class Adaptation:
         noise_std: the torque noise the estimator expects (N m).
         replan_change: re-plan when the estimate has moved by more than this many prior
             standard deviations (any entry) since the last re-plan.
+        filter_hz, torque_jump: the estimator's low-pass corner (Hz) and the torque step
+            (fraction of the limit) after which it holds off
+            (:class:`~timescale.estimation.RecursiveEstimator`).  Higher than the
+            estimator's defaults (20 Hz, 0.02), which suit a noisy measured ``q'``: an
+            estimate 75 ms late lets a wrong model drive the fastest part of a UR5 plan
+            (measured, 8 kg payload: 1.31x its own minimum time and 0.68 rad of path
+            error, against 1.002x and 0.022 rad with these).
     """
 
     period: float = 0.05
@@ -92,10 +102,12 @@ class Adaptation:
     friction: bool = False
     noise_std: float = 0.05
     replan_change: float = 1e-3
+    filter_hz: float = 50.0
+    torque_jump: float = 0.1
 
     def __post_init__(self) -> None:
         for name, lo in (("period", 0.0), ("noise_std", 0.0), ("replan_change", 0.0),
-                         ("payload_radius", 0.0)):
+                         ("payload_radius", 0.0), ("filter_hz", 0.0), ("torque_jump", 0.0)):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > lo):
                 raise TimescaleError(f"adaptation {name} = {value!r}: expected a finite "
@@ -207,7 +219,8 @@ def run_adaptive(cfg: LoopConfig, constraints: PathConstraints, grid: int,
     cfg = adaptive_config(cfg, grid)
     n, dt = cfg.n, cfg.dt
     pmap = adaptation.parameter_map(cfg.model)
-    est = RecursiveEstimator(pmap, dt, adaptation.noise_std)
+    est = RecursiveEstimator(pmap, dt, adaptation.noise_std, adaptation.filter_hz,
+                             adaptation.torque_jump)
     replanner = Replanner(constraints, grid, adaptation.headroom)
     total = int(math.ceil(duration / dt - 1e-9))
     chunk = max(1, int(round(adaptation.period / dt)))
@@ -236,11 +249,12 @@ def run_adaptive(cfg: LoopConfig, constraints: PathConstraints, grid: int,
         record = _joined(zs, ys, n)
         if run_ended(cfg, record):  # a stall: against the latest re-plan's mean speed
             break
-        moved = np.abs(est.phi - last_phi) / pmap.prior_std
+        phi = pmap.physical(est.phi.copy())  # a rigid body, for the controller
+        moved = np.abs(phi - last_phi) / pmap.prior_std
         if moved.max() <= adaptation.replan_change:
             continue
-        theta = inertial_parameters(pmap.pi(est.phi))
-        damping = pmap.damping(est.phi)
+        theta = inertial_parameters(pmap.pi(phi))
+        damping = pmap.damping(phi)
         s, sd = float(z[2 * n]), float(z[2 * n + 1])
         t0 = time.perf_counter()
         try:
@@ -248,9 +262,9 @@ def run_adaptive(cfg: LoopConfig, constraints: PathConstraints, grid: int,
         except InfeasiblePathError:
             profile = None  # the estimated model admits no motion from here: keep the last
         entry = {"t": float(z[2 * n + 3]), "s": s, "sdot": sd, "estimate": est.phi.copy(),
-                 "profile": profile, "wall": time.perf_counter() - t0}
+                 "adopted": phi, "profile": profile, "wall": time.perf_counter() - t0}
         log.replans.append(entry)
-        last_phi = est.phi.copy()
+        last_phi = phi
         changes = {"model_parameters": np.concatenate([theta, damping])}
         if profile is not None:
             changes["profile"] = ReferenceProfile(profile, True)

@@ -42,7 +42,10 @@ the data do not excite (``P / lambda`` grows without bound when the robot stops,
   instead of being fitted (an outside audit: 1e-3 rad/s of velocity noise took a 3 kg
   payload estimate to 1.1 kg with a fixed ``noise_std``);
 * **bounds**: ``phi`` is projected onto its box after each update (a scale stays in
-  ``[SCALE_MIN, SCALE_MAX]``, a payload mass in ``[0, payload_max]``);
+  ``[SCALE_MIN, SCALE_MAX]``, a payload mass in ``[0, payload_max]``).  What a
+  controller adopts is further made a rigid body (:meth:`ParameterMap.physical`); the
+  filter's own state is not (projecting it at every sample, in the Euclidean metric
+  rather than the covariance's, biased a 3 kg payload's estimate to 1.6 kg);
 * **torque steps**: for :data:`SETTLING_PERIODS` filter periods after a step of the
   torque above :data:`TORQUE_JUMP` of its limit, samples do not update (measured on
   lab2 at +28 % mass: the reference's arrival alone moved a converged scale by 2.6 %).
@@ -97,6 +100,7 @@ class ParameterMap:
     prior_std: np.ndarray
     lower: np.ndarray
     upper: np.ndarray
+    payload_radius: float = 0.0
 
     @classmethod
     def of(cls, robot: Robot, *, scales: bool = True, payload_max: float = 0.0,
@@ -136,8 +140,11 @@ class ParameterMap:
                 cols_pi.append(col)
                 cols_d.append(np.zeros(n))
                 std.append(bounds[j] / 2)
-                lo.append(0.0 if j == 0 else -bounds[j])
-                hi.append(bounds[j])
+                # about the joint frame a body within r has inertia up to m r^2 about its
+                # centre of mass plus m r^2 carried: the box holds every rigid one
+                box = bounds[j] * (2 if j >= 4 else 1)
+                lo.append(0.0 if j == 0 else -box)
+                hi.append(box)
         if friction:
             top = max(float(np.max(robot.damping)), 1e-3)
             for i in range(n):
@@ -153,7 +160,8 @@ class ParameterMap:
             raise TimescaleError("ParameterMap: nothing to estimate (scales=False, "
                                  "payload_max=0, friction=False)")
         return cls(robot, tuple(names), np.array(cols_pi).T, np.array(cols_d).T,
-                   np.array(std, float), np.array(lo, float), np.array(hi, float))
+                   np.array(std, float), np.array(lo, float), np.array(hi, float),
+                   float(payload_radius))
 
     @property
     def size(self) -> int:
@@ -167,18 +175,59 @@ class ParameterMap:
         """Its viscous friction (n,)."""
         return self.robot.damping + self.b_d @ phi
 
+    def physical(self, phi: np.ndarray) -> np.ndarray:
+        """``phi`` in its box, with the payload made a rigid body within ``payload_radius``
+        of the last joint's frame: its centre of mass ``c = (m c) / m`` at most that far
+        (``m c`` scaled back), its inertia about ``c`` positive semi-definite and at most
+        ``m r^2`` (eigenvalues clipped).  A box alone lets an early estimate put a 3 kg
+        payload's centre of mass 0.8 m out, or a weakly excited inertia go negative; the
+        estimated mass matrix can then lose its definiteness, and a computed-torque loop on
+        it diverges (measured: ur5 with 6.6 kg at 10 cm, Algorithm 3, the estimate's iyy
+        at -0.026 kg m^2: the wrist spun off)."""
+        phi = np.clip(phi, self.lower, self.upper)
+        if "payload_m" not in self.names:
+            return phi
+        k = self.names.index("payload_m")
+        m = phi[k]
+        if m <= 1e-9:
+            phi[k + 1:k + 10] = 0.0
+            return phi
+        r = self.payload_radius
+        c = phi[k + 1:k + 4] / m
+        far = float(np.linalg.norm(c))
+        if far > r:
+            c = c * (r / far)
+            phi[k + 1:k + 4] = m * c
+        ixx, ixy, iyy, ixz, iyz, izz = phi[k + 4:k + 10]
+        about_joint = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+        shift = m * (c @ c * np.eye(3) - np.outer(c, c))
+        vals, vecs = np.linalg.eigh(about_joint - shift)
+        if vals.min() >= 0 and vals.max() <= m * r * r:
+            return phi
+        fixed = (vecs * np.clip(vals, 0.0, m * r * r)) @ vecs.T + shift
+        phi[k + 4:k + 10] = [fixed[0, 0], fixed[0, 1], fixed[1, 1], fixed[0, 2], fixed[1, 2],
+                             fixed[2, 2]]
+        return phi
+
 
 @dataclass
 class RecursiveEstimator:
     """RLS in Kalman form over a :class:`ParameterMap` (the policy: module doc).
 
     ``phi`` (m,) the estimate, ``P`` (m, m) its covariance; ``noise_std`` the torque
-    noise expected per joint (N m), which weighs the samples.
+    noise expected per joint (N m), which weighs the samples.  ``filter_hz`` (the
+    low-pass corner), ``torque_jump`` and ``settling_periods`` (the hold-off after a
+    torque step) trade delay for noise: the defaults suit a noisy measured ``q'``; an
+    on-line loop that must act within tens of milliseconds on clean data takes a higher
+    corner (:class:`timescale.adaptive.Adaptation`).
     """
 
     params: ParameterMap
     dt: float
     noise_std: float = 0.05
+    filter_hz: float = FILTER_HZ
+    torque_jump: float = TORQUE_JUMP
+    settling_periods: float = SETTLING_PERIODS
     phi: np.ndarray = field(init=False)
     P: np.ndarray = field(init=False)
     updates: int = field(default=0, init=False)
@@ -190,6 +239,13 @@ class RecursiveEstimator:
         if not (np.isfinite(self.noise_std) and self.noise_std > 0):
             raise TimescaleError(f"noise_std {self.noise_std!r}: expected a torque noise "
                                  "> 0 (N m)")
+        for name in ("filter_hz", "torque_jump", "settling_periods"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value > 0):
+                raise TimescaleError(f"{name} {value!r}: expected a finite number > 0")
+        if self.filter_hz >= 0.5 / self.dt:
+            raise TimescaleError(f"filter_hz {self.filter_hz!r}: expected a corner below the "
+                                 f"Nyquist frequency {0.5 / self.dt:g} Hz")
         self.phi = np.zeros(self.params.size)
         self.noise_var = np.full(self.params.robot.n, self.noise_std**2)
         self._forget = min(1.0, self.dt / NOISE_WINDOW)
@@ -197,6 +253,7 @@ class RecursiveEstimator:
         self.P = self.P0.copy()
         self.Q = self.P0 * DRIFT_PER_SECOND * self.dt
         self._regressor = regressor(self.params.robot.tree)
+        self._pi0 = dynamic_parameters(self.params.robot.tree)
 
     def rows(self, q: np.ndarray, v: np.ndarray, a: np.ndarray,
              tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -205,7 +262,7 @@ class RecursiveEstimator:
         y, tau_a = self._regressor(q, v, a)
         pm = self.params
         h = y @ pm.b_pi + v[..., None] * pm.b_d
-        z = tau - y @ dynamic_parameters(pm.robot.tree) - tau_a - pm.robot.damping * v
+        z = tau - y @ self._pi0 - tau_a - pm.robot.damping * v
         return h, z
 
     def update(self, h: np.ndarray, z: np.ndarray, use: bool = True) -> None:
@@ -240,12 +297,12 @@ class RecursiveEstimator:
                                  f"got {q.shape}, {v.shape}, {tau.shape}")
         a = np.gradient(v, self.dt, axis=0)
         h, z = self.rows(q, v, a, tau)
-        hf, zf = _low_pass(h, self.dt), _low_pass(z, self.dt)
+        hf, zf = _low_pass(h, self.dt, self.filter_hz), _low_pass(z, self.dt, self.filter_hz)
         limit = self.params.robot.torque_limits
         jump = np.zeros(len(a), bool)
         jump[0] = True  # the filters start up from the first sample
-        jump[1:] = (np.abs(np.diff(tau, axis=0)) > TORQUE_JUMP * limit).any(axis=1)
-        hold = int(np.ceil(SETTLING_PERIODS / (FILTER_HZ * self.dt)))
+        jump[1:] = (np.abs(np.diff(tau, axis=0)) > self.torque_jump * limit).any(axis=1)
+        hold = int(np.ceil(self.settling_periods / (self.filter_hz * self.dt)))
         quiet = np.convolve(jump, np.ones(hold + 1), mode="full")[:len(a)] == 0
         out = np.empty((len(a), self.params.size))
         for k in range(len(a)):
@@ -268,45 +325,51 @@ class RecursiveEstimator:
             raise TimescaleError(f"feed: q, v, tau must be (N, {n}) each, got {q.shape}, "
                                  f"{v.shape}, {tau.shape}")
         st = self._stream
-        out = []
-        for k in range(q.shape[0]):
-            st["window"].append((q[k], v[k], tau[k]))
-            if len(st["window"]) < 2:
-                continue
-            if len(st["window"]) > 3:
-                st["window"].pop(0)
-            w = st["window"]
-            if len(w) == 2:  # the first sample: one-sided, as np.gradient
-                (qc, vc, tc), (_, vn, _) = w
-                a = (vn - vc) / self.dt
-                jump = True
-            else:
-                (_, vp, tp), (qc, vc, tc), (_, vn, _) = w
-                a = (vn - vp) / (2 * self.dt)
-                jump = bool((np.abs(tc - tp) > TORQUE_JUMP * self.params.robot.torque_limits)
-                            .any())
-            h, z = self.rows(qc, vc, a, tc)
-            hf, zf = st["filter_h"].step(h), st["filter_z"].step(z)
-            st["quiet"] = 0 if jump else st["quiet"] + 1
-            hold = int(np.ceil(SETTLING_PERIODS / (FILTER_HZ * self.dt)))
+        # the samples held back (the last two seen) and the new ones, as one record
+        first = not st["started"]
+        Q, V, T = (np.vstack([held, new]) for held, new in
+                   zip(st["held"] or (np.zeros((0, n)),) * 3, (q, v, tau)))
+        # processed now: every sample with a successor, but those processed already
+        start = 0 if first else 1
+        stop = Q.shape[0] - 1
+        if stop <= start:
+            st["held"] = (Q[-2:], V[-2:], T[-2:])
+            return np.zeros((0, self.params.size))
+        k = np.arange(start, stop)
+        # central differences; the record's first sample one-sided, as np.gradient
+        a = (V[k + 1] - V[np.maximum(k - 1, 0)]) / (np.where(k == 0, 1.0, 2.0)[:, None]
+                                                   * self.dt)
+        jumps = np.ones(k.size, bool)  # the first sample: the filters start up
+        later = k > 0
+        jumps[later] = (np.abs(T[k[later]] - T[k[later] - 1])
+                        > self.torque_jump * self.params.robot.torque_limits).any(axis=1)
+        h, z = self.rows(Q[k], V[k], a, T[k])
+        hold = int(np.ceil(self.settling_periods / (self.filter_hz * self.dt)))
+        out = np.empty((k.size, self.params.size))
+        for i in range(k.size):
+            hf, zf = st["filter_h"].step(h[i]), st["filter_z"].step(z[i])
+            st["quiet"] = 0 if jumps[i] else st["quiet"] + 1
             self.update(hf, zf, use=st["quiet"] > hold)
-            out.append(self.phi.copy())
-        return np.array(out).reshape(-1, self.params.size)
+            out[i] = self.phi
+        st["started"] = True
+        st["held"] = (Q[-2:], V[-2:], T[-2:])
+        return out
 
     @property
     def _stream(self) -> dict:
         if "_stream_state" not in self.__dict__:
             self.__dict__["_stream_state"] = {
-                "window": [], "quiet": 0,
-                "filter_h": _LowPass(self.dt), "filter_z": _LowPass(self.dt)}
+                "held": None, "started": False, "quiet": 0,
+                "filter_h": _LowPass(self.dt, self.filter_hz),
+                "filter_z": _LowPass(self.dt, self.filter_hz)}
         return self.__dict__["_stream_state"]
 
 
 class _LowPass:
     """:func:`_low_pass` one sample at a time (started at the first sample)."""
 
-    def __init__(self, dt: float) -> None:
-        w = 2 * np.pi * FILTER_HZ
+    def __init__(self, dt: float, hz: float = FILTER_HZ) -> None:
+        w = 2 * np.pi * hz
         k = 2 / dt
         zeta = FILTER_DAMPING
         a0 = k * k + 2 * zeta * w * k + w * w
@@ -337,8 +400,8 @@ def _clipped(P: np.ndarray, P0: np.ndarray) -> np.ndarray:
     return scaled * np.outer(w, w)
 
 
-def _low_pass(x: np.ndarray, dt: float) -> np.ndarray:
+def _low_pass(x: np.ndarray, dt: float, hz: float = FILTER_HZ) -> np.ndarray:
     """Second-order low-pass (:data:`FILTER_HZ`, :data:`FILTER_DAMPING`, unit DC gain) along
     axis 0, discretised by the bilinear transform, started at the first sample."""
-    f = _LowPass(dt)
+    f = _LowPass(dt, hz)
     return np.array([f.step(xi) for xi in x]).reshape(x.shape)

@@ -41,6 +41,9 @@ import casadi as ca
 from .errors import TimescaleError
 
 ALGORITHMS = ("nominal", "alg1", "alg2")
+#: what a run may name: the secondary loops, and Algorithm 3 (:mod:`timescale.adaptive`),
+#: which runs over Algorithm 2
+RUN_ALGORITHMS = (*ALGORITHMS, "alg3")
 CONFLICT_RULES = ("pareto", "paper")
 
 

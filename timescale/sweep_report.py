@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from .online import ALGORITHMS
+from .online import RUN_ALGORITHMS
 from .sweep_spec import AXES
 
 #: bins of a random axis in the plots, and the fewest samples per bin (a grid axis is
@@ -31,8 +31,8 @@ def _algorithms(columns: dict[str, list], default: str) -> list[str]:
 
 
 def _in_order(algs: np.ndarray) -> list[str]:
-    """The algorithms present, in the order nominal, alg1, alg2."""
-    return sorted(set(algs.tolist()), key=ALGORITHMS.index)
+    """The algorithms present, in the order nominal, alg1, alg2, alg3."""
+    return sorted(set(algs.tolist()), key=RUN_ALGORITHMS.index)
 
 
 def _num(values: list) -> np.ndarray:

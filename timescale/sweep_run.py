@@ -5,6 +5,8 @@ and cached by its content; every case then changes only data of the compiled ste
 the plant (``LoopConfig(parametric_plant=True)``: inertial parameters, friction,
 actuator limits), the gains, the loop's constants and the noise.  The algorithm and
 the delay select one of a few compiled steps, built or loaded once per process.
+Algorithm 3 (``alg3``) runs :func:`timescale.adaptive.run_adaptive` with the base
+scenario's ``[adaptation]``; its step reads the controller's estimated model as data too.
 
 Each case also records its plant's own minimum time on the path: time ratios are
 against that physical limit.  It is the phase-plane sweeps' time
@@ -30,7 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from .scenario import Scenario, build, limits_of, plant_of
+from .scenario import Scenario, adaptation_of, build, limits_of, plant_of
 from .simulation import METRIC_KEYS, run_config
 
 #: base (config, plan) per scenario content, and plant minimum times per plant
@@ -79,8 +81,8 @@ def case_config(scenario: Scenario, case: dict[str, Any]):
     plant = case_plant(scenario, cfg.model, case)
     loop = cfg.loop
     changes = {k: case[k] for k in ("alpha", "beta", "k", "a") if k in case}
-    if "algorithm" in case:
-        changes["kind"] = case["algorithm"]
+    if "algorithm" in case:  # Algorithm 3 runs over Algorithm 2 (run_case)
+        changes["kind"] = "alg2" if case["algorithm"] == "alg3" else case["algorithm"]
     loop = dataclasses.replace(loop, **changes)
     kp = np.full(cfg.n, case["kp"]) if "kp" in case else cfg.gains.kp
     kv = np.full(cfg.n, case["kv"]) if "kv" in case else cfg.gains.kv
@@ -127,7 +129,14 @@ def run_case(scenario: Scenario, case: dict[str, Any], seed: int = 0) -> dict[st
     try:
         cfg, nominal = case_config(scenario, case)
         duration = float(scenario.spec["simulation"]["duration"])
-        _, metrics = run_config(cfg, duration, seed)
+        adaptation = adaptation_of(scenario, case.get("algorithm"))
+        if adaptation is None:
+            _, metrics = run_config(cfg, duration, seed)
+        else:
+            from .adaptive import run_adaptive
+
+            _, metrics, _ = run_adaptive(cfg, nominal.constraints, nominal.grid, adaptation,
+                                         duration, seed)
         out.update({k: metrics.get(k) for k in METRIC_KEYS})
         out["plan_traversal_time"] = None if nominal is None else nominal.traversal_time
         out["plant_min_time"] = plant_min_time(scenario, cfg)

@@ -7,7 +7,8 @@ A spec is a TOML file (see ``models/sweeps/paper-mass.toml``)::
     batch = 25                          # cases per task (optional)
 
     [sample]
-    mode = "grid"                       # every combination; or "random" (count, seed)
+    mode = "grid"                       # every combination; or "random" (count, seed,
+                                        # and cross: axes run with each of their values)
 
     [axes]
     inertia_scale = { from = 0.8, to = 1.5, num = 8 }   # a range (grid: num points)
@@ -15,7 +16,9 @@ A spec is a TOML file (see ``models/sweeps/paper-mass.toml``)::
 
 Each axis value replaces one number of the base scenario for that case
 (:data:`AXES` says which).  In ``"random"`` mode every case draws each axis
-independently: uniformly in a range, or one of a list's values.  A case is keyed by
+independently: uniformly in a range, or one of a list's values; an axis named in
+``[sample] cross`` is not drawn: every draw runs with each of its values (the same
+plants for every algorithm, to compare them case by case).  A case is keyed by
 a hash of the base scenario's content and its own values (:func:`case_key`), so a
 resumed sweep knows which cases it has finished.
 
@@ -38,7 +41,7 @@ import numpy as np
 
 from .data import read_toml
 from .errors import TimescaleError
-from .online import ALGORITHMS
+from .online import RUN_ALGORITHMS
 from .scenario import Scenario, ScenarioError, load_scenario
 
 
@@ -67,7 +70,7 @@ AXES: dict[str, tuple[str, Any, str]] = {
     "noise_q": ("number", _non_negative, "[simulation] noise_q (sampled mode)"),
     "noise_qd": ("number", _non_negative, "[simulation] noise_qd (sampled mode)"),
     "delay": ("bool", None, "[simulation] delay (sampled mode)"),
-    "algorithm": ("choice", ALGORITHMS, "[loop] algorithm"),
+    "algorithm": ("choice", RUN_ALGORITHMS, "[loop] algorithm"),
     "kp": ("number", _positive, "[controller] kp, every joint"),
     "kv": ("number", _non_negative, "[controller] kv, every joint"),
     "alpha": ("number", _non_negative, "[loop] alpha"),
@@ -80,7 +83,7 @@ AXES: dict[str, tuple[str, Any, str]] = {
 SAMPLED_ONLY = ("noise_q", "noise_qd", "delay")
 
 TOP_KEYS = ("name", "description", "scenario", "batch", "sample", "axes")
-SAMPLE_KEYS = {"grid": ("mode",), "random": ("mode", "count", "seed")}
+SAMPLE_KEYS = {"grid": ("mode",), "random": ("mode", "count", "seed", "cross")}
 DEFAULT_BATCH = 25
 MAX_CASES = 10**6
 
@@ -97,12 +100,14 @@ class SweepSpec:
     mode: str
     cases: list[dict[str, Any]]
     batch: int
+    draws: list[int] | None = None
 
     def keys(self) -> list[str]:
         """:func:`case_key` of every case, in order."""
-        random = self.mode == "random"
-        return [case_key(self.scenario, c, i if random else None)
-                for i, c in enumerate(self.cases)]
+        if self.mode != "random":
+            return [case_key(self.scenario, c) for c in self.cases]
+        draws = self.draws if self.draws is not None else range(len(self.cases))
+        return [case_key(self.scenario, c, i) for i, c in zip(draws, self.cases)]
 
 
 def case_key(scenario: Scenario, case: dict[str, Any], draw: int | None = None) -> str:
@@ -292,6 +297,21 @@ def load_sweep_spec(file: str | FilePath) -> SweepSpec:
                         f"1..{MAX_CASES}")
         if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
             raise _fail(name, "[sample] seed", f"is {seed!r}, expected an integer >= 0")
-        cases = _random_cases(axes, count, seed)
+        cross = sample.get("cross", [])
+        if not (isinstance(cross, list) and all(isinstance(c, str) for c in cross)):
+            raise _fail(name, "[sample] cross", f"is {cross!r}, expected a list of axis names")
+        for c in cross:
+            if c not in axes or "values" not in axes[c]:
+                raise _fail(name, "[sample] cross", f"names {c!r}: expected an axis of "
+                            "[axes] given as a list of values")
+        drawn = _random_cases({k: v for k, v in axes.items() if k not in cross}, count, seed)
+        combos = list(itertools.product(*(axes[c]["values"] for c in cross)))
+        if count * len(combos) > MAX_CASES:
+            raise _fail(name, "[sample] cross", f"makes {count * len(combos)} cases, more "
+                        f"than {MAX_CASES}")
+        cases = [{**d, **dict(zip(cross, combo))} for d in drawn for combo in combos]
+        draws = [i for i in range(count) for _ in combos]
+        return SweepSpec(raw["name"], raw.get("description", ""), str(path), scenario, axes,
+                         mode, cases, batch, draws)
     return SweepSpec(raw["name"], raw.get("description", ""), str(path), scenario, axes,
                      mode, cases, batch)
