@@ -203,3 +203,33 @@ def test_alg3_needs_algorithm_2_and_computed_torque():
         with pytest.raises(TimescaleError, match=match):
             run_adaptive(dataclasses.replace(cfg, **change), plan.constraints, plan.grid,
                          Adaptation(), 1.0)
+
+
+def test_over_the_example_sweeps_alg3_beats_alg2_at_the_plants_minimum_time():
+    """Issue 13, over both shipped sweep specs (a subset of each, case by case through the
+    sweep's own runner: the parametric plant, its own minimum time from the phase-plane
+    sweeps): Algorithm 3 reaches the end, never with more path error than Algorithm 2 on
+    the same plant, and within 1.05x of the plant's own minimum time.  Measured over the
+    whole specs (timescale sweep paper-mass / ur5-payload): 36 and 60 plants, none worse,
+    at most 1.006x and 1.011x."""
+    from timescale.sweep_run import run_batch
+    from timescale.sweep_spec import load_sweep_spec
+
+    for name, pick in (("paper-mass", lambda c: round(c["inertia_scale"], 6) in
+                        (0.8, 1.2, 1.5)),
+                       ("ur5-payload", lambda c: c["payload_mass"] > 6.0)):
+        spec = load_sweep_spec(name)
+        keys = spec.keys()
+        chosen = [(k, i, c) for i, (k, c) in enumerate(zip(keys, spec.cases))
+                  if pick(c) and c["algorithm"] in ("alg2", "alg3")][:6]
+        rows = run_batch(spec.scenario, chosen)
+        by_plant: dict = {}
+        for r in rows:
+            plant = tuple(str(r[a]) for a in spec.axes if a != "algorithm")
+            by_plant.setdefault(plant, {})[r["algorithm"]] = r
+        assert len(by_plant) == 3, (name, list(by_plant))
+        for plant, runs in by_plant.items():
+            a2, a3 = runs["alg2"], runs["alg3"]
+            assert a3["error"] is None and a3["reached_end"], (name, plant, a3["end_reason"])
+            assert a3["max_path_error"] <= a2["max_path_error"], (name, plant)
+            assert a3["time_ratio"] <= 1.05, (name, plant, a3["time_ratio"])
