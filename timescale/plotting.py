@@ -3,6 +3,9 @@
 * :func:`plot_plan` - the paper's Figure 3: left, the ``s``-``s'`` diagram with
   the admissible-region boundary (MVC), the switch points and the profile;
   right, the joint torques along ``s`` with their limits.
+* :func:`plot_run` - the paper's panels of a closed-loop run.
+* :func:`plot_adaptation` - Algorithm 2 against Algorithm 3 on one plant: the phase
+  plane with Algorithm 3's re-planned profiles, its estimate converging, path errors.
 """
 
 from __future__ import annotations
@@ -153,6 +156,70 @@ def plot_run(result: Any, file: str | FilePath | None = None, title: str | None 
     end = "not reached" if m["traversal_time"] is None else f"{m['traversal_time']:.3f} s"
     fig.suptitle(title or f"{result.scenario} ({cfg.loop.kind}): max path error "
                  f"{m['max_path_error']:.3g}, traversal time {end}")
+    fig.tight_layout()
+    if file is not None:
+        save_figure(fig, file)
+    return fig
+
+
+def plot_adaptation(alg2: Any, alg3: Any, own_profile: Any = None,
+                    file: str | FilePath | None = None, title: str | None = None):
+    """Algorithm 2 against Algorithm 3 on one plant (two
+    :class:`~timescale.simulation.SimulationResult`, the second with its ``adaptation``
+    log): the references in the ``s``-``s'`` plane with the nominal profile, Algorithm 3's
+    re-planned profiles and (if given) the plant's own minimum-time profile; Algorithm 3's
+    estimate against time; both path errors against time (log scale)."""
+    from .metrics import path_error
+
+    log = alg3.adaptation
+    if log is None:
+        raise TimescaleError("plot_adaptation: the second run holds no adaptation log (run "
+                             "it with Algorithm 3)")
+    plt = _pyplot()
+    fig, (a_pp, a_est, a_pe) = plt.subplots(1, 3, figsize=(15, 4.4))
+    cfg = alg2.config
+    s = cfg.path.grid(800)
+    a_pp.plot(s, cfg.profile.at(s)[0], color="0.55", lw=1.5, label="nominal plan s'_n(s)")
+    if own_profile is not None:
+        a_pp.plot(s, own_profile.sdot(s), color="k", lw=1.0, ls=":",
+                  label="true plant's own minimum time")
+    for i, r in enumerate(log.replans):
+        prof = r["profile"]
+        if prof is None:
+            continue
+        ss = np.linspace(prof.s0, prof.sf, 300)
+        a_pp.plot(ss, prof.sdot(ss), color="C2", lw=0.6, alpha=0.6,
+                  label="Algorithm 3 re-plans" if i == 0 else None)
+    for res, color, label in ((alg2, "C0", "Algorithm 2"), (alg3, "C3", "Algorithm 3")):
+        a_pp.plot(res.record.s, res.record.sdot, color=color, lw=1.3, label=f"{label} s'")
+    a_pp.set_xlabel("s  [path parameter]")
+    a_pp.set_ylabel("ds/dt  [1/s]")
+    a_pp.set_title("phase plane")
+    a_pp.legend(fontsize=7, loc="lower center")
+    t_est = log.t_estimate
+    for j, name in enumerate(log.names):
+        a_est.plot(t_est, log.estimate[:, j], lw=1.1, label=name)
+    for r in log.replans:
+        a_est.axvline(r["t"], color="0.85", lw=0.6, zorder=0)
+    a_est.set_xlim(0, max(float(t_est[-1]) if t_est.size else 1.0, 1e-3))
+    a_est.set_xlabel("t  [s]")
+    a_est.set_ylabel("estimate phi  [scale - 1, or kg, kg m, kg m^2]")
+    a_est.set_title("Algorithm 3's estimate (re-plans: grey lines)")
+    a_est.legend(fontsize=7, loc="best", ncol=2)
+    for res, color, label in ((alg2, "C0", "Algorithm 2"), (alg3, "C3", "Algorithm 3")):
+        pe = np.maximum(path_error(cfg.path, res.record.q, res.record.s), 1e-12)
+        a_pe.semilogy(res.record.t, pe, color=color, lw=1.1,
+                      label=f"{label}: max {pe.max():.2g}")
+    a_pe.set_xlabel("t  [s]")
+    a_pe.set_ylabel("distance to the path  [rad]")
+    a_pe.set_title("path error")
+    a_pe.legend(fontsize=8, loc="lower right")
+    m2, m3 = alg2.metrics, alg3.metrics
+
+    def end(m):
+        return "not reached" if m["traversal_time"] is None else f"{m['traversal_time']:.3f} s"
+    fig.suptitle(title or f"{alg3.scenario}: at the end Algorithm 2 {end(m2)}, Algorithm 3 "
+                 f"{end(m3)}")
     fig.tight_layout()
     if file is not None:
         save_figure(fig, file)

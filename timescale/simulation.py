@@ -39,13 +39,15 @@ METRIC_KEYS = ("reached_end", "end_reason", "traversal_time", "reference_arrival
 
 @dataclass
 class SimulationResult:
-    """A finished run: its config, the nominal plan (if planned), the traces and metrics."""
+    """A finished run: its config, the nominal plan (if planned), the traces and metrics
+    (and for Algorithm 3, its :class:`~timescale.adaptive.AdaptationLog`)."""
 
     scenario: str
     config: LoopConfig
     plan: Plan | None
     record: RunRecord
     metrics: dict[str, Any]
+    adaptation: Any = None  # Algorithm 3's AdaptationLog (estimates, re-plans)
 
     def summary(self) -> dict[str, Any]:
         """The metrics of ``timescale simulate --json``: :data:`METRIC_KEYS`
@@ -116,18 +118,19 @@ def simulate(scenario: Scenario | str | FilePath, algorithm: str | None = None) 
     cfg, plan = build(scenario, algorithm)
     sim = scenario.spec["simulation"]
     adaptation = adaptation_of(scenario, algorithm)
+    log = None
     if adaptation is None:
         record, metrics = run_config(cfg, float(sim["duration"]), sim["seed"])
     else:
         if plan is None:
             raise TimescaleError(f"scenario {scenario.name!r}: Algorithm 3 re-plans, so it "
                                  "needs a planned trajectory, not a hand-made [profile]")
-        record, metrics, _ = run_adaptive(cfg, plan.constraints, plan.grid, adaptation,
-                                          float(sim["duration"]), sim["seed"])
+        record, metrics, log = run_adaptive(cfg, plan.constraints, plan.grid, adaptation,
+                                            float(sim["duration"]), sim["seed"])
     if plan is not None:
         metrics["plan_traversal_time"] = plan.traversal_time
     metrics["algorithm"] = "alg3" if adaptation is not None else cfg.loop.kind
-    return SimulationResult(scenario.name, cfg, plan, record, metrics)
+    return SimulationResult(scenario.name, cfg, plan, record, metrics, log)
 
 
 def execute(plan: Plan, plant, *, algorithm: str = "alg2", kp: float = 2500.0,
