@@ -7,10 +7,12 @@ new plan of the same robot compiles nothing.  Each table is padded to a capacity
 power of two, at least :data:`MIN_CELLS`), the one thing the generated code fixes;
 padding knots lie beyond ``sf`` and are never read (``s`` is clipped to the path).
 
-The lookup is CasADi's binary-search linear interpolant with the grid and the
-values as inputs: over the knots it returns ``k + tau`` (segment index and position
-in it), over the integers ``0..K`` it returns segment ``k``'s coefficients exactly
-(at an integer the interpolation weight is exactly 0).  The step evaluates the same
+The lookup is CasADi's linear interpolant with the grid and the values as inputs
+(read in place by the generated code, not copied): over the knots, by binary search,
+it returns ``k + tau`` (segment index and position in it); over the integers
+``0..K``, an equidistant grid it indexes directly (``lookup_mode`` ``exact``, no
+search), it returns segment ``k``'s coefficients exactly (at an integer the
+interpolation weight is exactly 0).  The step evaluates the same
 cubic pieces as :class:`~timescale.paths.Path` (Horner) and
 :class:`~timescale.profile.PathProfile` (Hermite); the plain-Python twin of the loop
 evaluates those classes themselves, in numpy, so a test comparing the two compares
@@ -30,7 +32,10 @@ from .spline import piece
 
 #: Smallest capacity of a packed table (segments or cells).
 MIN_CELLS = 8
-_OPTS = {"lookup_mode": ["binary"]}
+_SEARCH = {"lookup_mode": ["binary"]}
+#: the integers 0..K are equidistant: cell k is found by ``(x - 0) K / K``, exact for an
+#: integer x (the same cell the binary search finds, without its ~log2 K branches)
+_INDEX = {"lookup_mode": ["exact"]}
 
 
 def capacity(cells: int, minimum: int = MIN_CELLS) -> int:
@@ -55,8 +60,8 @@ def _lookup(s, grid, ints, values, count: int, width: int, cells):
     """SX: index ``k`` of the cell of ``s`` (``cells`` real ones, a symbol) in ``grid`` and
     its ``width`` values; ``ints`` is ``0, 1, ..., count`` (data too: as constants they
     would be written out at every call site of the generated code)."""
-    position = ca.interpolant("position", "linear", [count + 1], 1, _OPTS)
-    table = ca.interpolant("table", "linear", [count + 1], width, _OPTS)
+    position = ca.interpolant("position", "linear", [count + 1], 1, _SEARCH)
+    table = ca.interpolant("table", "linear", [count + 1], width, _INDEX)
     k = ca.fmin(ca.floor(position(s, grid, ints)), cells - 1)
     return k, table(k, ints, ca.vec(values.T))
 
