@@ -38,7 +38,10 @@ from .errors import CompilationError
 #: ``-march=native`` (vector units, fused multiply-add) makes the closed-loop step
 #: about 35 % faster; libraries built with it are keyed to this CPU (see
 #: :func:`cpu_signature`), and a compiler that refuses it is retried without it.
-DEFAULT_CFLAGS = ("-O3", "-march=native", "-fPIC", "-shared")
+#: ``-fno-semantic-interposition`` lets the compiler inline CasADi's helpers
+#: (``casadi_sq``, ``casadi_fmin``, ...), which ``-fPIC`` alone keeps as calls: a call
+#: in the generated straight-line code spills every live floating-point register.
+DEFAULT_CFLAGS = ("-O3", "-march=native", "-fno-semantic-interposition", "-fPIC", "-shared")
 
 #: Counts of what this process did, for tests and reports.
 stats = {"compiled": 0, "loaded_from_cache": 0, "virtual_machine": 0}
@@ -100,10 +103,85 @@ def cpu_signature() -> str:
     return hashlib.sha256((platform.machine() + text).encode()).hexdigest()[:16]
 
 
+#: C helpers of CasADi's generated code replaced by equivalent ones (same results, bit
+#: for bit, for every input): ``(CasADi's text, ours)``, applied where the text is found
+#: (:func:`patch_source`).
+#:
+#: * ``casadi_low``'s binary search (an interpolant's ``lookup_mode`` ``binary``): the
+#:   same cell, the largest ``j <= ng - 2`` with ``grid[j] <= x`` (0 below ``grid[1]``,
+#:   ``ng - 2`` for NaN), found by a fixed number of halvings whose step is a
+#:   conditional move - no data-dependent branch to mispredict;
+#: * ``casadi_fmin`` / ``casadi_fmax``: C99 ``fmin`` / ``fmax`` (as glibc computes them:
+#:   the second operand on a tie, the other operand where one is NaN) written out, so
+#:   the compiler inlines them instead of calling libm.
+SOURCE_PATCHES = (
+    ("""    case 2:
+      {
+        casadi_int start, stop, pivot;
+        if (ng<2 || x<grid[1]) return 0;
+        if (x>grid[ng-1]) return ng-2;
+        start = 0;
+        stop  = ng-1;
+        while (1) {
+          pivot = (stop+start)/2;
+          if (x < grid[pivot]) {
+            if (pivot==stop) return pivot;
+            stop = pivot;
+          } else {
+            if (pivot==start) return pivot;
+            start = pivot;
+          }
+        }
+      }
+""", """    case 2:
+      {
+        const casadi_real* base = grid;
+        casadi_int len = ng-1, half;
+        if (x != x) return ng<2 ? 0 : ng-2;
+        while (len > 1) {
+          half = len/2;
+          base = base[half] <= x ? base + half : base;
+          len -= half;
+        }
+        return base - grid;
+      }
+"""),
+    ("""casadi_real casadi_fmax(casadi_real x, casadi_real y) {
+/* Pre-c99 compatibility */
+#if __STDC_VERSION__ < 199901L
+  return x>y ? x : y;
+#else
+  return fmax(x, y);
+#endif
+}""", """casadi_real casadi_fmax(casadi_real x, casadi_real y) {
+  return (x > y || y != y) ? x : y;
+}"""),
+    ("""casadi_real casadi_fmin(casadi_real x, casadi_real y) {
+/* Pre-c99 compatibility */
+#if __STDC_VERSION__ < 199901L
+  return x<y ? x : y;
+#else
+  return fmin(x, y);
+#endif
+}""", """casadi_real casadi_fmin(casadi_real x, casadi_real y) {
+  return (x < y || y != y) ? x : y;
+}"""),
+)
+
+
+def patch_source(text: str) -> str:
+    """Generated C with :data:`SOURCE_PATCHES` applied (each where its text is found)."""
+    for old, new in SOURCE_PATCHES:
+        text = text.replace(old, new)
+    return text
+
+
 def library_key(functions: Sequence[ca.Function], compiler: str, flags: Sequence[str]) -> str:
-    """SHA-256 of the functions' serialisation, CasADi's version, compiler, flags and CPU."""
+    """SHA-256 of the functions' serialisation, CasADi's version, compiler, flags, CPU and
+    the source patches."""
     h = hashlib.sha256()
     h.update(ca.__version__.encode())
+    h.update(repr(SOURCE_PATCHES).encode())
     h.update(cpu_signature().encode())
     h.update(compiler.encode())
     h.update(" ".join(flags).encode())
@@ -306,6 +384,8 @@ def _build(functions: list[ca.Function], lib: Path, compiler: str, flags: list[s
         for fn in functions:
             gen.add(fn)
         gen.generate(tmp + os.sep)
+        source = Path(tmp) / cname
+        source.write_text(patch_source(source.read_text()))
         batch_c = os.path.join(tmp, "timescale_batch.c")
         with open(batch_c, "w") as fh:
             fh.write(_BATCH_C)
