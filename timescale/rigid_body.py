@@ -29,6 +29,17 @@ from .errors import RobotModelError
 #: Pinocchio joint short names that timescale supports, and what they are.
 _AXES = {"X": (1.0, 0.0, 0.0), "Y": (0.0, 1.0, 0.0), "Z": (0.0, 0.0, 1.0)}
 
+#: A joint placement's rotation entries below this are rounding left by the parser (a
+#: URDF ``rpy`` of ``pi/2`` gives ``cos = 2.2e-16``, not 0): they are set to 0.
+ROTATION_ZERO = 1e-14
+
+
+def _exact_zeros(rotation: np.ndarray) -> np.ndarray:
+    """``rotation`` with the entries under :data:`ROTATION_ZERO` set to 0: an angle of
+    1e-14 rad is no geometry, but a nonzero constant keeps every product with it in
+    the symbolic algorithms (panda: a fifth of the closed-loop step's operations)."""
+    return np.where(np.abs(rotation) < ROTATION_ZERO, 0.0, rotation)
+
 
 @dataclass(frozen=True)
 class TreeJoint:
@@ -138,7 +149,7 @@ class KinematicTree:
                 TreeJoint(
                     name=name,
                     parent=model.parents[i] - 1,
-                    rotation=np.array(placement.rotation),
+                    rotation=_exact_zeros(np.array(placement.rotation)),
                     translation=np.array(placement.translation),
                     kind=kind,
                     axis=axis,
