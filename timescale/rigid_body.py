@@ -34,6 +34,15 @@ _AXES = {"X": (1.0, 0.0, 0.0), "Y": (0.0, 1.0, 0.0), "Z": (0.0, 0.0, 1.0)}
 ROTATION_ZERO = 1e-14
 
 
+def _symmetric(entry) -> ca.SX:
+    """The symmetric 3x3 SX whose entries ``(a, b)``, ``a <= b``, are ``entry(a, b)``."""
+    rows = [[None] * 3 for _ in range(3)]
+    for a in range(3):
+        for b in range(a, 3):
+            rows[a][b] = rows[b][a] = entry(a, b)
+    return ca.vertcat(*(ca.horzcat(*row) for row in rows))
+
+
 def _exact_zeros(rotation: np.ndarray) -> np.ndarray:
     """``rotation`` with the entries under :data:`ROTATION_ZERO` set to 0: an angle of
     1e-14 rad is no geometry, but a nonzero constant keeps every product with it in
@@ -289,6 +298,8 @@ class KinematicTree:
         to the parent frame with ``(R, p)`` directly (no dense 6x6 products):
         ``M' = R M R^T``, ``H' = R H R^T - M' [p]x``,
         ``J' = R J R^T + [p]x H~ - H~^T [p]x - [p]x M' [p]x`` with ``H~ = R H R^T``.
+        The symmetric blocks are computed on and above the diagonal and mirrored, and
+        each joint divides once (by its ``D``), multiplying by the inverse after that.
 
         Args: q, v (n,); tau (n,) N m or N.  Returns: a (n,).
         """
@@ -308,35 +319,41 @@ class KinematicTree:
             IA.append([I6[:3, :3], I6[:3, 3:], I6[3:, 3:]])
             hf, hn = sp.inertia_apply(j.mass, j.com, j.inertia, vi, wi)
             pA.append(list(sp.force_cross(vi, wi, hf, hn)))
-        U, D, uu = [None] * self.n, [None] * self.n, [None] * self.n
+        U, inv, uu = [None] * self.n, [None] * self.n, [None] * self.n
         for i in reversed(range(self.n)):
             j = self.joints[i]
             M, H, J = IA[i]
             ax = ca.DM(j.axis)
             if j.kind == "revolute":  # S = (0, u): U = I S = (H u, J u)
                 Uf, Un = H @ ax, J @ ax
-                D[i] = ca.dot(ax, Un) + j.armature
+                inv[i] = 1 / (ca.dot(ax, Un) + j.armature)
                 uu[i] = tau[i] - ca.dot(ax, pA[i][1])
             else:  # S = (u, 0): U = (M u, H^T u)
                 Uf, Un = M @ ax, H.T @ ax
-                D[i] = ca.dot(ax, Uf) + j.armature
+                inv[i] = 1 / (ca.dot(ax, Uf) + j.armature)
                 uu[i] = tau[i] - ca.dot(ax, pA[i][0])
             U[i] = (Uf, Un)
             if j.parent < 0:
                 continue
-            Ma = M - (Uf @ Uf.T) / D[i]
-            Ha = H - (Uf @ Un.T) / D[i]
-            Ja = J - (Un @ Un.T) / D[i]
+            d = inv[i]
+            Ma = _symmetric(lambda a, b, M=M, Uf=Uf, d=d: M[a, b] - Uf[a] * Uf[b] * d)
+            Ja = _symmetric(lambda a, b, J=J, Un=Un, d=d: J[a, b] - Un[a] * Un[b] * d)
+            Ha = H - Uf @ (Un * d).T
             cv, cw = cbias[i]
-            pf = pA[i][0] + Ma @ cv + Ha @ cw + Uf * (uu[i] / D[i])
-            pn = pA[i][1] + Ha.T @ cv + Ja @ cw + Un * (uu[i] / D[i])
+            ud = uu[i] * d
+            pf = pA[i][0] + Ma @ cv + Ha @ cw + Uf * ud
+            pn = pA[i][1] + Ha.T @ cv + Ja @ cw + Un * ud
             R, p = X[i]
             px = sp.skew(p)
-            Mt = R @ Ma @ R.T
+            RM, RJ = R @ Ma, R @ Ja
+            Mt = _symmetric(lambda a, b, RM=RM, R=R: ca.dot(RM[a, :].T, R[b, :].T))
+            Jt = _symmetric(lambda a, b, RJ=RJ, R=R: ca.dot(RJ[a, :].T, R[b, :].T))
             Ht = R @ Ha @ R.T
-            Jt = R @ Ja @ R.T
-            Hp = Ht - Mt @ px
-            Jp = Jt + px @ Ht - Ht.T @ px - px @ Mt @ px
+            B = Mt @ px
+            A = px @ Ht  # Ht^T [p]x = -A^T
+            pB = px @ B
+            Hp = Ht - B
+            Jp = _symmetric(lambda a, b, Jt=Jt, A=A, pB=pB: Jt[a, b] + A[a, b] + A[b, a] - pB[a, b])
             Pm, Ph, Pj = IA[j.parent]
             IA[j.parent] = [Pm + Mt, Ph + Hp, Pj + Jp]
             ff, fn = sp.force_act(R, p, pf, pn)
@@ -349,7 +366,7 @@ class KinematicTree:
             ai, bi = sp.motion_act_inv(R, p, ap, bp)
             ai, bi = ai + cbias[i][0], bi + cbias[i][1]
             Uf, Un = U[i]
-            qdd[i] = (uu[i] - ca.dot(Uf, ai) - ca.dot(Un, bi)) / D[i]
+            qdd[i] = (uu[i] - ca.dot(Uf, ai) - ca.dot(Un, bi)) * inv[i]
             ax = ca.DM(j.axis)
             if j.kind == "revolute":
                 bi = bi + ax * qdd[i]
