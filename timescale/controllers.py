@@ -12,7 +12,8 @@ reference ``q_r = f(s)``, ``e = q_r - q`` and ``e' = f'(s) s' - q'``:
   ``b2 = H(q) (f'' s'^2 + Kp e + Kv e') + c(q, q') + D q' + g(q)``.
 
 Products ``H w`` come from inverse dynamics without gravity (``ID(q, 0, w)``),
-so no mass matrix is formed.
+so no mass matrix is formed; computed torque's ``b2`` is one inverse-dynamics pass
+with gravity, ``ID(q, q', w) + D q'``, not ``H w + c`` and ``g`` apart.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import casadi as ca
 import numpy as np
 
 from .errors import TimescaleError
@@ -58,7 +60,9 @@ def controller_terms(kind: str, model: Robot, kp, kv, f, fd, fdd, sd, q, v):
 
     Both come from the projection's own function ``(q, q', q'') -> a1..a4``
     (:meth:`timescale.robot.Robot.projection_function`): ``a1(q, w) = H(q) w``,
-    ``a2(q, v, w) = H(q) w + c(q, v)``, ``a3 = D v``, ``a4 = g(q)``.
+    ``a2(q, v, w) = H(q) w + c(q, v)``, ``a3 = D v``, ``a4 = g(q)`` - except computed
+    torque's ``b2 = a2 + a3 + a4``, which is the model's inverse dynamics
+    ``ID(q, v, w) = H w + c + g`` (one pass instead of two) plus ``D v``.
 
     Args:
         kind: ``"computed-torque"`` or ``"feedforward-pd"``.
@@ -72,8 +76,8 @@ def controller_terms(kind: str, model: Robot, kp, kv, f, fd, fdd, sd, q, v):
     ed = fd * sd - v
     if kind == "computed-torque":
         b1 = proj(q, fd, fdd)[0]                                   # H(q) f'
-        _, a2, a3, a4 = proj(q, v, fdd * sd**2 + kp * e + kv * ed)
-        b2 = a2 + a3 + a4                                          # H w + c + D q' + g
+        w = fdd * sd**2 + kp * e + kv * ed
+        b2 = model.functions["inverse_dynamics"](q, v, w) + ca.DM(model.damping) * v  # + D q'
     else:
         a1, a2, a3, a4 = proj(f, fd, fdd)
         b1 = a1                                                    # H(f) f'
