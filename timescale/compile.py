@@ -103,14 +103,18 @@ def cpu_signature() -> str:
     return hashlib.sha256((platform.machine() + text).encode()).hexdigest()[:16]
 
 
-#: C helpers of CasADi's generated code replaced by equivalent ones (same results, bit
-#: for bit, for every input): ``(CasADi's text, ours)``, applied where the text is found
-#: (:func:`patch_source`).
+#: C helpers of CasADi's generated code replaced by equivalent ones: ``(CasADi's text,
+#: ours)``, applied where the text is found (:func:`patch_source`).  Each computes what
+#: CasADi's does, bit for bit, for every input; inlined into a caller, the compiler may
+#: fuse multiply-adds across them differently (``-march=native``), a rounding-level change.
 #:
 #: * ``casadi_low``'s binary search (an interpolant's ``lookup_mode`` ``binary``): the
 #:   same cell, the largest ``j <= ng - 2`` with ``grid[j] <= x`` (0 below ``grid[1]``,
 #:   ``ng - 2`` for NaN), found by a fixed number of halvings whose step is a
 #:   conditional move - no data-dependent branch to mispredict;
+#: * ``casadi_interpn`` in one dimension (every lookup of the closed-loop step): the
+#:   same two weighted rows, ``res = 0; res += (1 - alpha) v_j; res += alpha v_j+1``,
+#:   element by element, without the generic corner loop, work arrays and clearing;
 #: * ``casadi_fmin`` / ``casadi_fmax``: C99 ``fmin`` / ``fmax`` (as glibc computes them:
 #:   the second operand on a tie, the other operand where one is NaN) written out, so
 #:   the compiler inlines them instead of calling libm.
@@ -145,6 +149,27 @@ SOURCE_PATCHES = (
         }
         return base - grid;
       }
+"""),
+    ("""void casadi_interpn(casadi_real* res, casadi_int ndim, const casadi_real* grid, const casadi_int* offset, const casadi_real* values, const casadi_real* x, const casadi_int* lookup_mode, casadi_int m, casadi_int* iw, casadi_real* w) {
+  casadi_real* alpha;
+  casadi_int *index, *corner;
+""", """void casadi_interpn(casadi_real* res, casadi_int ndim, const casadi_real* grid, const casadi_int* offset, const casadi_real* values, const casadi_real* x, const casadi_int* lookup_mode, casadi_int m, casadi_int* iw, casadi_real* w) {
+  casadi_real* alpha;
+  casadi_int *index, *corner;
+  if (ndim == 1) {
+    const casadi_real *g = grid + offset[0], *v0, *v1;
+    casadi_real xi = x ? x[0] : 0, a;
+    casadi_int j = casadi_low(xi, g, offset[1]-offset[0], lookup_mode[0]), i;
+    a = (xi-g[j])/(g[j+1]-g[j]);
+    v0 = values + j*m;
+    v1 = v0 + m;
+    for (i=0; i<m; ++i) {
+      res[i] = 0;
+      res[i] += (1-a)*v0[i];
+      res[i] += a*v1[i];
+    }
+    return;
+  }
 """),
     ("""casadi_real casadi_fmax(casadi_real x, casadi_real y) {
 /* Pre-c99 compatibility */
