@@ -298,8 +298,10 @@ class KinematicTree:
         to the parent frame with ``(R, p)`` directly (no dense 6x6 products):
         ``M' = R M R^T``, ``H' = R H R^T - M' [p]x``,
         ``J' = R J R^T + [p]x H~ - H~^T [p]x - [p]x M' [p]x`` with ``H~ = R H R^T``.
-        The symmetric blocks are computed on and above the diagonal and mirrored, and
-        each joint divides once (by its ``D``), multiplying by the inverse after that.
+        The symmetric blocks are computed on and above the diagonal and mirrored.  (The
+        products with ``1 / D`` stay divisions by ``D``: CasADi rewrites ``x * (1 / D)``
+        to ``x / D``; forcing products, through an ``r = 1 / D`` CasADi cannot see
+        through, made the panda step slower.)
 
         Args: q, v (n,); tau (n,) N m or N.  Returns: a (n,).
         """
