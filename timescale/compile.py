@@ -37,11 +37,14 @@ from .errors import CompilationError
 #: Compiler flags; override with the environment variable TIMESCALE_CFLAGS.
 #: ``-march=native`` (vector units, fused multiply-add) makes the closed-loop step
 #: about 35 % faster; libraries built with it are keyed to this CPU (see
-#: :func:`cpu_signature`), and a compiler that refuses it is retried without it.
+#: :func:`cpu_signature`).
 #: ``-fno-semantic-interposition`` lets the compiler inline CasADi's helpers
 #: (``casadi_sq``, ``casadi_fmin``, ...), which ``-fPIC`` alone keeps as calls: a call
-#: in the generated straight-line code spills every live floating-point register.
+#: in the generated straight-line code spills every live floating-point register.  A
+#: compiler that refuses either is retried without both (:data:`_OPTIONAL_CFLAGS`).
 DEFAULT_CFLAGS = ("-O3", "-march=native", "-fno-semantic-interposition", "-fPIC", "-shared")
+#: flags a build is retried without when it fails (an older compiler, another CPU)
+_OPTIONAL_CFLAGS = ("-march=native", "-fno-semantic-interposition")
 
 #: Counts of what this process did, for tests and reports.
 stats = {"compiled": 0, "loaded_from_cache": 0, "virtual_machine": 0}
@@ -118,6 +121,9 @@ def cpu_signature() -> str:
 #: * ``casadi_fmin`` / ``casadi_fmax``: C99 ``fmin`` / ``fmax`` (as glibc computes them:
 #:   the second operand on a tie, the other operand where one is NaN) written out, so
 #:   the compiler inlines them instead of calling libm.
+_INTERPN = ("void casadi_interpn(casadi_real* res, casadi_int ndim, const casadi_real* grid, "
+            "const casadi_int* offset, const casadi_real* values, const casadi_real* x, "
+            "const casadi_int* lookup_mode, casadi_int m, casadi_int* iw, casadi_real* w) {\n")
 SOURCE_PATCHES = (
     ("""    case 2:
       {
@@ -150,11 +156,9 @@ SOURCE_PATCHES = (
         return base - grid;
       }
 """),
-    ("""void casadi_interpn(casadi_real* res, casadi_int ndim, const casadi_real* grid, const casadi_int* offset, const casadi_real* values, const casadi_real* x, const casadi_int* lookup_mode, casadi_int m, casadi_int* iw, casadi_real* w) {
-  casadi_real* alpha;
+    (_INTERPN + """  casadi_real* alpha;
   casadi_int *index, *corner;
-""", """void casadi_interpn(casadi_real* res, casadi_int ndim, const casadi_real* grid, const casadi_int* offset, const casadi_real* values, const casadi_real* x, const casadi_int* lookup_mode, casadi_int m, casadi_int* iw, casadi_real* w) {
-  casadi_real* alpha;
+""", _INTERPN + """  casadi_real* alpha;
   casadi_int *index, *corner;
   if (ndim == 1) {
     const casadi_real *g = grid + offset[0], *v0, *v1;
@@ -417,8 +421,9 @@ def _build(functions: list[ca.Function], lib: Path, compiler: str, flags: list[s
         partial = lib.with_name(f".{lib.name}.{os.getpid()}.tmp")
         cmd = [compiler, *flags, os.path.join(tmp, cname), batch_c, "-o", str(partial), "-lm"]
         result = subprocess.run(cmd, capture_output=True, text=True)
-        if result.returncode != 0 and "-march=native" in cmd:
-            cmd.remove("-march=native")  # a compiler or CPU without it
+        optional = [f for f in _OPTIONAL_CFLAGS if f in cmd]
+        if result.returncode != 0 and optional:
+            cmd = [f for f in cmd if f not in optional]  # a compiler or CPU without them
             result = subprocess.run(cmd, capture_output=True, text=True)
         if result.returncode != 0:
             partial.unlink(missing_ok=True)
