@@ -102,3 +102,28 @@ def test_c_identifier_is_a_valid_casadi_name():
         x = ca.SX.sym("x")
         ca.Function(f"loop_{ident}", [x], [x * 2])  # must not raise
         assert "__" not in ident and ident[0].isalpha()
+
+
+def test_source_patches_apply_to_this_casadi(tmp_path, monkeypatch):
+    """Each of compile.SOURCE_PATCHES finds its text in this CasADi's generated C (a new
+    CasADi that writes its helpers otherwise would silently lose them: slower, not wrong),
+    and the patched library gives the unpatched one's numbers, NaN and ties included."""
+    x = ca.SX.sym("x")
+    grid, values = ca.SX.sym("g", 5), ca.SX.sym("c", 5)
+    look = ca.interpolant("look", "linear", [5], 1, {"lookup_mode": ["binary"]})
+    fn = ca.Function("patched", [x, grid, values],
+                     [ca.vertcat(look(x, grid, values), ca.fmin(x, 1.0), ca.fmax(x, 1.0),
+                                 ca.fmin(1.0, x), ca.fmax(1.0, x), x**2)])
+    gen = ca.CodeGenerator("patched.c", {"with_header": False})
+    gen.add(fn)
+    gen.generate(str(tmp_path) + os.sep)
+    text = (tmp_path / "patched.c").read_text()
+    assert [old in text for old, _ in tc.SOURCE_PATCHES] == [True] * len(tc.SOURCE_PATCHES)
+    patched = tc.compile_functions([fn], "patched", directory=tmp_path / "a")[0]
+    monkeypatch.setattr(tc, "SOURCE_PATCHES", ())
+    plain = tc.compile_functions([fn], "patched", directory=tmp_path / "b")[0]
+    g, c = np.array([0.0, 1.0, 2.0, 4.0, 8.0]), np.array([3.0, -1.0, 2.0, 5.0, 7.0])
+    for xv in (-1.0, 0.0, 0.5, 1.0, 2.0, 3.0, 7.99, 8.0, 9.0, np.nan, -0.0, np.inf, -np.inf):
+        ours, theirs = (np.array(f(xv, g, c)).ravel() for f in (patched, plain))
+        assert np.array_equal(ours, theirs, equal_nan=True), (xv, ours, theirs)
+        assert np.array_equal(np.signbit(ours), np.signbit(theirs)), (xv, ours, theirs)
