@@ -483,6 +483,12 @@ class RunRecord:
         return arr[:, start] if (w_n, w) == (0, 1) else arr[:, start:start + width]
 
 
+def _has_inputs(cfg: LoopConfig) -> bool:
+    """Whether :func:`disturbance_inputs` can be anything but zeros."""
+    noisy = cfg.mode == "sampled" and (cfg.noise[0] > 0 or cfg.noise[1] > 0)
+    return noisy or cfg.disturbance is not None
+
+
 def disturbance_inputs(cfg: LoopConfig, steps: int, seed: int = 0) -> np.ndarray:
     """Per-step inputs ``w`` (steps, 3n): noise on ``q, q'`` and the torque disturbance."""
     n = cfg.n
@@ -505,19 +511,22 @@ def rollout(cfg: LoopConfig, steps: int, z0: np.ndarray | None = None,
     """
     step = compiled_step(cfg) if step is None else step
     z0 = initial_state(cfg) if z0 is None else np.asarray(z0, float)
-    w = disturbance_inputs(cfg, steps) if w is None else np.ascontiguousarray(w, float)
     p = loop_parameters(cfg)
     if hasattr(step, "scan"):
-        z, y = step.scan(z0, [w, p], steps)
-    else:  # no C compiler: CasADi's VM, one call per step
-        zs, ys, zk = [], [], z0
-        for k in range(steps):
-            zk, yk = step(zk, w[k], p)
-            zk = np.array(zk).reshape(-1)
-            zs.append(zk)
-            ys.append(np.array(yk).reshape(-1))
-        z, y = np.array(zs), np.array(ys)
-    z = np.vstack([z0, z])
+        if w is None and not _has_inputs(cfg):
+            w_in = np.zeros(3 * cfg.n)  # the same input at every step: passed once
+        else:
+            w_in = disturbance_inputs(cfg, steps) if w is None else np.ascontiguousarray(w, float)
+        z, y = step.scan(z0, [w_in, p], steps, with_initial=True)
+        return RunRecord(z[:, 2 * cfg.n + 3], z, y, cfg.n)
+    w = disturbance_inputs(cfg, steps) if w is None else np.ascontiguousarray(w, float)
+    zs, ys, zk = [z0], [], z0  # no C compiler: CasADi's VM, one call per step
+    for k in range(steps):
+        zk, yk = step(zk, w[k], p)
+        zk = np.array(zk).reshape(-1)
+        zs.append(zk)
+        ys.append(np.array(yk).reshape(-1))
+    z, y = np.array(zs), np.array(ys)
     return RunRecord(z[:, 2 * cfg.n + 3], z, y, cfg.n)
 
 

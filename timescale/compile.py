@@ -288,13 +288,19 @@ class NativeBatch:
         self.out_sizes = [fn.nnz_out(j) for j in range(self.n_out)]
         self.name = name
 
-    def _run(self, initial: np.ndarray | None, inputs: Sequence, n: int) -> list:
+    def _run(self, initial: np.ndarray | None, inputs: Sequence, n: int,
+             with_initial: bool = False) -> list:
         Int = ctypes.c_longlong
         outs = [np.empty((n, k)) for k in self.out_sizes]
+        ptrs = [o.ctypes.data for o in outs]
+        if with_initial:  # the states from row 1 of an (n + 1)-row array, row 0 the first
+            outs[0] = np.empty((n + 1, self.out_sizes[0]))
+            outs[0][0] = initial
+            ptrs[0] = outs[0].ctypes.data + outs[0].strides[0]
         arrays = list(inputs) if initial is None else [initial, *inputs]
         in_ptr = (ctypes.c_void_p * self.n_in)(*[a.ctypes.data for a in arrays])
         in_stride = (Int * self.n_in)(*[0 if a.ndim == 1 else a.shape[1] for a in arrays])
-        out_ptr = (ctypes.c_void_p * self.n_out)(*[o.ctypes.data for o in outs])
+        out_ptr = (ctypes.c_void_p * self.n_out)(*ptrs)
         out_stride = (Int * self.n_out)(*self.out_sizes)
         if initial is None:
             flag = self._batch(self._eval, self._work, Int(n), Int(self.n_in), in_ptr, in_stride,
@@ -319,18 +325,21 @@ class NativeBatch:
         """
         return self._run(None, inputs, n_points)
 
-    def scan(self, initial: np.ndarray, inputs: Sequence, n_steps: int) -> list:
+    def scan(self, initial: np.ndarray, inputs: Sequence, n_steps: int,
+             with_initial: bool = False) -> list:
         """Run the recurrence ``state, outputs = f(state, inputs_p)`` for ``n_steps`` steps.
 
         Args:
             initial: the first state (size of input 0).
             inputs: per input 1..n_in-1, a C-contiguous array (n_steps, size) or (size,).
+            with_initial: output 0 gets ``initial`` as its first row (n_steps + 1 rows).
         Returns:
             per output, an array (n_steps, size); output 0 holds the states after each step.
         """
         if self.in_sizes[0] != self.out_sizes[0]:
             raise CompilationError(f"{self.name}: state input and output differ in size")
-        return self._run(np.ascontiguousarray(initial, dtype=float), inputs, n_steps)
+        return self._run(np.ascontiguousarray(initial, dtype=float), inputs, n_steps,
+                         with_initial)
 
 
 def compile_functions(
