@@ -37,8 +37,14 @@ from .errors import CompilationError
 #: Compiler flags; override with the environment variable TIMESCALE_CFLAGS.
 #: ``-march=native`` (vector units, fused multiply-add) makes the closed-loop step
 #: about 35 % faster; libraries built with it are keyed to this CPU (see
-#: :func:`cpu_signature`), and a compiler that refuses it is retried without it.
-DEFAULT_CFLAGS = ("-O3", "-march=native", "-fPIC", "-shared")
+#: :func:`cpu_signature`).
+#: ``-fno-semantic-interposition`` lets the compiler inline CasADi's helpers
+#: (``casadi_sq``, ``casadi_fmin``, ...), which ``-fPIC`` alone keeps as calls: a call
+#: in the generated straight-line code spills every live floating-point register.  A
+#: compiler that refuses either is retried without both (:data:`_OPTIONAL_CFLAGS`).
+DEFAULT_CFLAGS = ("-O3", "-march=native", "-fno-semantic-interposition", "-fPIC", "-shared")
+#: flags a build is retried without when it fails (an older compiler, another CPU)
+_OPTIONAL_CFLAGS = ("-march=native", "-fno-semantic-interposition")
 
 #: Counts of what this process did, for tests and reports.
 stats = {"compiled": 0, "loaded_from_cache": 0, "virtual_machine": 0}
@@ -100,10 +106,111 @@ def cpu_signature() -> str:
     return hashlib.sha256((platform.machine() + text).encode()).hexdigest()[:16]
 
 
+#: C helpers of CasADi's generated code replaced by equivalent ones: ``(CasADi's text,
+#: ours)``, applied where the text is found (:func:`patch_source`).  Each computes what
+#: CasADi's does, bit for bit, for every input; inlined into a caller, the compiler may
+#: fuse multiply-adds across them differently (``-march=native``), a rounding-level change.
+#:
+#: * ``casadi_low``'s binary search (an interpolant's ``lookup_mode`` ``binary``): the
+#:   same cell, the largest ``j <= ng - 2`` with ``grid[j] <= x`` (0 below ``grid[1]``,
+#:   ``ng - 2`` for NaN), found by a fixed number of halvings whose step is a
+#:   conditional move - no data-dependent branch to mispredict;
+#: * ``casadi_interpn`` in one dimension (every lookup of the closed-loop step): the
+#:   same two weighted rows, ``res = 0; res += (1 - alpha) v_j; res += alpha v_j+1``,
+#:   element by element, without the generic corner loop, work arrays and clearing;
+#: * ``casadi_fmin`` / ``casadi_fmax``: C99 ``fmin`` / ``fmax`` (as glibc computes them:
+#:   the second operand on a tie, the other operand where one is NaN) written out, so
+#:   the compiler inlines them instead of calling libm.
+_INTERPN = ("void casadi_interpn(casadi_real* res, casadi_int ndim, const casadi_real* grid, "
+            "const casadi_int* offset, const casadi_real* values, const casadi_real* x, "
+            "const casadi_int* lookup_mode, casadi_int m, casadi_int* iw, casadi_real* w) {\n")
+SOURCE_PATCHES = (
+    ("""    case 2:
+      {
+        casadi_int start, stop, pivot;
+        if (ng<2 || x<grid[1]) return 0;
+        if (x>grid[ng-1]) return ng-2;
+        start = 0;
+        stop  = ng-1;
+        while (1) {
+          pivot = (stop+start)/2;
+          if (x < grid[pivot]) {
+            if (pivot==stop) return pivot;
+            stop = pivot;
+          } else {
+            if (pivot==start) return pivot;
+            start = pivot;
+          }
+        }
+      }
+""", """    case 2:
+      {
+        const casadi_real* base = grid;
+        casadi_int len = ng-1, half;
+        if (x != x) return ng<2 ? 0 : ng-2;
+        while (len > 1) {
+          half = len/2;
+          base = base[half] <= x ? base + half : base;
+          len -= half;
+        }
+        return base - grid;
+      }
+"""),
+    (_INTERPN + """  casadi_real* alpha;
+  casadi_int *index, *corner;
+""", _INTERPN + """  casadi_real* alpha;
+  casadi_int *index, *corner;
+  if (ndim == 1) {
+    const casadi_real *g = grid + offset[0], *v0, *v1;
+    casadi_real xi = x ? x[0] : 0, a;
+    casadi_int j = casadi_low(xi, g, offset[1]-offset[0], lookup_mode[0]), i;
+    a = (xi-g[j])/(g[j+1]-g[j]);
+    v0 = values + j*m;
+    v1 = v0 + m;
+    for (i=0; i<m; ++i) {
+      res[i] = 0;
+      res[i] += (1-a)*v0[i];
+      res[i] += a*v1[i];
+    }
+    return;
+  }
+"""),
+    ("""casadi_real casadi_fmax(casadi_real x, casadi_real y) {
+/* Pre-c99 compatibility */
+#if __STDC_VERSION__ < 199901L
+  return x>y ? x : y;
+#else
+  return fmax(x, y);
+#endif
+}""", """casadi_real casadi_fmax(casadi_real x, casadi_real y) {
+  return (x > y || y != y) ? x : y;
+}"""),
+    ("""casadi_real casadi_fmin(casadi_real x, casadi_real y) {
+/* Pre-c99 compatibility */
+#if __STDC_VERSION__ < 199901L
+  return x<y ? x : y;
+#else
+  return fmin(x, y);
+#endif
+}""", """casadi_real casadi_fmin(casadi_real x, casadi_real y) {
+  return (x < y || y != y) ? x : y;
+}"""),
+)
+
+
+def patch_source(text: str) -> str:
+    """Generated C with :data:`SOURCE_PATCHES` applied (each where its text is found)."""
+    for old, new in SOURCE_PATCHES:
+        text = text.replace(old, new)
+    return text
+
+
 def library_key(functions: Sequence[ca.Function], compiler: str, flags: Sequence[str]) -> str:
-    """SHA-256 of the functions' serialisation, CasADi's version, compiler, flags and CPU."""
+    """SHA-256 of the functions' serialisation, CasADi's version, compiler, flags, CPU and
+    the source patches."""
     h = hashlib.sha256()
     h.update(ca.__version__.encode())
+    h.update(repr(SOURCE_PATCHES).encode())
     h.update(cpu_signature().encode())
     h.update(compiler.encode())
     h.update(" ".join(flags).encode())
@@ -181,13 +288,19 @@ class NativeBatch:
         self.out_sizes = [fn.nnz_out(j) for j in range(self.n_out)]
         self.name = name
 
-    def _run(self, initial: np.ndarray | None, inputs: Sequence, n: int) -> list:
+    def _run(self, initial: np.ndarray | None, inputs: Sequence, n: int,
+             with_initial: bool = False) -> list:
         Int = ctypes.c_longlong
         outs = [np.empty((n, k)) for k in self.out_sizes]
+        ptrs = [o.ctypes.data for o in outs]
+        if with_initial:  # the states from row 1 of an (n + 1)-row array, row 0 the first
+            outs[0] = np.empty((n + 1, self.out_sizes[0]))
+            outs[0][0] = initial
+            ptrs[0] = outs[0].ctypes.data + outs[0].strides[0]
         arrays = list(inputs) if initial is None else [initial, *inputs]
         in_ptr = (ctypes.c_void_p * self.n_in)(*[a.ctypes.data for a in arrays])
         in_stride = (Int * self.n_in)(*[0 if a.ndim == 1 else a.shape[1] for a in arrays])
-        out_ptr = (ctypes.c_void_p * self.n_out)(*[o.ctypes.data for o in outs])
+        out_ptr = (ctypes.c_void_p * self.n_out)(*ptrs)
         out_stride = (Int * self.n_out)(*self.out_sizes)
         if initial is None:
             flag = self._batch(self._eval, self._work, Int(n), Int(self.n_in), in_ptr, in_stride,
@@ -212,18 +325,21 @@ class NativeBatch:
         """
         return self._run(None, inputs, n_points)
 
-    def scan(self, initial: np.ndarray, inputs: Sequence, n_steps: int) -> list:
+    def scan(self, initial: np.ndarray, inputs: Sequence, n_steps: int,
+             with_initial: bool = False) -> list:
         """Run the recurrence ``state, outputs = f(state, inputs_p)`` for ``n_steps`` steps.
 
         Args:
             initial: the first state (size of input 0).
             inputs: per input 1..n_in-1, a C-contiguous array (n_steps, size) or (size,).
+            with_initial: output 0 gets ``initial`` as its first row (n_steps + 1 rows).
         Returns:
             per output, an array (n_steps, size); output 0 holds the states after each step.
         """
         if self.in_sizes[0] != self.out_sizes[0]:
             raise CompilationError(f"{self.name}: state input and output differ in size")
-        return self._run(np.ascontiguousarray(initial, dtype=float), inputs, n_steps)
+        return self._run(np.ascontiguousarray(initial, dtype=float), inputs, n_steps,
+                         with_initial)
 
 
 def compile_functions(
@@ -306,14 +422,17 @@ def _build(functions: list[ca.Function], lib: Path, compiler: str, flags: list[s
         for fn in functions:
             gen.add(fn)
         gen.generate(tmp + os.sep)
+        source = Path(tmp) / cname
+        source.write_text(patch_source(source.read_text()))
         batch_c = os.path.join(tmp, "timescale_batch.c")
         with open(batch_c, "w") as fh:
             fh.write(_BATCH_C)
         partial = lib.with_name(f".{lib.name}.{os.getpid()}.tmp")
         cmd = [compiler, *flags, os.path.join(tmp, cname), batch_c, "-o", str(partial), "-lm"]
         result = subprocess.run(cmd, capture_output=True, text=True)
-        if result.returncode != 0 and "-march=native" in cmd:
-            cmd.remove("-march=native")  # a compiler or CPU without it
+        optional = [f for f in _OPTIONAL_CFLAGS if f in cmd]
+        if result.returncode != 0 and optional:
+            cmd = [f for f in cmd if f not in optional]  # a compiler or CPU without them
             result = subprocess.run(cmd, capture_output=True, text=True)
         if result.returncode != 0:
             partial.unlink(missing_ok=True)
