@@ -188,3 +188,25 @@ def test_physical_makes_the_payload_a_rigid_body_within_its_radius():
         assert np.linalg.norm(b.lever) <= 0.2 * (1 + 1e-9)
         assert np.linalg.eigvalsh(b.inertia).min() >= -1e-12
         assert np.all(out >= pm.lower - 1e-12) and np.all(out <= pm.upper + 1e-12)
+
+
+def test_held_torque_pairs_the_difference_with_the_zero_order_hold():
+    """The paper's sampled experiment (h = 17 ms, torque held over each sample, masses
+    +10 % / +5 %, friction 1.5x): pairing the central difference of q' with the mean of the
+    two held torques estimates the first link's scale within 5e-3 of +0.10 (measured
+    4.3e-3); pairing it with the sample's own torque, as a continuous record would be,
+    misses by 1.1e-2."""
+    from timescale.estimation import ParameterMap, RecursiveEstimator
+    from timescale.scenario import build, load_scenario
+    from timescale.simulation import run_config
+
+    cfg, _ = build(load_scenario("paper-experiment"))
+    rec, _ = run_config(cfg, 4.0)
+    pm = ParameterMap.of(cfg.model, friction=True)
+    errors = {}
+    for held in (False, True):
+        est = RecursiveEstimator(pm, cfg.dt, filter_hz=0.2 / cfg.dt, torque_jump=0.1,
+                                 held_torque=held)
+        est.feed(rec.q[:-1], rec.qd[:-1], rec.tau)
+        errors[held] = abs(est.phi[0] - 0.10)
+    assert errors[True] <= 5e-3 and errors[True] < 0.5 * errors[False], errors

@@ -69,6 +69,8 @@ from .regressor import inertial_parameters
 
 #: cells of a re-plan's profile table, per cell of the plan's grid (crossings add cells)
 PROFILE_CAPACITY_FACTOR = 2
+#: the estimator's low-pass corner (Hz) unless the loop samples slower than five times it
+DEFAULT_FILTER_HZ = 50.0
 
 
 @dataclass(frozen=True)
@@ -85,7 +87,8 @@ class Adaptation:
         noise_std: the torque noise the estimator expects (N m).
         replan_change: re-plan when the estimate has moved by more than this many prior
             standard deviations (any entry) since the last re-plan.
-        filter_hz, torque_jump: the estimator's low-pass corner (Hz) and the torque step
+        filter_hz, torque_jump: the estimator's low-pass corner (Hz; default 50 Hz, or a
+            fifth of the loop's sampling rate where that is lower) and the torque step
             (fraction of the limit) after which it holds off
             (:class:`~timescale.estimation.RecursiveEstimator`).  Higher than the
             estimator's defaults (20 Hz, 0.02), which suit a noisy measured ``q'``: an
@@ -102,16 +105,21 @@ class Adaptation:
     friction: bool = False
     noise_std: float = 0.05
     replan_change: float = 1e-3
-    filter_hz: float = 50.0
+    filter_hz: float | None = None
     torque_jump: float = 0.1
 
     def __post_init__(self) -> None:
         for name, lo in (("period", 0.0), ("noise_std", 0.0), ("replan_change", 0.0),
-                         ("payload_radius", 0.0), ("filter_hz", 0.0), ("torque_jump", 0.0)):
+                         ("payload_radius", 0.0), ("torque_jump", 0.0)):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > lo):
                 raise TimescaleError(f"adaptation {name} = {value!r}: expected a finite "
                                      f"number > {lo:g}")
+        if self.filter_hz is not None and not (
+                isinstance(self.filter_hz, (int, float)) and math.isfinite(self.filter_hz)
+                and self.filter_hz > 0):
+            raise TimescaleError(f"adaptation filter_hz = {self.filter_hz!r}: expected a "
+                                 "finite corner frequency > 0 (Hz)")
         if not (isinstance(self.headroom, (int, float)) and 0 < self.headroom <= 1):
             raise TimescaleError(f"adaptation headroom = {self.headroom!r}: expected a factor "
                                  "in (0, 1] on the torque limits")
@@ -219,8 +227,10 @@ def run_adaptive(cfg: LoopConfig, constraints: PathConstraints, grid: int,
     cfg = adaptive_config(cfg, grid)
     n, dt = cfg.n, cfg.dt
     pmap = adaptation.parameter_map(cfg.model)
-    est = RecursiveEstimator(pmap, dt, adaptation.noise_std, adaptation.filter_hz,
-                             adaptation.torque_jump)
+    corner = (min(DEFAULT_FILTER_HZ, 0.2 / dt) if adaptation.filter_hz is None
+              else float(adaptation.filter_hz))
+    est = RecursiveEstimator(pmap, dt, adaptation.noise_std, corner, adaptation.torque_jump,
+                             held_torque=cfg.mode == "sampled")
     replanner = Replanner(constraints, grid, adaptation.headroom)
     total = int(math.ceil(duration / dt - 1e-9))
     chunk = max(1, int(round(adaptation.period / dt)))

@@ -219,7 +219,9 @@ class RecursiveEstimator:
     low-pass corner), ``torque_jump`` and ``settling_periods`` (the hold-off after a
     torque step) trade delay for noise: the defaults suit a noisy measured ``q'``; an
     on-line loop that must act within tens of milliseconds on clean data takes a higher
-    corner (:class:`timescale.adaptive.Adaptation`).
+    corner (:class:`timescale.adaptive.Adaptation`).  ``held_torque``: each sample's
+    torque was held until the next (a digital controller): :meth:`feed` pairs the central
+    difference of ``q'`` with the mean of the two torques held over its window.
     """
 
     params: ParameterMap
@@ -228,6 +230,7 @@ class RecursiveEstimator:
     filter_hz: float = FILTER_HZ
     torque_jump: float = TORQUE_JUMP
     settling_periods: float = SETTLING_PERIODS
+    held_torque: bool = False
     phi: np.ndarray = field(init=False)
     P: np.ndarray = field(init=False)
     updates: int = field(default=0, init=False)
@@ -343,7 +346,10 @@ class RecursiveEstimator:
         later = k > 0
         jumps[later] = (np.abs(T[k[later]] - T[k[later] - 1])
                         > self.torque_jump * self.params.robot.torque_limits).any(axis=1)
-        h, z = self.rows(Q[k], V[k], a, T[k])
+        # the torque behind the central difference: the sample's, or under a zero-order
+        # hold (a digital controller) the mean of the two held over its window
+        torque = 0.5 * (T[np.maximum(k - 1, 0)] + T[k]) if self.held_torque else T[k]
+        h, z = self.rows(Q[k], V[k], a, torque)
         hold = int(np.ceil(self.settling_periods / (self.filter_hz * self.dt)))
         out = np.empty((k.size, self.params.size))
         for i in range(k.size):

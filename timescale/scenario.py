@@ -48,7 +48,7 @@ SCHEMA: dict[str, dict[str, tuple[tuple, bool, Any]]] = {
                    "scales": ((bool,), False, True), "payload_max": (NUM, False, 0.0),
                    "payload_radius": (NUM, False, 0.2), "friction": ((bool,), False, False),
                    "noise_std": (NUM, False, 0.05), "replan_change": (NUM, False, 1e-3),
-                   "filter_hz": (NUM, False, 50.0), "torque_jump": (NUM, False, 0.1)},
+                   "filter_hz": (NUM, False, None), "torque_jump": (NUM, False, 0.1)},
     "simulation": {"mode": ((str,), False, "continuous"), "dt": (NUM, True, None),
                    "substeps": ((int,), False, 4), "duration": (NUM, True, None),
                    "delay": ((bool,), False, False), "noise_q": (NUM, False, 0.0),
