@@ -149,8 +149,10 @@ def test_paper_case_alg3_at_the_minimum_time_on_the_path():
     pe3 = _brute_path_error(cfg.path, rec3.q).max()
     pe2 = _brute_path_error(cfg.path, rec2.q).max()
     assert pe3 <= 2e-3 and pe3 <= pe2, (pe3, pe2)
-    # the estimate is the plant's: both scales +5 %
-    assert np.allclose(log.estimate[-1], 0.05, atol=5e-4)
+    # the estimate is the plant's: both scales +5 %, no added friction (it has the model's)
+    final = dict(zip(log.names, log.estimate[-1]))
+    assert np.allclose([final["scale_joint1"], final["scale_joint2"]], 0.05, atol=5e-4)
+    assert abs(final["friction_joint1"]) <= 1e-4 and abs(final["friction_joint2"]) <= 1e-4
     # the torque the plant got stayed in its limits (clipped there) and the commanded one too
     assert (np.abs(rec3.tau_cmd) <= cfg.plant.torque_limits * (1 + 1e-9)).all()
 
@@ -211,7 +213,7 @@ def test_over_the_example_sweeps_alg3_beats_alg2_at_the_plants_minimum_time():
     sweeps): Algorithm 3 reaches the end, never with more path error than Algorithm 2 on
     the same plant, and within 1.05x of the plant's own minimum time.  Measured over the
     whole specs (timescale sweep paper-mass / ur5-payload): 36 and 60 plants, none worse,
-    at most 1.006x and 1.011x."""
+    at most 1.006x and 1.006x."""
     from timescale.sweep_run import run_batch
     from timescale.sweep_spec import load_sweep_spec
 

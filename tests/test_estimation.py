@@ -210,3 +210,20 @@ def test_held_torque_pairs_the_difference_with_the_zero_order_hold():
         est.feed(rec.q[:-1], rec.qd[:-1], rec.tau)
         errors[held] = abs(est.phi[0] - 0.10)
     assert errors[True] <= 5e-3 and errors[True] < 0.5 * errors[False], errors
+
+
+def test_at_bounds_names_what_the_box_holds():
+    """``ParameterMap.at_bounds``: a payload mass at payload_max and a centre of mass on the
+    radius are named; a payload inside both, or of no mass, is not."""
+    from timescale.estimation import ParameterMap
+
+    pm = ParameterMap.of(load_robot("ur5"), scales=False, payload_max=10.0, payload_radius=0.2)
+    k = pm.names.index("payload_m")
+    phi = np.zeros(pm.size)
+    assert pm.at_bounds(phi) == []
+    phi[k], phi[k + 2] = 5.0, 5.0 * 0.05
+    assert pm.at_bounds(phi) == []
+    phi[k], phi[k + 2] = 10.0, 10.0 * 0.2
+    assert pm.at_bounds(phi) == ["payload_m", "payload_radius"]
+    lab = ParameterMap.of(load_robot("lab2"))
+    assert lab.at_bounds(lab.upper.copy()) == list(lab.names)

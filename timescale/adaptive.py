@@ -83,7 +83,10 @@ class Adaptation:
         scales: estimate an inertia scale per link; ``payload_max`` (kg) > 0: estimate a
             payload on the last link (mass, centre of mass within ``payload_radius`` m,
             inertia); ``friction``: an added viscous friction per joint
-            (:meth:`~timescale.estimation.ParameterMap.of`).
+            (:meth:`~timescale.estimation.ParameterMap.of`; on by default: an unmodelled
+            friction error otherwise lands in the inertias - measured, ur5 with damping
+            2.0 against the model's 0.5: 1.46x its minimum time and a negative payload
+            inertia, against 1.002x with it).
         noise_std: the torque noise the estimator expects (N m).
         replan_change: re-plan when the estimate has moved by more than this many prior
             standard deviations (any entry) since the last re-plan.
@@ -102,7 +105,7 @@ class Adaptation:
     scales: bool = True
     payload_max: float = 0.0
     payload_radius: float = 0.2
-    friction: bool = False
+    friction: bool = True
     noise_std: float = 0.05
     replan_change: float = 1e-3
     filter_hz: float | None = None
@@ -179,14 +182,29 @@ class AdaptationLog:
     estimate: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
     replans: list[dict] = field(default_factory=list)
 
-    def summary(self) -> dict:
-        final = self.estimate[-1] if self.estimate.size else np.zeros(len(self.names))
+    def summary(self, params: ParameterMap | None = None) -> dict:
+        """``estimate``: the model the controller ended with (the last estimate made a rigid
+        body); ``raw_estimate``: the filter's own; ``at_bounds``: the entries of the model
+        held at their box or the payload's radius, where the true error may lie beyond
+        what the estimator can represent (then ``warnings`` says so)."""
+        raw = self.estimate[-1] if self.estimate.size else np.zeros(len(self.names))
+        adopted = raw if params is None else params.physical(raw.copy())
         walls = [r["wall"] for r in self.replans]
-        return {"estimate": dict(zip(self.names, map(float, final))),
-                "replans": len(self.replans),
-                "replan_wall_median": float(np.median(walls)) if walls else None,
-                "replan_wall_max": float(np.max(walls)) if walls else None,
-                "replans_kept_previous": sum(r["profile"] is None for r in self.replans)}
+        bounds = [] if params is None else params.at_bounds(adopted)
+        out = {"estimate": dict(zip(self.names, map(float, adopted))),
+               "raw_estimate": dict(zip(self.names, map(float, raw))),
+               "at_bounds": bounds,
+               "replans": len(self.replans),
+               "replan_wall_median": float(np.median(walls)) if walls else None,
+               "replan_wall_max": float(np.max(walls)) if walls else None,
+               "replans_kept_previous": sum(r["profile"] is None for r in self.replans),
+               "warnings": []}
+        if bounds:
+            out["warnings"].append(
+                f"the estimate ends at its bounds ({', '.join(bounds)}): the model error may "
+                "be larger than [adaptation] lets the estimator represent (payload_max, "
+                "payload_radius, the scales' range) - widen them")
+        return out
 
 
 def adaptive_config(cfg: LoopConfig, grid: int) -> LoopConfig:
@@ -288,7 +306,7 @@ def run_adaptive(cfg: LoopConfig, constraints: PathConstraints, grid: int,
     est_all = np.vstack(estimates) if estimates else np.zeros((0, pmap.size))
     log.estimate = est_all
     log.t_estimate = dt * np.arange(est_all.shape[0])
-    metrics["adaptation"] = log.summary()
+    metrics["adaptation"] = log.summary(pmap)
     return record, metrics, log
 
 

@@ -373,6 +373,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
         plot_run(result, args.plot)
     summary, m = result.summary(), result.metrics
+    for warning in m.get("adaptation", {}).get("warnings", []):
+        print(f"warning: {warning}", file=sys.stderr)
     lines = [f"{result.scenario} ({m.get('algorithm', result.config.loop.kind)}): "
              f"{m['end_reason']}"]
     lines += [f"  {key:<20} {summary[key]}" for key in summary]

@@ -175,6 +175,27 @@ class ParameterMap:
         """Its viscous friction (n,)."""
         return self.robot.damping + self.b_d @ phi
 
+    def at_bounds(self, phi: np.ndarray, tol: float = 1e-6) -> list[str]:
+        """What of ``phi`` sits on its bounds (within ``tol`` of the box's width): a scale or
+        a friction at either end of its box, the payload's mass at ``payload_max``, and
+        ``payload_radius`` when its centre of mass lies on that radius (a payload of no
+        mass is not at a bound)."""
+        width = self.upper - self.lower
+        out = []
+        for i, name in enumerate(self.names):
+            if name.startswith(("scale_", "friction_")):
+                if min(phi[i] - self.lower[i], self.upper[i] - phi[i]) <= tol * width[i]:
+                    out.append(name)
+            elif name == "payload_m" and self.upper[i] - phi[i] <= tol * width[i]:
+                out.append(name)
+        if "payload_m" in self.names:
+            k = self.names.index("payload_m")
+            m = phi[k]
+            if m > 1e-9 and (np.linalg.norm(phi[k + 1:k + 4]) / m
+                             >= self.payload_radius * (1 - tol)):
+                out.append("payload_radius")
+        return out
+
     def physical(self, phi: np.ndarray) -> np.ndarray:
         """``phi`` in its box, with the payload made a rigid body within ``payload_radius``
         of the last joint's frame: its centre of mass ``c = (m c) / m`` at most that far

@@ -46,7 +46,7 @@ SCHEMA: dict[str, dict[str, tuple[tuple, bool, Any]]] = {
     # Algorithm 3 (timescale.adaptive.Adaptation): read when [loop] algorithm = "alg3"
     "adaptation": {"period": (NUM, False, 0.05), "headroom": (NUM, False, 0.995),
                    "scales": ((bool,), False, True), "payload_max": (NUM, False, 0.0),
-                   "payload_radius": (NUM, False, 0.2), "friction": ((bool,), False, False),
+                   "payload_radius": (NUM, False, 0.2), "friction": ((bool,), False, True),
                    "noise_std": (NUM, False, 0.05), "replan_change": (NUM, False, 1e-3),
                    "filter_hz": (NUM, False, None), "torque_jump": (NUM, False, 0.1)},
     "simulation": {"mode": ((str,), False, "continuous"), "dt": (NUM, True, None),
