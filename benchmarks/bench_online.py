@@ -15,7 +15,9 @@ a 5 % inertia error and computed torque):
   and (ii) our generated-C rollout (one call); steps per second, real-time factor
   (simulated / wall time), and the ratio to (i); and (iii) the same
   rollout in sampled mode, a 1 kHz digital controller (torque held over the
-  millisecond, the plant integrated by one RK4 step).
+  millisecond, the plant integrated by one RK4 step); and (iv) Algorithm 3 on the same
+  plant (the C loop with its model as data; the estimator and a re-plan every 50 ms in
+  Python between its calls), over the run until the robot is at the end.
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ import numpy as np
 import pinocchio as pin
 
 from timescale import load_path, load_robot
+from timescale.adaptive import Adaptation, run_adaptive
 from timescale.closed_loop import LoopConfig, compiled_step, initial_state, rollout
 from timescale.compile import compile_functions, native_batch
 from timescale.controllers import Gains, controller_terms
@@ -225,10 +228,16 @@ def main() -> None:
         t = time.perf_counter()
         rollout(sampled, steps, step=step_s)
         s_time = time.perf_counter() - t
+        # Algorithm 3: the same C loop with the model as data, the estimator and a
+        # re-plan every 50 ms between its calls (the run ends when the robot is at the end)
+        run_adaptive(cfg, p.constraints, p.grid, Adaptation(), 0.1)
+        t = time.perf_counter()
+        rec3, _, _ = run_adaptive(cfg, p.constraints, p.grid, Adaptation(), SECONDS)
+        a3 = (time.perf_counter() - t, rec3.t.size - 1)
         py_steps = steps if name == "lab2" else steps // 5
         py_time = python_loop(cfg, py_steps) * steps / py_steps
         user_time = user_loop(cfg, py_steps) * steps / py_steps
-        rows_loop.append((name, user_time, py_time, c_time, s_time))
+        rows_loop.append((name, user_time, py_time, c_time, s_time, a3))
     print("| robot | Algorithm 2 step, C from C | from Python | ratio | export-c ts_step "
           "(path + profile lookup, controller, bounds, Alg. 2) |")
     print("|---|---:|---:|---:|---:|")
@@ -239,13 +248,17 @@ def main() -> None:
     print(f"| robot | closed loop {SECONDS:g} s at {1 / DT:g} Hz | steps/s | real-time factor "
           "| ratio |")
     print("|---|---|---:|---:|---:|")
-    for name, user, py, c, sampled in rows_loop:
+    for name, user, py, c, sampled, (a3_wall, a3_steps) in rows_loop:
         for label, wall in (("Python + Pinocchio, by hand (tables, no CasADi)", user),
                             ("Python + Pinocchio, timescale's path/profile per call", py),
                             ("timescale generated C", c),
                             ("timescale generated C, sampled 1 kHz", sampled)):
             print(f"| {name} | {label} | {steps / wall:,.0f} | {SECONDS / wall:,.1f} | "
                   f"{user / wall:.1f}× |")
+        rate = a3_steps / a3_wall
+        print(f"| {name} | Algorithm 3: generated C, estimator and re-plans (50 ms) in "
+              f"Python between calls | {rate:,.0f} | {rate * DT:,.1f} | "
+              f"{rate / (steps / user):.1f}× |")
 
 
 if __name__ == "__main__":
