@@ -420,6 +420,8 @@ def _clipped(P: np.ndarray, P0: np.ndarray) -> np.ndarray:
     ``P0``, to 1: the covariance never exceeds the prior."""
     w = np.sqrt(np.diag(P0))
     scaled = P / np.outer(w, w)
+    if np.abs(scaled).sum(axis=1).max() <= 1.0:  # Gershgorin: every eigenvalue <= 1
+        return P
     vals, vecs = np.linalg.eigh(scaled)
     if vals.max() <= 1.0:
         return P
