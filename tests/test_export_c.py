@@ -83,3 +83,49 @@ def test_cli_export_c(tmp_path):
     assert res.returncode == 2
     assert res.stderr.startswith("error:") and "x.npz" in res.stderr
     assert len(res.stderr.strip().splitlines()) == 1
+
+
+def test_exported_model_as_data_takes_an_estimate(tmp_path):
+    """``export-c --algorithm alg3``: the exported step reads its controller model as data;
+    ``ts_set_model`` with a 5 %-heavier model's parameters gives the Python loop run with
+    that model (1e-10), and refuses a massless link or a NaN (returns -1)."""
+    from timescale.closed_loop import model_parameters
+
+    robot = load_robot("lab2")
+    p = plan(robot, load_path("paper-ellipse"))
+    file = tmp_path / "plan.npz"
+    p.trajectory.save(file)
+    res = subprocess.run([sys.executable, "-m", "timescale", "export-c", str(file), "--out",
+                          str(tmp_path / "out"), "--kp", "81", "--kv", "18", "--dt", "0.01",
+                          "--algorithm", "alg3"], capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr
+    header = (tmp_path / "out" / "timescale_online.h").read_text()
+    assert "int ts_set_model(const double *model);" in header
+    exe = tmp_path / "driver"
+    subprocess.run(["gcc", "-std=c99", "-pedantic", "-O2", "-I", str(tmp_path / "out"), "-o",
+                    str(exe), str(Path(__file__).parent / "c" / "export_model_driver.c"),
+                    str(tmp_path / "out" / "timescale_online.c"), "-lm"], check=True,
+                   capture_output=True)
+    heavier = robot.with_scaled_inertia([1.05, 1.05])
+    cfg = config_from_file(file, "computed-torque", Gains.of(81.0, 18.0, 2),
+                           SecondaryLoop("alg2"), 0.01)
+    cfg = dataclasses.replace(cfg, plant=heavier, model_parameters=model_parameters(heavier))
+    steps = int(1.3 * p.traversal_time / cfg.dt)
+    ref = reference_run(cfg, steps)
+    n = cfg.n
+    rows = np.column_stack([ref.q[:-1], ref.qd[:-1], np.full(steps, cfg.dt)])
+    text = " ".join(repr(float(v)) for v in model_parameters(heavier)) + "\n" + "\n".join(
+        " ".join(repr(float(v)) for v in r) for r in rows) + "\n"
+    out = subprocess.run([str(exe)], input=text, capture_output=True, text=True, check=True)
+    lines = [[float(v) for v in line.split()] for line in out.stdout.splitlines()]
+    assert lines[0] == [0.0]
+    got = np.array(lines[2:])
+    assert np.abs(got[:, 1:4] - ref.z[1:, 2 * n:2 * n + 3]).max() <= 1e-10
+    tau = ref.tau_cmd
+    assert np.abs(got[:, 5:5 + n] - tau).max() <= 1e-10 * max(1.0, np.abs(tau).max())
+    for bad in (0, 3):  # a massless first link, a NaN centre of mass
+        model = model_parameters(heavier)
+        model[bad] = 0.0 if bad == 0 else np.nan
+        text = " ".join(repr(float(v)) for v in model) + "\n"
+        out = subprocess.run([str(exe)], input=text, capture_output=True, text=True)
+        assert out.stdout.splitlines()[0] == "-1"

@@ -173,7 +173,9 @@ def _parser() -> argparse.ArgumentParser:
                     help="proportional gain(s), one or one per joint (default 2500)")
     ex.add_argument("--kv", default="100", metavar="KV[,..]",
                     help="derivative gain(s) (default 100)")
-    ex.add_argument("--algorithm", choices=["nominal", "alg1", "alg2"], default="alg2")
+    ex.add_argument("--algorithm", choices=["nominal", "alg1", "alg2", "alg3"], default="alg2",
+                    help="alg3: Algorithm 2 with the controller's model as data, which "
+                         "ts_set_model replaces (an estimator beside it: not exported)")
     ex.add_argument("--alpha", type=float, default=20.0)
     ex.add_argument("--beta", type=float, default=1.0)
     ex.add_argument("--k", type=float, default=4.0)
@@ -394,9 +396,20 @@ def _cmd_export_c(args: argparse.Namespace) -> int:
             raise TimescaleError(f"--{what} {text!r}: expected numbers separated by "
                                  "commas") from None
     kp, kv = numbers(args.kp, "kp"), numbers(args.kv, "kv")
-    loop = SecondaryLoop(args.algorithm, args.alpha, args.beta, args.k, args.a, args.conflict)
+    adaptive = args.algorithm == "alg3"
+    loop = SecondaryLoop("alg2" if adaptive else args.algorithm, args.alpha, args.beta, args.k,
+                         args.a, args.conflict)
     cfg = config_from_file(args.plan, args.controller, lambda n: Gains.of(kp, kv, n), loop,
                            args.dt)
+    if adaptive:
+        import dataclasses
+
+        from .closed_loop import model_parameters
+
+        if args.controller != "computed-torque":
+            raise TimescaleError("--algorithm alg3 adapts the computed-torque controller, "
+                                 f"not {args.controller!r}")
+        cfg = dataclasses.replace(cfg, model_parameters=model_parameters(cfg.model))
     written = export_c(cfg, args.out)
     return _report(args, written, [f"wrote {written['source']} and {written['header']} "
                                    f"({written['parameters']} doubles of plan data, "

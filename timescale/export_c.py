@@ -111,15 +111,37 @@ void ts_init(ts_state *state);
 
 /* One sample: measured q, q' (TS_N each), the sample period dt (s) - returns the status. */
 int ts_step(ts_state *state, const double *q, const double *qd, double dt, ts_output *out);
-
+{model_api}
 #endif
+"""
+
+_MODEL_API = """
+/* The controller's model as data (exported with --algorithm alg3: Algorithm 2 whose model
+ * an estimator beside it may replace at any sample).  TS_MODEL_PARAMETERS doubles: per link,
+ * in joint order, its mass (kg), centre of mass (3, m, in the joint frame) and inertia
+ * about it (xx, xy, xz, yy, yz, zz; kg m^2), then the viscous friction per joint.  Returns
+ * 0, or -1 (and keeps the model it had) if a value is not finite or a mass not > 0. */
+#define TS_MODEL_PARAMETERS {m}
+int ts_set_model(const double *model);
+"""
+
+_MODEL_WRAPPER = """
+int ts_set_model(const double *model) {{
+  int i;
+  for (i = 0; i < TS_MODEL_PARAMETERS; ++i)
+    if (!isfinite(model[i])) return -1;
+  for (i = 0; i < {links}; ++i)
+    if (!(model[10 * i] > 0.0)) return -1;
+  for (i = 0; i < TS_MODEL_PARAMETERS; ++i) TS_P[{offset} + i] = model[i];
+  return 0;
+}}
 """
 
 _WRAPPER = """
 /* ---- the wrapper: static work arrays, the plan as data, the interface ---- */
 #include "timescale_online.h"
 
-static const double TS_P[{np}] = {{
+static {const}double TS_P[{np}] = {{
 {data}
 }};
 static const casadi_real *ts_arg[{sz_arg}];
@@ -177,11 +199,17 @@ def export_c(cfg: LoopConfig, out_dir: str | FilePath) -> dict[str, Any]:
     data = "\n".join(textwrap.wrap(", ".join(repr(float(v)) for v in p), 96,
                                    initial_indent="  ", subsequent_indent="  "))
     sd0 = float(initial_state(cfg)[2 * cfg.n + 1])
+    model = cfg.model_parameters is not None
+    m = 0 if not model else int(np.asarray(cfg.model_parameters).size)
     header = _HEADER.format(what=cfg.name, robot=cfg.model.name, path=cfg.path.name,
                             controller=cfg.controller, algorithm=_describe(cfg), n=cfg.n,
-                            s0=cfg.path.s0, sf=cfg.path.sf, sd0=sd0)
+                            s0=cfg.path.s0, sf=cfg.path.sf, sd0=sd0,
+                            model_api=_MODEL_API.format(m=m) if model else "")
     wrapper = _WRAPPER.format(np=p.size, data=data, sz_arg=fn.sz_arg(), sz_res=fn.sz_res(),
-                              sz_iw=max(fn.sz_iw(), 1), sz_w=max(fn.sz_w(), 1), sd0=sd0)
+                              sz_iw=max(fn.sz_iw(), 1), sz_w=max(fn.sz_w(), 1), sd0=sd0,
+                              const="" if model else "const ")
+    if model:  # the model is the last block of the step's data (loop_parameters)
+        wrapper += _MODEL_WRAPPER.format(links=cfg.n, offset=p.size - m)
     source = out / "timescale_online.c"
     try:
         (out / "timescale_online.h").write_text(header)
@@ -234,5 +262,6 @@ def config_from_file(file: str | FilePath, controller: str, gains: Any, loop: An
 
 def _describe(cfg: LoopConfig) -> str:
     lp = cfg.loop
+    model = "" if cfg.model_parameters is None else ", the model as data (ts_set_model)"
     return (f"{lp.kind} (alpha {lp.alpha:g}, beta {lp.beta:g}, k {lp.k:g}, a {lp.a:g}, "
-            f"conflict {lp.conflict})")
+            f"conflict {lp.conflict}){model}")
