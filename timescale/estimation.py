@@ -50,7 +50,7 @@ the data do not excite (``P / lambda`` grows without bound when the robot stops,
   torque above :data:`TORQUE_JUMP` of its limit, samples do not update (measured on
   lab2 at +28 % mass: the reference's arrival alone moved a converged scale by 2.6 %).
 
-``q''`` is not measured: :meth:`RecursiveEstimator.run` differentiates the measured
+``q''`` is not measured: :meth:`RecursiveEstimator.feed` differentiates the measured
 ``q'`` and low-passes both sides of the (linear) regression equation with the same
 second-order filter, so that the filter lag cancels and the differencing noise is cut
 above :data:`FILTER_HZ`.
@@ -312,37 +312,26 @@ class RecursiveEstimator:
         """Feed a record sampled every ``dt``: ``q, v, tau`` (N, n) measured positions,
         velocities and applied torques.  Returns the estimate after each sample (N, m).
 
-        ``q''`` is the central difference of ``v`` (an off-line record; on-line, the
-        backward one); both sides of ``z = H phi`` are low-passed with the same filter
-        (module doc)."""
-        q, v, tau = (np.atleast_2d(np.asarray(x, float)) for x in (q, v, tau))
-        if not (q.shape == v.shape == tau.shape and q.shape[1] == self.params.robot.n):
-            raise TimescaleError(f"run: q, v, tau must be (N, {self.params.robot.n}) each, "
-                                 f"got {q.shape}, {v.shape}, {tau.shape}")
-        a = np.gradient(v, self.dt, axis=0)
-        h, z = self.rows(q, v, a, tau)
-        hf, zf = _low_pass(h, self.dt, self.filter_hz), _low_pass(z, self.dt, self.filter_hz)
-        limit = self.params.robot.torque_limits
-        jump = np.zeros(len(a), bool)
-        jump[0] = True  # the filters start up from the first sample
-        jump[1:] = (np.abs(np.diff(tau, axis=0)) > self.torque_jump * limit).any(axis=1)
-        hold = int(np.ceil(self.settling_periods / (self.filter_hz * self.dt)))
-        quiet = np.convolve(jump, np.ones(hold + 1), mode="full")[:len(a)] == 0
-        out = np.empty((len(a), self.params.size))
-        for k in range(len(a)):
-            self.update(hf[k], zf[k], use=bool(quiet[k]))
-            out[k] = self.phi
-        return out
+        :meth:`feed` of the whole record, its last sample included (``q''`` there the
+        backward difference, as ``np.gradient``'s), with the filters started afresh at
+        its first sample; the estimate itself carries over from earlier calls."""
+        self._reset_stream()
+        try:
+            return self.feed(q, v, tau, last=True)
+        finally:
+            self._reset_stream()
 
-
-    def feed(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
-        """On-line :meth:`run`: feed the next samples (N, n) of a stream, in pieces of any
-        length; returns the estimate after each sample processed (N, m).
+    def feed(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray,
+             last: bool = False) -> np.ndarray:
+        """Feed the next samples (N, n) of a stream, in pieces of any length; returns the
+        estimate after each sample processed (N, m).
 
         Sample ``k`` is processed when sample ``k + 1`` arrives (its ``q''`` is the central
-        difference, as in :meth:`run`): the estimate lags the stream by one sample, and
-        the pieces fed so far give exactly :meth:`run`'s estimates on the whole record
-        but its last sample.  The filters and the hold-off carry over between pieces."""
+        difference of the measured ``q'``; the stream's first sample one-sided): the
+        estimate lags the stream by one sample.  ``last``: the stream ends with this piece,
+        and its last sample is processed too (the backward difference).  Both sides of
+        ``z = H phi`` are low-passed with the same filter (module doc); the filters and the
+        hold-off carry over between pieces."""
         q, v, tau = (np.atleast_2d(np.asarray(x, float)) for x in (q, v, tau))
         n = self.params.robot.n
         if not (q.shape == v.shape == tau.shape and q.shape[1] == n):
@@ -353,23 +342,27 @@ class RecursiveEstimator:
         first = not st["started"]
         Q, V, T = (np.vstack([held, new]) for held, new in
                    zip(st["held"] or (np.zeros((0, n)),) * 3, (q, v, tau)))
-        # processed now: every sample with a successor, but those processed already
+        if last and Q.shape[0] < 2:
+            raise TimescaleError(f"run: a record of {Q.shape[0]} sample(s): expected at least "
+                                 "2 (q'' is a difference of q')")
+        # processed now: every sample with a successor (and the last one at the end), but
+        # those processed already
         start = 0 if first else 1
-        stop = Q.shape[0] - 1
+        stop = Q.shape[0] if last else Q.shape[0] - 1
         if stop <= start:
             st["held"] = (Q[-2:], V[-2:], T[-2:])
             return np.zeros((0, self.params.size))
         k = np.arange(start, stop)
-        # central differences; the record's first sample one-sided, as np.gradient
-        a = (V[k + 1] - V[np.maximum(k - 1, 0)]) / (np.where(k == 0, 1.0, 2.0)[:, None]
-                                                   * self.dt)
+        # central differences; one-sided at the record's ends, as np.gradient
+        ahead, behind = np.minimum(k + 1, Q.shape[0] - 1), np.maximum(k - 1, 0)
+        a = (V[ahead] - V[behind]) / ((ahead - behind)[:, None] * self.dt)
         jumps = np.ones(k.size, bool)  # the first sample: the filters start up
         later = k > 0
         jumps[later] = (np.abs(T[k[later]] - T[k[later] - 1])
                         > self.torque_jump * self.params.robot.torque_limits).any(axis=1)
         # the torque behind the central difference: the sample's, or under a zero-order
         # hold (a digital controller) the mean of the two held over its window
-        torque = 0.5 * (T[np.maximum(k - 1, 0)] + T[k]) if self.held_torque else T[k]
+        torque = 0.5 * (T[behind] + T[k]) if self.held_torque else T[k]
         h, z = self.rows(Q[k], V[k], a, torque)
         hold = int(np.ceil(self.settling_periods / (self.filter_hz * self.dt)))
         out = np.empty((k.size, self.params.size))
@@ -382,6 +375,9 @@ class RecursiveEstimator:
         st["held"] = (Q[-2:], V[-2:], T[-2:])
         return out
 
+    def _reset_stream(self) -> None:
+        self.__dict__.pop("_stream_state", None)
+
     @property
     def _stream(self) -> dict:
         if "_stream_state" not in self.__dict__:
@@ -393,7 +389,9 @@ class RecursiveEstimator:
 
 
 class _LowPass:
-    """:func:`_low_pass` one sample at a time (started at the first sample)."""
+    """Second-order low-pass (:data:`FILTER_HZ` by default, :data:`FILTER_DAMPING`, unit DC
+    gain), discretised by the bilinear transform, one sample at a time (started at the
+    first sample)."""
 
     def __init__(self, dt: float, hz: float = FILTER_HZ) -> None:
         w = 2 * np.pi * hz
@@ -427,10 +425,3 @@ def _clipped(P: np.ndarray, P0: np.ndarray) -> np.ndarray:
         return P
     scaled = (vecs * np.minimum(vals, 1.0)) @ vecs.T
     return scaled * np.outer(w, w)
-
-
-def _low_pass(x: np.ndarray, dt: float, hz: float = FILTER_HZ) -> np.ndarray:
-    """Second-order low-pass (:data:`FILTER_HZ`, :data:`FILTER_DAMPING`, unit DC gain) along
-    axis 0, discretised by the bilinear transform, started at the first sample."""
-    f = _LowPass(dt, hz)
-    return np.array([f.step(xi) for xi in x]).reshape(x.shape)
