@@ -103,7 +103,7 @@ def test_exported_model_as_data_takes_an_estimate(tmp_path):
     assert "int ts_set_model(const double *model);" in header
     exe = tmp_path / "driver"
     subprocess.run(["gcc", "-std=c99", "-pedantic", "-O2", "-I", str(tmp_path / "out"), "-o",
-                    str(exe), str(Path(__file__).parent / "c" / "export_model_driver.c"),
+                    str(exe), str(DRIVER),
                     str(tmp_path / "out" / "timescale_online.c"), "-lm"], check=True,
                    capture_output=True)
     heavier = robot.with_scaled_inertia([1.05, 1.05])

@@ -64,10 +64,21 @@ def plot_plan(plan: Any, file: str | FilePath | None = None, title: str | None =
     ax2.set_ylabel("tau_i / tau_max_i")
     ax2.set_title("joint torques (limits dashed)")
     ax2.legend(loc="best", fontsize=7, ncol=2)
+    return _finished(fig, file)
+
+
+def _finished(fig, file: str | FilePath | None):
+    """Lay ``fig`` out, save it to ``file`` if given; return it."""
     fig.tight_layout()
     if file is not None:
         save_figure(fig, file)
     return fig
+
+
+def _end_time(metrics: dict) -> str:
+    """When the robot reached the end, for a title."""
+    t = metrics["traversal_time"]
+    return "not reached" if t is None else f"{t:.3f} s"
 
 
 def save_figure(fig, file: str | FilePath) -> None:
@@ -153,13 +164,9 @@ def plot_run(result: Any, file: str | FilePath | None = None, title: str | None 
     a_pe.set_ylabel("distance to the path")
     a_pe.set_title("path error")
     m = result.metrics
-    end = "not reached" if m["traversal_time"] is None else f"{m['traversal_time']:.3f} s"
-    fig.suptitle(title or f"{result.scenario} ({cfg.loop.kind}): max path error "
-                 f"{m['max_path_error']:.3g}, traversal time {end}")
-    fig.tight_layout()
-    if file is not None:
-        save_figure(fig, file)
-    return fig
+    fig.suptitle(title or f"{result.scenario} ({m.get('algorithm', cfg.loop.kind)}): max path "
+                 f"error {m['max_path_error']:.3g}, traversal time {_end_time(m)}")
+    return _finished(fig, file)
 
 
 def plot_adaptation(alg2: Any, alg3: Any, own_profile: Any = None,
@@ -214,13 +221,6 @@ def plot_adaptation(alg2: Any, alg3: Any, own_profile: Any = None,
     a_pe.set_ylabel("distance to the path  [rad]")
     a_pe.set_title("path error")
     a_pe.legend(fontsize=8, loc="lower right")
-    m2, m3 = alg2.metrics, alg3.metrics
-
-    def end(m):
-        return "not reached" if m["traversal_time"] is None else f"{m['traversal_time']:.3f} s"
-    fig.suptitle(title or f"{alg3.scenario}: at the end Algorithm 2 {end(m2)}, Algorithm 3 "
-                 f"{end(m3)}")
-    fig.tight_layout()
-    if file is not None:
-        save_figure(fig, file)
-    return fig
+    fig.suptitle(title or f"{alg3.scenario}: at the end Algorithm 2 "
+                 f"{_end_time(alg2.metrics)}, Algorithm 3 {_end_time(alg3.metrics)}")
+    return _finished(fig, file)

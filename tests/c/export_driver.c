@@ -1,9 +1,16 @@
-/* Test driver for the exported on-line step (tests/test_export_c.py): reads q, qd, dt per
- * sample from stdin, prints status, s, sdot, xf, sddot and tau per line. */
+/* Test driver for the exported on-line step (tests/test_export_c.py).  With the model as
+ * data (TS_MODEL_PARAMETERS defined), it first reads that many doubles and prints what
+ * ts_set_model returned.  Then it reads q, qd, dt per sample from stdin and prints the
+ * initial state, then status, s, sdot, xf, sddot and tau per line. */
 #include <stdio.h>
 #include "timescale_online.h"
 int main(void) {
   ts_state st; ts_output out; double q[TS_N], qd[TS_N], dt; int i;
+#ifdef TS_MODEL_PARAMETERS
+  double model[TS_MODEL_PARAMETERS];
+  for (i = 0; i < TS_MODEL_PARAMETERS; ++i) if (scanf("%lf", &model[i]) != 1) return 1;
+  printf("%d\n", ts_set_model(model));
+#endif
   ts_init(&st);
   printf("%.17g %.17g %.17g\n", st.s, st.sdot, st.xf);
   while (1) {
