@@ -39,7 +39,7 @@ import casadi as ca
 import numpy as np
 
 from .compile import c_identifier, compile_functions, native_batch
-from .controllers import Gains, controller_terms
+from .controllers import Gains, ModelFunctions, controller_terms
 from .errors import TimescaleError
 from .loop_data import ProfileData, SplineData, capacity, spline_of
 from .online import SecondaryLoop, bounds_reference, bounds_sx
@@ -320,20 +320,16 @@ def _unpack(cfg: LoopConfig, p: ca.SX):
 
 def controller_model(cfg: LoopConfig, parameters=None):
     """What :func:`~timescale.controllers.controller_terms` reads the model from: the
-    robot, or its parametric projection at ``parameters`` ((theta, D): SX views of the
-    step's data, or ``cfg.model_parameters``'s numbers by default)."""
+    robot, or :meth:`~timescale.controllers.ModelFunctions.parametric` at ``parameters``
+    ((theta, D): SX views of the step's data, or ``cfg.model_parameters``'s numbers by
+    default)."""
     if cfg.model_parameters is None:
         return cfg.model
     if parameters is None:
         m = cfg.model.tree.LINK_PARAMETERS * cfg.n
         mp = np.asarray(cfg.model_parameters, float)
         parameters = (ca.DM(mp[:m]), ca.DM(mp[m:]))
-    proj = cfg.model.parametric_projection_function()
-    theta, damping = parameters
-
-    def projection(q, w1, w2):
-        return proj(q, w1, w2, theta, damping)
-    return projection
+    return ModelFunctions.parametric(cfg.model, *parameters)
 
 
 # -- the symbolic step ----------------------------------------------------------------

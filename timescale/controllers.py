@@ -54,7 +54,34 @@ class Gains:
         return cls(*out)
 
 
-def controller_terms(kind: str, model: Robot | Callable, kp, kv, f, fd, fdd, sd, q, v):
+@dataclass(frozen=True)
+class ModelFunctions:
+    """What the controllers read of a model: its projection function ``(q, q', q'') ->
+    a1..a4`` (:meth:`timescale.robot.Robot.projection_function`) and its inverse dynamics
+    with friction, ``(q, q', q'') -> H q'' + c + g + D q'`` (SX or numbers alike)."""
+
+    projection: Callable
+    inverse_dynamics: Callable
+
+    @classmethod
+    def of(cls, robot: Robot) -> ModelFunctions:
+        """A robot's own (compiled-in) functions."""
+        damping = ca.DM(robot.damping)
+        rnea = robot.functions["inverse_dynamics"]
+        return cls(robot.projection_function(), lambda q, v, a: rnea(q, v, a) + damping * v)
+
+    @classmethod
+    def parametric(cls, robot: Robot, theta, damping) -> ModelFunctions:
+        """The functions of ``robot``'s kinematic tree at the inertial parameters ``theta``
+        and friction ``damping`` (symbols of a step's data, or numbers): a model that
+        changes at run time (Algorithm 3's estimate)."""
+        proj = robot.parametric_projection_function()
+        tree = robot.tree.parametric(theta)
+        return cls(lambda q, w1, w2: proj(q, w1, w2, theta, damping),
+                   lambda q, v, a: tree.rnea(q, v, a) + damping * v)
+
+
+def controller_terms(kind: str, model: Robot | ModelFunctions, kp, kv, f, fd, fdd, sd, q, v):
     """``b1, b2`` (n,) of eq. (5) from the reference ``f(s), f'(s), f''(s)``, the path speed
     ``s'`` and the measured ``q, q'`` (SX or numbers alike).
 
@@ -66,26 +93,20 @@ def controller_terms(kind: str, model: Robot | Callable, kp, kv, f, fd, fdd, sd,
 
     Args:
         kind: ``"computed-torque"`` or ``"feedforward-pd"``.
-        model: the controller's (nominal) robot model, or its projection function
-            ``(q, q', q'') -> a1..a4`` itself (a parametric model at given parameters:
-            :meth:`timescale.robot.Robot.parametric_projection_function`).
+        model: the controller's (nominal) robot model, or its :class:`ModelFunctions`
+            (a parametric model at given parameters: :meth:`ModelFunctions.parametric`).
         kp, kv: the diagonal gains (n,).
     """
     if kind not in CONTROLLERS:
         raise TimescaleError(f"controller {kind!r}: expected one of {', '.join(CONTROLLERS)}")
-    proj = model.projection_function() if isinstance(model, Robot) else model
+    fns = ModelFunctions.of(model) if isinstance(model, Robot) else model
     e = f - q
     ed = fd * sd - v
     if kind == "computed-torque":
-        b1 = proj(q, fd, fdd)[0]                                   # H(q) f'
-        w = fdd * sd**2 + kp * e + kv * ed
-        if isinstance(model, Robot):
-            b2 = model.functions["inverse_dynamics"](q, v, w) + ca.DM(model.damping) * v
-        else:  # a projection function alone (a parametric model): H w + c, D q', g
-            _, a2, a3, a4 = proj(q, v, w)
-            b2 = a2 + a3 + a4
+        b1 = fns.projection(q, fd, fdd)[0]                         # H(q) f'
+        b2 = fns.inverse_dynamics(q, v, fdd * sd**2 + kp * e + kv * ed)  # H w + c + g + D q'
     else:
-        a1, a2, a3, a4 = proj(f, fd, fdd)
+        a1, a2, a3, a4 = fns.projection(f, fd, fdd)
         b1 = a1                                                    # H(f) f'
         b2 = a2 * sd**2 + a3 * sd + a4 + kp * e + kv * ed
     return b1, b2
