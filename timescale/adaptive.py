@@ -46,26 +46,17 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .admissibility import SubGrid
-from .closed_loop import (
-    LoopConfig,
-    RunRecord,
-    compiled_step,
-    disturbance_inputs,
-    initial_state,
-    model_parameters,
-    reference_run,
-    rollout,
-)
+from .closed_loop import LoopConfig, RunRecord, model_parameters
 from .constraints import PathConstraints
 from .errors import TimescaleError
 from .estimation import ParameterMap, RecursiveEstimator
 from .loop_data import capacity
-from .metrics import run_ended, run_metrics
 from .phase_plane import InfeasiblePathError, _grid, _solve, zero_inertia_points
 from .profile import PathProfile
 from .projection import ProjectedDynamics
 from .reference_profile import ReferenceProfile
 from .regressor import inertial_parameters
+from .simulation import run_config
 
 #: cells of a re-plan's profile table, per cell of the plan's grid (crossings add cells)
 PROFILE_CAPACITY_FACTOR = 2
@@ -240,8 +231,6 @@ def run_adaptive(cfg: LoopConfig, constraints: PathConstraints, grid: int,
         against the latest re-plan's mean speed) with the adaptation's summary under
         ``"adaptation"``, and the log.
     """
-    if not (isinstance(duration, (int, float)) and math.isfinite(duration) and duration > 0):
-        raise TimescaleError(f"duration {duration!r}: expected a finite time > 0 (s)")
     cfg = adaptive_config(cfg, grid)
     n, dt = cfg.n, cfg.dt
     pmap = adaptation.parameter_map(cfg.model)
@@ -250,37 +239,25 @@ def run_adaptive(cfg: LoopConfig, constraints: PathConstraints, grid: int,
     est = RecursiveEstimator(pmap, dt, adaptation.noise_std, corner, adaptation.torque_jump,
                              held_torque=cfg.mode == "sampled")
     replanner = Replanner(constraints, grid, adaptation.headroom)
-    total = int(math.ceil(duration / dt - 1e-9))
-    chunk = max(1, int(round(adaptation.period / dt)))
-    w_all = disturbance_inputs(cfg, total, seed)
-    z = initial_state(cfg)
-    step = None if twin else compiled_step(cfg)
     limits = cfg.model.torque_limits
-    zs, ys, estimates = [z[None, :]], [], []
+    estimates = []
     last_phi = est.phi.copy()
     log = AdaptationLog(pmap.names)
-    done = 0
-    while done < total:
-        steps = min(chunk, total - done)
-        w = w_all[done:done + steps]
-        rec = (reference_run(cfg, steps, z, w) if twin
-               else rollout(cfg, steps, z, w, step=step))
-        zs.append(rec.z[1:])
-        ys.append(rec.y)
-        done += steps
+
+    def adapt(cfg: LoopConfig, rec: RunRecord, w: np.ndarray, ended: bool):
+        nonlocal last_phi
         z = rec.z[-1].copy()
         # what the controller measured and knows it applied
         q_m = rec.z[:-1, :n] + w[:, :n]
         v_m = rec.z[:-1, n:2 * n] + w[:, n:2 * n]
         tau = np.clip(rec.y[:, :n], -limits, limits)
         estimates.append(est.feed(q_m, v_m, tau))
-        record = _joined(zs, ys, n)
-        if run_ended(cfg, record):  # a stall: against the latest re-plan's mean speed
-            break
+        if ended:  # a stall: against the latest re-plan's mean speed
+            return cfg, z
         phi = pmap.physical(est.phi.copy())  # a rigid body, for the controller
         moved = np.abs(phi - last_phi) / pmap.prior_std
         if moved.max() <= adaptation.replan_change:
-            continue
+            return cfg, z
         theta = inertial_parameters(pmap.pi(phi))
         damping = pmap.damping(phi)
         s, sd = float(z[2 * n]), float(z[2 * n + 1])
@@ -289,27 +266,20 @@ def run_adaptive(cfg: LoopConfig, constraints: PathConstraints, grid: int,
             profile = replanner.profile(theta, damping, s, sd)
         except InfeasiblePathError:
             profile = None  # the estimated model admits no motion from here: keep the last
-        entry = {"t": float(z[2 * n + 3]), "s": s, "sdot": sd, "estimate": est.phi.copy(),
-                 "adopted": phi, "profile": profile, "wall": time.perf_counter() - t0}
-        log.replans.append(entry)
+        log.replans.append({"t": float(z[2 * n + 3]), "s": s, "sdot": sd,
+                            "estimate": est.phi.copy(), "adopted": phi, "profile": profile,
+                            "wall": time.perf_counter() - t0})
         last_phi = phi
         changes = {"model_parameters": np.concatenate([theta, damping])}
         if profile is not None:
             changes["profile"] = ReferenceProfile(profile, True)
             z[2 * n + 2] = 0.0  # Algorithm 2's filter restarts on the new profile
-            zs[-1] = np.vstack([zs[-1][:-1], z])
-        cfg = dataclasses.replace(cfg, **changes)
-    record = _joined(zs, ys, n)
-    metrics = run_metrics(cfg, record)
-    k = metrics["end_index"]
-    record = RunRecord(record.t[:k + 1], record.z[:k + 1], record.y[:max(k, 1)], n)
+        return dataclasses.replace(cfg, **changes), z
+
+    record, metrics = run_config(cfg, duration, seed, chunk_seconds=adaptation.period,
+                                 after_chunk=adapt, twin=twin)
     est_all = np.vstack(estimates) if estimates else np.zeros((0, pmap.size))
     log.estimate = est_all
     log.t_estimate = dt * np.arange(est_all.shape[0])
     metrics["adaptation"] = log.summary(pmap)
     return record, metrics, log
-
-
-def _joined(zs: list[np.ndarray], ys: list[np.ndarray], n: int) -> RunRecord:
-    z = np.vstack(zs)
-    return RunRecord(z[:, 2 * n + 3], z, np.vstack(ys), n)

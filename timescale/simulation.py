@@ -15,13 +15,13 @@ from typing import Any
 
 import numpy as np
 
-from .adaptive import run_adaptive
 from .closed_loop import (
     LoopConfig,
     RunRecord,
     compiled_step,
     disturbance_inputs,
     initial_state,
+    reference_run,
     rollout,
 )
 from .errors import TimescaleError
@@ -72,40 +72,59 @@ class SimulationResult:
             raise TimescaleError(f"cannot write {str(file)!r}: {exc.strerror}") from exc
 
 
-def run_config(cfg: LoopConfig, duration: float, seed: int = 0,
-               hold: float = 0.0) -> tuple[RunRecord, dict]:
+def run_config(cfg: LoopConfig, duration: float, seed: int = 0, hold: float = 0.0, *,
+               chunk_seconds: float = CHUNK_SECONDS, after_chunk=None,
+               twin: bool = False) -> tuple[RunRecord, dict]:
     """Roll the loop out until the run has ended (:func:`timescale.metrics.run_metrics`:
     the reference at ``sf``, the robot within
     :data:`~timescale.tolerances.END_TOLERANCE_Q` of ``f(sf)``) or ``duration`` (s) has
     passed; return the traces and the metrics.  ``hold`` (s): go on recording that long
-    after the run ended (to see the robot settle; the metrics are those of the end)."""
+    after the run ended (to see the robot settle; the metrics are those of the end).
+
+    ``chunk_seconds``: the length of one rolled-out call.  ``after_chunk(cfg, rec, w,
+    ended)``, if given, runs after each call with its record and inputs and whether the
+    run has ended, and returns the config and the state to go on from (Algorithm 3
+    estimates and re-plans there; the step's structure must stay the same).  ``twin``:
+    the plain-Python step (:func:`timescale.closed_loop.reference_run`) instead of the
+    generated C."""
     for what, value in (("duration", duration), ("hold", hold)):
         if not (isinstance(value, (int, float)) and math.isfinite(value)
                 and (value > 0 or (what == "hold" and value == 0))):
             raise TimescaleError(f"{what} {value!r}: expected a finite time "
                                  f"{'>= 0' if what == 'hold' else '> 0'} (s)")
     total = int(math.ceil(duration / cfg.dt - 1e-9))
-    chunk = max(1, int(round(CHUNK_SECONDS / cfg.dt)))
+    chunk = max(1, int(round(chunk_seconds / cfg.dt)))
     w_all = disturbance_inputs(cfg, total, seed)
     z0 = initial_state(cfg)
     parts_z, parts_y, done = [z0[None, :]], [], 0
-    step = compiled_step(cfg)
+    step = None if twin else compiled_step(cfg)
+
+    def roll(c, steps, z, w=None):
+        return reference_run(c, steps, z, w) if twin else rollout(c, steps, z, w, step=step)
     while done < total:
         steps = min(chunk, total - done)
-        rec = rollout(cfg, steps, parts_z[-1][-1], w_all[done:done + steps], step=step)
+        w = w_all[done:done + steps]
+        rec = roll(cfg, steps, parts_z[-1][-1], w)
         parts_z.append(rec.z[1:])
         parts_y.append(rec.y)
         done += steps
         z = np.vstack(parts_z)
         record = RunRecord(z[:, 2 * cfg.n + 3], z, np.vstack(parts_y), cfg.n)
-        if run_ended(cfg, record):
+        ended = run_ended(cfg, record)
+        if after_chunk is not None:
+            cfg, z_next = after_chunk(cfg, rec, w, ended)
+            parts_z[-1] = np.vstack([parts_z[-1][:-1], z_next])
+        if ended:
             break
+    if after_chunk is not None:  # the state it went on from
+        z = np.vstack(parts_z)
+        record = RunRecord(z[:, 2 * cfg.n + 3], z, np.vstack(parts_y), cfg.n)
     metrics = run_metrics(cfg, record)
     k = metrics["end_index"]
     record = RunRecord(record.t[:k + 1], record.z[:k + 1], record.y[:max(k, 1)], cfg.n)
     extra = int(math.ceil(hold / cfg.dt - 1e-9))
     if extra:
-        more = rollout(cfg, extra, record.z[-1], step=step)
+        more = roll(cfg, extra, record.z[-1])
         z = np.vstack([record.z, more.z[1:]])
         record = RunRecord(z[:, 2 * cfg.n + 3], z, np.vstack([record.y, more.y]), cfg.n)
     return record, metrics
@@ -125,6 +144,8 @@ def simulate(scenario: Scenario | str | FilePath, algorithm: str | None = None) 
         if plan is None:
             raise TimescaleError(f"scenario {scenario.name!r}: Algorithm 3 re-plans, so it "
                                  "needs a planned trajectory, not a hand-made [profile]")
+        from .adaptive import run_adaptive
+
         record, metrics, log = run_adaptive(cfg, plan.constraints, plan.grid, adaptation,
                                             float(sim["duration"]), sim["seed"])
     if plan is not None:
