@@ -18,6 +18,7 @@ only where its cubic cells overshoot, and the time this costs is reported.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -67,7 +68,8 @@ class Certificate:
     ``excess`` (M, R): per profile cell and row, ``max(ratio) - 1`` where positive;
     ``velocity_excess`` (M,): the same for the joint-velocity limit;
     ``max_ratio``: the largest ratio found (any row), at ``worst_s``, row ``worst_row``
-    (``-1``: the velocity limit).
+    (``-1``: the velocity limit).  ``cells``: what a next round's :func:`certify`
+    re-uses (per profile cell: its data and its results).
     """
 
     excess: np.ndarray
@@ -75,9 +77,25 @@ class Certificate:
     max_ratio: float
     worst_s: float
     worst_row: int
+    cells: _CellResults | None = None
 
     def holds(self, tol: float) -> bool:
         return self.max_ratio <= 1 + tol
+
+
+@dataclass(frozen=True)
+class _CellResults:
+    """Per profile cell (M,): its key (grid cell ends, own ends, cubic, slide or not),
+    and its largest row ratio (where, which row) and velocity ratio (where)."""
+
+    key: np.ndarray
+    excess: np.ndarray
+    velocity_excess: np.ndarray
+    top: np.ndarray
+    top_s: np.ndarray
+    top_row: np.ndarray
+    vtop: np.ndarray
+    vtop_s: np.ndarray
 
 
 def row_ratios(rows: ConstraintRows, x: np.ndarray, sddot: np.ndarray) -> np.ndarray:
@@ -94,6 +112,12 @@ EXTRA_TAU = np.array([0.0, 0.02, 0.06, 0.125, 0.25, 0.375, 0.5, 0.625, 0.75, 0.8
                       0.98, 1.0])
 
 
+def _slides(profile: PathProfile) -> np.ndarray:
+    kinds = profile.info.get("cell_kind")
+    return (np.zeros(profile.cells, bool) if kinds is None
+            else np.char.startswith(np.asarray(kinds, dtype=str), "S"))
+
+
 def extra_points(profile: PathProfile, grid: SubGrid) -> tuple[np.ndarray, np.ndarray]:
     """The profile cells that are not whole grid cells (the two parts of a cell split at a
     crossing), and the slides along the MVC, with ``s`` at :data:`EXTRA_TAU` of each
@@ -102,23 +126,58 @@ def extra_points(profile: PathProfile, grid: SubGrid) -> tuple[np.ndarray, np.nd
     cross it just before (seen: 1 + 2.6e-6 at tau = 0.975 of a coarse cell, between the
     grid's last two points, whose parabola stayed under the limit)."""
     inserted = ~np.isin(profile.s, grid.s)
-    kinds = profile.info.get("cell_kind")
-    slide = (np.zeros(profile.cells, bool) if kinds is None
-             else np.char.startswith(np.asarray(kinds, dtype=str), "S"))
-    cells = np.flatnonzero(inserted[1:] | inserted[:-1] | slide)
+    cells = np.flatnonzero(inserted[1:] | inserted[:-1] | _slides(profile))
     s = (profile.s[cells, None] + EXTRA_TAU[None, :] * profile.h[cells, None]).reshape(-1)
     return cells, s
 
 
 def certify(profile: PathProfile, grid: SubGrid, rows: ConstraintRows,
-            extra: tuple[np.ndarray, ConstraintRows] | None = None) -> Certificate:
-    """Evaluate ``profile`` against ``rows`` (at ``grid.points``) at every sub-point.
+            rows_at: Callable[[np.ndarray], ConstraintRows],
+            previous: Certificate | None = None) -> Certificate:
+    """Evaluate ``profile`` against ``rows`` (at ``grid.points``) at every sub-point, and
+    the cells of :func:`extra_points` at their own points (rows from ``rows_at(s)``).
 
-    ``extra``: the cells of :func:`extra_points` and the rows at their points.
+    ``previous``: the certificate of an earlier profile on a grid with the same rows at
+    the same points; the grid cells whose profile cells are all unchanged (same ends,
+    same cubic, bitwise) keep its results, and only the others are evaluated: a cell's
+    result depends on nothing outside it, so this is the same certificate, for a
+    fraction of the cost, when a round changes the profile in a few places.
     """
-    m, N = grid.m, grid.s.size - 1
-    b = np.repeat(np.arange(N), m + 1)
-    j = np.tile(np.arange(m + 1), N)
+    N = grid.s.size - 1
+    base = np.clip(np.searchsorted(grid.s, profile.s[:-1], side="right") - 1, 0, N - 1)
+    key = np.column_stack([grid.s[base], grid.s[base + 1], profile.s[:-1], profile.s[1:],
+                           profile.xa, profile.xb, profile.da, profile.db, _slides(profile)])
+    M, R = profile.cells, rows.n_rows
+    dirty = np.ones(N, bool)
+    old = None
+    if previous is not None and previous.cells is not None:
+        prev = previous.cells
+        old = np.clip(np.searchsorted(prev.key[:, 2], key[:, 2]), 0, prev.key.shape[0] - 1)
+        same = (prev.key[old] == key).all(axis=1)
+        dirty = np.bincount(base, weights=~same, minlength=N) > 0
+    todo = np.flatnonzero(dirty[base])        # profile cells to evaluate
+    res = _CellResults(key, np.zeros((M, R)), np.zeros(M), np.full(M, -np.inf),
+                       np.zeros(M), np.zeros(M, int), np.full(M, -np.inf), np.zeros(M))
+    if old is not None:
+        keep = np.flatnonzero(~dirty[base])
+        for f in ("excess", "velocity_excess", "top", "top_s", "top_row", "vtop", "vtop_s"):
+            getattr(res, f)[keep] = getattr(prev, f)[old[keep]]
+    if todo.size:
+        _evaluate(profile, grid, rows, rows_at, np.flatnonzero(dirty), todo, res)
+    r, v = int(np.argmax(res.top)), int(np.argmax(res.vtop))
+    if res.vtop[v] > res.top[r]:
+        return Certificate(res.excess, res.velocity_excess, float(res.vtop[v]),
+                           float(res.vtop_s[v]), -1, res)
+    return Certificate(res.excess, res.velocity_excess, float(res.top[r]),
+                       float(res.top_s[r]), int(res.top_row[r]), res)
+
+
+def _evaluate(profile, grid, rows, rows_at, groups, todo, res: _CellResults) -> None:
+    """Fill ``res`` for the profile cells ``todo``: the sub-points of the grid cells
+    ``groups`` (which hold them) and the extra points of those of them that have any."""
+    m = grid.m
+    b = np.repeat(groups, m + 1)
+    j = np.tile(np.arange(m + 1), groups.size)
     idx = b * m + j                                  # into grid.points / rows
     s = grid.points[idx]
     k = np.searchsorted(profile.s, s, side="right") - 1
@@ -127,27 +186,34 @@ def certify(profile: PathProfile, grid: SubGrid, rows: ConstraintRows,
     k = np.clip(k, 0, profile.cells - 1)
     tau = np.clip((s - profile.s[k]) / profile.h[k], 0.0, 1.0)
     tau = np.where(j == m, 1.0, np.where(j == 0, 0.0, tau))
-    parts = [_sampled(profile, _take(rows, idx), k, tau, s, N, m + 1)]
-    if extra is not None and extra[0].size:
-        cells, extra_rows = extra
+    parts = [_sampled(profile, rows.take(idx), k, tau, s, groups.size, m + 1)]
+    cells, _ = extra_points(profile, grid)
+    cells = cells[np.isin(cells, todo)]
+    if cells.size:
         n = EXTRA_TAU.size
         ke = np.repeat(cells, n)
         te = np.tile(EXTRA_TAU, cells.size)
-        parts.append(_sampled(profile, extra_rows, ke, te, extra_rows.s, cells.size, n))
+        se = (profile.s[cells, None] + EXTRA_TAU[None, :] * profile.h[cells, None]).reshape(-1)
+        parts.append(_sampled(profile, rows_at(se), ke, te, se, cells.size, n))
     k = np.concatenate([p[0] for p in parts])
     ratio = np.concatenate([p[1] for p in parts])
     vel = np.concatenate([p[2] for p in parts])
     where = np.concatenate([p[3] for p in parts])
-    excess = np.zeros((profile.cells, ratio.shape[1]))
-    np.maximum.at(excess, k, np.maximum(ratio - 1.0, 0.0))
-    vexcess = np.zeros(profile.cells)
-    np.maximum.at(vexcess, k, np.maximum(vel - 1.0, 0.0))
-    worst = np.unravel_index(np.argmax(ratio), ratio.shape)
-    if vel.max() > ratio[worst]:
-        p = int(np.argmax(vel))
-        return Certificate(excess, vexcess, float(vel[p]), float(where[p]), -1)
-    return Certificate(excess, vexcess, float(ratio[worst]), float(where[worst[0]]),
-                       int(worst[1]))
+    res.excess[todo] = 0.0
+    res.velocity_excess[todo] = 0.0
+    np.maximum.at(res.excess, k, np.maximum(ratio - 1.0, 0.0))
+    np.maximum.at(res.velocity_excess, k, np.maximum(vel - 1.0, 0.0))
+    row = np.argmax(ratio, axis=1)
+    top = ratio[np.arange(k.size), row]
+    for value, at, out, out_s, out_row in ((top, row, res.top, res.top_s, res.top_row),
+                                           (vel, None, res.vtop, res.vtop_s, None)):
+        out[todo] = -np.inf
+        np.maximum.at(out, k, value)
+        first = np.flatnonzero(value == out[k])
+        cell, pick = np.unique(k[first], return_index=True)
+        out_s[cell] = where[first[pick]]
+        if out_row is not None:
+            out_row[cell] = at[first[pick]]
 
 
 def _sampled(profile, rows, k, tau, s, groups, per_group):
@@ -204,15 +270,6 @@ def _parabola_peaks(values: np.ndarray, cell: np.ndarray, tau: np.ndarray) -> np
     out = values.copy()
     out[:, 1:-1] = np.maximum(b, inner)
     return out
-
-
-def _take(rows: ConstraintRows, idx: np.ndarray) -> ConstraintRows:
-    return replace(rows, s=rows.s[idx], A=rows.A[idx], B=rows.B[idx], C=rows.C[idx],
-                   D=rows.D[idx], x_velocity=rows.x_velocity[idx],
-                   velocity_binding=None if rows.velocity_binding is None
-                   else rows.velocity_binding[idx],
-                   x_velocity_joints=None if rows.x_velocity_joints is None
-                   else rows.x_velocity_joints[idx])
 
 
 def _tightened(rows: ConstraintRows, mu: np.ndarray, mu_velocity: np.ndarray) -> ConstraintRows:

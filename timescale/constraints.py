@@ -87,6 +87,28 @@ class ConstraintRows:
     def n_rows(self) -> int:
         return self.A.shape[1]
 
+    def take(self, idx: np.ndarray) -> ConstraintRows:
+        """The rows at the points ``idx`` (indices into ``s``)."""
+        return ConstraintRows(
+            self.s[idx], self.A[idx], self.B[idx], self.C[idx], self.D[idx], self.lo,
+            self.hi, self.x_velocity[idx], self.labels, self.velocity_labels,
+            None if self.velocity_binding is None else self.velocity_binding[idx],
+            None if self.x_velocity_joints is None else self.x_velocity_joints[idx])
+
+    def merged(self, other: ConstraintRows) -> ConstraintRows:
+        """These rows and ``other``'s (the same limits at more points), ordered by ``s``."""
+        both = (self.s, other.s)
+        order = np.argsort(np.concatenate(both), kind="stable")
+
+        def cat(a, b):
+            return None if a is None else np.concatenate([a, b])[order]
+
+        return ConstraintRows(
+            *(cat(getattr(self, f), getattr(other, f)) for f in ("s", "A", "B", "C", "D")),
+            self.lo, self.hi, cat(self.x_velocity, other.x_velocity), self.labels,
+            self.velocity_labels, cat(self.velocity_binding, other.velocity_binding),
+            cat(self.x_velocity_joints, other.x_velocity_joints))
+
     def sddot_bounds(self, x: np.ndarray, eps: np.ndarray):
         """``u_min, u_max`` (N,) on ``s''`` at ``s'^2 = x`` (N,), and whether the rows
         that do not involve ``s''`` hold (N,) - paper eqs. (11)-(13).
@@ -151,6 +173,17 @@ class PathConstraints:
     def rows(self, s: np.ndarray) -> ConstraintRows:
         """The coefficients at the values ``s`` (N,), in one batched evaluation."""
         return self.rows_from_sample(self.dynamics.sample(s))
+
+    def rows_extended(self, known: ConstraintRows, s: np.ndarray) -> ConstraintRows:
+        """:meth:`rows` at ``s`` (N,, increasing), evaluating only the values ``known``
+        (rows at increasing ``s``) does not hold: the same numbers, for a grid refined
+        in a few places."""
+        s = np.asarray(s, dtype=float)
+        j = np.clip(np.searchsorted(known.s, s), 0, known.s.size - 1)
+        have = known.s[j] == s
+        if have.all():
+            return known.take(j)
+        return known.take(j[have]).merged(self.rows(s[~have]))
 
     @cached_property
     def zero_inertia_eps(self) -> np.ndarray:

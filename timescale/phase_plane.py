@@ -32,7 +32,7 @@ from dataclasses import replace
 import casadi as ca
 import numpy as np
 
-from .admissibility import Certificate, Margins, SubGrid, certify, extra_points
+from .admissibility import Certificate, Margins, SubGrid, certify
 from .compile import compile_functions, native_batch
 from .constraints import ConstraintRows, PathConstraints
 from .errors import NotAdmissibleError, TimescaleError
@@ -504,7 +504,7 @@ def plan_phase_plane(constraints: PathConstraints, grid: int = 1000) -> PathProf
     margins = Margins(sub, rows_all.n_rows, (path.sf - path.s0) / grid)
     max_cells = REFINE_MAX_FACTOR * max(sub.s.size - 1, REFINE_MIN_BUDGET)
     depth = np.zeros(sub.s.size - 1, dtype=int)  # how often each cell has been halved
-    first_time = None
+    first_time = cert = None
     warnings: list[str] = []
     refined = 0
     for _ in range(BACKOFF_ROUNDS + 1):
@@ -518,9 +518,7 @@ def plan_phase_plane(constraints: PathConstraints, grid: int = 1000) -> PathProf
             warnings.append("backing off further would put a requested end speed above "
                             "the limits; the profile keeps its last back-off")
             break
-        cells, s_extra = extra_points(profile, sub)
-        cert = certify(profile, sub, rows_all,
-                       (cells, constraints.rows(s_extra)) if cells.size else None)
+        cert = certify(profile, sub, rows_all, constraints.rows, cert)
         if first_time is None:
             first_time = profile.traversal_time
         if cert.holds(CERTIFY_TOLERANCE) or margins.rounds == BACKOFF_ROUNDS:
@@ -574,7 +572,7 @@ def plan_phase_plane(constraints: PathConstraints, grid: int = 1000) -> PathProf
             s_new = np.sort(np.concatenate([sub.s, inserted]))
             depth = np.repeat(depth + levels, pieces)
             sub = SubGrid.build(s_new)
-            rows_all = constraints.rows(sub.points)
+            rows_all = constraints.rows_extended(rows_all, sub.points)
             margins = margins.remapped(sub)
             refined += int(split.sum())
     if not cert.holds(CERTIFY_TOLERANCE):
