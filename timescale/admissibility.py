@@ -60,6 +60,14 @@ class SubGrid:
         """Indices of the cell middles in :attr:`points`."""
         return np.arange(self.m // 2, self.points.size - 1, self.m)
 
+    def halves(self) -> tuple[SubGrid, np.ndarray]:
+        """The grid with its nodes and cell middles only (``m = 2``: the points the
+        sweeps read, the same values), and their indices in :attr:`points`."""
+        if self.m % 2:
+            raise ValueError(f"a sub-grid of {self.m} points per cell has no middles")
+        idx = np.arange(0, self.points.size, self.m // 2)
+        return SubGrid(self.s, 2, self.points[idx]), idx
+
 
 @dataclass(frozen=True)
 class Certificate:
@@ -304,18 +312,19 @@ class Margins:
     def active(self) -> bool:
         return bool(self.mu.any() or self.mu_velocity.any())
 
-    def _at_points(self, mu: np.ndarray) -> np.ndarray:
-        m = self.grid.m
+    def _at_points(self, mu: np.ndarray, m: int) -> np.ndarray:
         frac = (np.arange(m) / m)[:, None]
         inner = ((1 - frac)[None] * mu[:-1, None] + frac[None] * mu[1:, None])
         return np.concatenate([inner.reshape(-1, mu.shape[1]), mu[-1:]])
 
-    def apply(self, rows: ConstraintRows) -> ConstraintRows:
-        """``rows`` (at the sub-grid points) with the margins applied."""
+    def apply(self, rows: ConstraintRows, m: int | None = None) -> ConstraintRows:
+        """``rows`` at the sub-grid points (or at ``m`` points per cell of the same grid,
+        e.g. :meth:`SubGrid.halves`) with the margins applied."""
         if not self.active:
             return rows
-        return _tightened(rows, self._at_points(self.mu),
-                          self._at_points(self.mu_velocity[:, None])[:, 0])
+        m = self.grid.m if m is None else m
+        return _tightened(rows, self._at_points(self.mu, m),
+                          self._at_points(self.mu_velocity[:, None], m)[:, 0])
 
     def _per_grid_cell(self, profile: PathProfile, values: np.ndarray) -> np.ndarray:
         N = self.grid.s.size - 1

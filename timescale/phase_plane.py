@@ -509,7 +509,8 @@ def plan_phase_plane(constraints: PathConstraints, grid: int = 1000) -> PathProf
     refined = 0
     for _ in range(BACKOFF_ROUNDS + 1):
         try:
-            profile = _solve(sub, margins.apply(rows_all), eps, constraints,
+            halves, idx = sub.halves()
+            profile = _solve(halves, margins.apply(rows_all.take(idx), 2), eps, constraints,
                              lambda q, m=margins: m.apply_at(constraints.rows(q)))
         except InfeasiblePathError:
             if not margins.active:
@@ -615,7 +616,7 @@ def sweep_time(constraints: PathConstraints, grid: int = 1000) -> float:
     if not (isinstance(grid, (int, np.integer)) and grid >= 4):
         raise TimescaleError(f"grid {grid!r}: expected an integer >= 4")
     singular = zero_inertia_points(constraints, int(grid))
-    sub = SubGrid.build(_grid(constraints.dynamics.path, int(grid), singular))
+    sub = SubGrid.build(_grid(constraints.dynamics.path, int(grid), singular), 2)
     profile = _solve(sub, constraints.rows(sub.points), constraints.zero_inertia_eps,
                      constraints, constraints.rows)
     return float(profile.traversal_time)
@@ -629,7 +630,7 @@ def _solve(sub: SubGrid, rows_all: ConstraintRows, eps: np.ndarray,
     becomes the highest one allowed (a re-plan from a state the new model cannot brake
     from in time: the best it can do) instead of an error."""
     s = sub.s
-    rows = _subset(rows_all, sub.nodes)
+    rows = rows_all.take(sub.nodes)
     x_mvc = max_velocity_curve_c(rows, eps)
     bad = x_mvc < 0
     if bad.any():
@@ -728,14 +729,6 @@ def _check_no_standstill(s, x, rows: ConstraintRows, constraints: PathConstraint
         f"({_mvc_label(rows, np.maximum(x, 1e-300), k)})")
 
 
-def _subset(rows: ConstraintRows, idx: np.ndarray) -> ConstraintRows:
-    return replace(rows, s=rows.s[idx], A=rows.A[idx], B=rows.B[idx], C=rows.C[idx],
-                   D=rows.D[idx], x_velocity=rows.x_velocity[idx],
-                   velocity_binding=rows.velocity_binding[idx],
-                   x_velocity_joints=None if rows.x_velocity_joints is None
-                   else rows.x_velocity_joints[idx])
-
-
 def _assemble(s, x, x_free, K, K_free, x_mvc, rows, eps, breaks, stiff,
               constraints: PathConstraints, rows_at) -> PathProfile:
     """Cells from the two sweeps: forward arcs, backward arcs, crossings, MVC slides.
@@ -781,7 +774,7 @@ def _assemble(s, x, x_free, K, K_free, x_mvc, rows, eps, breaks, stiff,
     # leaves on: forward arc -> backward arc, forward arc -> MVC (it reaches the
     # velocity limit, say), or MVC -> backward arc (it leaves it).
     idx = np.flatnonzero(cross)
-    up, dn = _subset(rows, idx + 1), _subset(rows, idx)
+    up, dn = rows.take(idx + 1), rows.take(idx)
     fwd = (x[idx], x_free[idx], 2 * umax[idx], 2 * up.sddot_bounds(x_free[idx], eps)[1])
     bwd = (K_free[idx], x[idx + 1], 2 * dn.sddot_bounds(K_free[idx], eps)[0], 2 * umin[idx + 1])
     mvc = (x_mvc[idx], x_mvc[idx + 1], mvc_slope[idx], mvc_slope[idx + 1])
