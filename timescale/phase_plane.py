@@ -365,6 +365,56 @@ def _coef_stack(rows: ConstraintRows, idx_a, idx_m, idx_b) -> np.ndarray:
     return out
 
 
+class SweepMemo:
+    """What the rounds of one plan share: the last maximum velocity curve and the last
+    sweep each way, with their inputs.  A round evaluates the MVC only at the nodes
+    whose rows changed, and a sweep only from its first step whose inputs changed (a
+    step's result depends on its inputs and the state before it, nothing else): the
+    same numbers, bitwise, for less work when a round changes the limits in a few
+    places.  The limits' boxes (``lo, hi``) and ``eps`` are the same for every round."""
+
+    def __init__(self) -> None:
+        self.mvc: tuple[np.ndarray, np.ndarray] | None = None
+        self.scans: dict[int, tuple] = {}
+
+    def max_velocity_curve(self, rows: ConstraintRows, eps: np.ndarray) -> np.ndarray:
+        key = np.column_stack([rows.s, rows.A, rows.B, rows.C, rows.D, rows.x_velocity])
+        if self.mvc is None:
+            x = max_velocity_curve_c(rows, eps)
+        else:
+            old_key, old_x = self.mvc
+            j = np.clip(np.searchsorted(old_key[:, 0], rows.s), 0, old_key.shape[0] - 1)
+            same = (old_key[j] == key).all(axis=1)
+            x = np.where(same, old_x[j], 0.0)
+            new = np.flatnonzero(~same)
+            if new.size:
+                x[new] = max_velocity_curve_c(rows.take(new), eps)
+        self.mvc = (key, x)
+        return x
+
+    def scan(self, step, x0, coef, rows, eps, h, cap):
+        """:func:`_scan`, resumed after the steps that are as last time."""
+        key = np.column_stack([coef, h, cap])
+        old = self.scans.get(id(step))
+        start = 0
+        if old is not None and old[0] == x0:
+            n = min(key.shape[0], old[1].shape[0])
+            differ = np.flatnonzero(~(old[1][:n] == key[:n]).all(axis=1))
+            start = int(differ[0]) if differ.size else n
+        if start == 0:
+            out = _scan(step, x0, coef, rows, eps, h, cap)
+        else:
+            done = tuple(a[:start] for a in old[2])
+            if start == key.shape[0]:
+                out = done
+            else:
+                rest = _scan(step, float(done[0][-1]), coef[start:], rows, eps, h[start:],
+                             cap[start:])
+                out = tuple(np.concatenate([a, b]) for a, b in zip(done, rest))
+        self.scans[id(step)] = (x0, key, out)
+        return out
+
+
 def _scan(step, x0, coef, rows, eps, h, cap):
     lo, hi = np.ascontiguousarray(rows.lo), np.ascontiguousarray(rows.hi)
     inputs = [coef, lo, hi, np.ascontiguousarray(eps), np.ascontiguousarray(h[:, None]),
@@ -505,13 +555,14 @@ def plan_phase_plane(constraints: PathConstraints, grid: int = 1000) -> PathProf
     max_cells = REFINE_MAX_FACTOR * max(sub.s.size - 1, REFINE_MIN_BUDGET)
     depth = np.zeros(sub.s.size - 1, dtype=int)  # how often each cell has been halved
     first_time = cert = None
+    memo = SweepMemo()
     warnings: list[str] = []
     refined = 0
     for _ in range(BACKOFF_ROUNDS + 1):
         try:
             halves, idx = sub.halves()
             profile = _solve(halves, margins.apply(rows_all.take(idx), 2), eps, constraints,
-                             lambda q, m=margins: m.apply_at(constraints.rows(q)))
+                             lambda q, m=margins: m.apply_at(constraints.rows(q)), memo=memo)
         except InfeasiblePathError:
             if not margins.active:
                 raise
@@ -623,15 +674,17 @@ def sweep_time(constraints: PathConstraints, grid: int = 1000) -> float:
 
 
 def _solve(sub: SubGrid, rows_all: ConstraintRows, eps: np.ndarray,
-           constraints: PathConstraints, rows_at=None, clamp_start: bool = False
-           ) -> PathProfile:
+           constraints: PathConstraints, rows_at=None, clamp_start: bool = False,
+           memo: SweepMemo | None = None) -> PathProfile:
     """Sweeps and assembly on ``sub``'s grid with the (possibly tightened) rows;
     ``clamp_start``: a start speed above what the limits allow to still reach the end
     becomes the highest one allowed (a re-plan from a state the new model cannot brake
-    from in time: the best it can do) instead of an error."""
+    from in time: the best it can do) instead of an error; ``memo``: the last round's
+    results, to re-use where its inputs were the same (rounds of one plan)."""
     s = sub.s
     rows = rows_all.take(sub.nodes)
-    x_mvc = max_velocity_curve_c(rows, eps)
+    memo = memo or SweepMemo()
+    x_mvc = memo.max_velocity_curve(rows, eps)
     bad = x_mvc < 0
     if bad.any():
         raise InfeasiblePathError(
@@ -667,7 +720,7 @@ def _solve(sub: SubGrid, rows_all: ConstraintRows, eps: np.ndarray,
     node, mid = sub.nodes, sub.mids
     coef_f = _coef_stack(rows_all, node[cells], mid, node[cells + 1])
     coef_b = _coef_stack(rows_all, node[cells + 1], mid, node[cells])[::-1].copy()
-    K_rev, Kfree_rev, stiff_rev = _scan(bwd, x_end, coef_b, rows, eps, -h[::-1],
+    K_rev, Kfree_rev, stiff_rev = memo.scan(bwd, x_end, coef_b, rows, eps, -h[::-1],
                                         np.ascontiguousarray(x_mvc[:-1][::-1]))
     K = np.concatenate([K_rev[::-1], [x_end]])
     K_free = np.concatenate([Kfree_rev[::-1], [x_end]])  # backward step before the MVC clamp
@@ -680,7 +733,7 @@ def _solve(sub: SubGrid, rows_all: ConstraintRows, eps: np.ndarray,
             f"{lim.end_speed:.6g} 1/s")
     if free_ends[0] and not clamp_start:
         x_start = K[0]
-    x_next, x_free, stiff_f = _scan(fwd, x_start, coef_f, rows, eps, h,
+    x_next, x_free, stiff_f = memo.scan(fwd, x_start, coef_f, rows, eps, h,
                                     np.ascontiguousarray(K[1:]))
     x = np.concatenate([[x_start], x_next])
     if not free_ends[1] and x[-1] < x_end * (1 - 1e-9):
