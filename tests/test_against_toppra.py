@@ -24,7 +24,7 @@ def test_time_within_half_a_percent_of_toppra(robot_name, path_name, acc):
     robot = load_robot(robot_name, damping=0.0)
     path = load_path(path_name)
     limits = Limits(acceleration=acc)
-    ours = plan(robot, path, limits, grid=1000)
+    ours = plan(robot, path, limits, grid=1000, check="pinocchio")
     theirs = solve_toppra(robot, path, limits, grid=2000)
     assert abs(ours.traversal_time - theirs.traversal_time) / theirs.traversal_time < 5e-3
     assert ours.traversal_time <= theirs.traversal_time * (1 + 1e-6)

@@ -87,7 +87,7 @@ class TorqueSum(Constraint):
 def test_a_constraint_of_ones_own_needs_no_planner_change():
     robot, path = load_robot("planar2"), load_path("paper-ellipse")
     base = plan(robot, path)
-    result = plan(robot, path, extra_constraints=[TorqueSum(20.0)])
+    result = plan(robot, path, extra_constraints=[TorqueSum(20.0)], check="pinocchio")
     ratio = result.check.others["torque sum of joints 1 and 2"]
     assert ratio == pytest.approx(1.0, abs=1e-6)           # it binds, and holds
     assert result.check.max_ratio <= 1 + 1e-6

@@ -13,6 +13,7 @@ import pytest
 from timescale import load_path, load_robot, project
 from timescale.collocation import cross_check, plan_collocation
 from timescale.constraints import Limits, PathConstraints
+from timescale.errors import TimescaleError
 from timescale.paths import Path
 from timescale.phase_plane import InfeasiblePathError, plan_phase_plane
 from timescale.planning import plan
@@ -53,7 +54,7 @@ def test_phase_plane_agrees_with_collocation(case):
 
 def test_lab2_switch_points_closed_form():
     """At s = pi/2 and 3 pi/2, f2' = 0: joint 2's bound is -0.04 s'^2 >= -0.2, s' = sqrt(5)."""
-    result = plan(load_robot("lab2"), load_path("paper-ellipse"))
+    result = plan(load_robot("lab2"), load_path("paper-ellipse"), check="pinocchio")
     singular = [p for p in result.profile.switch_points if p.kind == "singular"]
     np.testing.assert_allclose([p.s for p in singular], [np.pi / 2, 3 * np.pi / 2], atol=1e-12)
     # the admissible profile stays at or under the static limit s'^2 <= 5 there; backing
@@ -72,7 +73,7 @@ def _line(robot, length=0.4):
 def test_double_integrator_bang_bang():
     """lab2 without friction along q1 = 0.4 s: T = 2 sqrt(L / a_max), a_max = 0.2 / 0.05."""
     robot = load_robot("lab2", damping=0.0)
-    result = plan(robot, _line(robot), grid=400)
+    result = plan(robot, _line(robot), grid=400, check="pinocchio")
     # 1e-8: the time-law quadrature (5 Gauss points per half cell)
     assert result.traversal_time == pytest.approx(2 * np.sqrt(0.4 / 4.0), rel=1e-8)
 
@@ -81,7 +82,7 @@ def test_damped_double_integrator_closed_form():
     """m q'' + d q' = tau, bang-bang +-tau_max from rest to rest over L, in closed form."""
     m, d, F, L = 0.05, 0.0048, 0.2, 0.4
     robot = load_robot("lab2")
-    result = plan(robot, _line(robot, L), grid=1000)
+    result = plan(robot, _line(robot, L), grid=1000, check="pinocchio")
     k = d / m
 
     def pos(t, v0, force):  # solution of m q'' + d q' = force from q=0, q'=v0
@@ -113,7 +114,7 @@ def test_only_the_velocity_limit_binds():
     robot = load_robot("lab2", velocity_limits=[v, 10.0])
     speed = v / 0.4
     limits = Limits(start_speed=speed, end_speed=speed)
-    result = plan(robot, _line(robot), limits, grid=200)
+    result = plan(robot, _line(robot), limits, grid=200, check="pinocchio")
     assert result.traversal_time == pytest.approx(0.4 / v, rel=1e-12)
     assert result.check.max_velocity_ratio == pytest.approx(1.0, abs=1e-12)
     assert result.check.max_torque_ratio < 0.1
@@ -276,7 +277,7 @@ def test_end_speed_exactly_on_the_limit_curve(which):
     x_vel, _ = PathConstraints(dyn).velocity_curve(np.array([at]))
     speed = float(np.sqrt(x_vel[0]))
     limits = Limits(start_speed=speed) if which == "start" else Limits(end_speed=speed)
-    pp = plan(dyn, limits=limits)
+    pp = plan(dyn, limits=limits, check="pinocchio")
     col = plan(dyn, limits=limits, method="collocation", grid=400)
     assert pp.profile.sdot(np.array([at]))[0] == pytest.approx(speed, rel=1e-12)
     assert col.profile.sdot(np.array([at]))[0] == pytest.approx(speed, rel=1e-6)
@@ -309,3 +310,19 @@ def test_parabola_peak_bound_used_to_skip_groups(equal):
         spread = v.max(axis=1) - v.min(axis=1)
         worst = max(worst, float((over[concave] / spread[concave]).max()))
     assert 0.1 < worst < _PEAK_BOUND      # the bound holds, and is not vacuous
+
+
+def test_compiled_dense_check_equals_pinocchio():
+    """plan()'s default re-check (the robot's compiled inverse dynamics, batched) gives
+    Pinocchio's ratios on the same exported motion: a ur5 with friction, torque, velocity
+    and acceleration limits (torques agree to 1e-12 N m; ratios to 1e-9 leaves room)."""
+    robot = load_robot("ur5", damping=2.0)
+    result = plan(robot, load_path("ur5-demo"), Limits(acceleration=[12] * 6))
+    fast = result.check
+    slow = dense_check(result.constraints, result.trajectory, dynamics="pinocchio")
+    assert fast.points == slow.points
+    for what in ("max_torque_ratio", "max_velocity_ratio", "max_acceleration_ratio"):
+        assert getattr(fast, what) == pytest.approx(getattr(slow, what), rel=1e-9, abs=1e-12)
+    assert fast.worst_torque_joint == slow.worst_torque_joint
+    with pytest.raises(TimescaleError, match="check 'fast'"):
+        plan(robot, load_path("ur5-demo"), check="fast")

@@ -166,7 +166,7 @@ def check_case(case: Case) -> None:
     try:
         path = case.path()
         dynamics = project(robot, path)  # compiled once per robot (the path is data)
-        result = plan(dynamics, limits=case.plan_limits(), grid=case.grid)
+        result = plan(dynamics, limits=case.plan_limits(), grid=case.grid, check="pinocchio")
     except InfeasiblePathError:
         _event("no plan exists (InfeasiblePathError)")
         return  # ours, and a correct answer: e.g. an end speed the limits cannot reach

@@ -27,7 +27,7 @@ from .paths import Path
 from .phase_plane import plan_phase_plane
 from .profile import PathProfile
 from .projection import ProjectedDynamics, project
-from .recheck import DenseCheck, dense_check
+from .recheck import DYNAMICS, DenseCheck, dense_check
 from .robot import Robot
 from .tolerances import DENSE_CHECK_TOLERANCE
 from .trajectory import NominalTrajectory, versions
@@ -94,6 +94,7 @@ def plan(
     warm_start: bool = True,
     extra_constraints: Sequence[Constraint] = (),
     parametric: bool = False,
+    check: str = "compiled",
 ) -> Plan:
     """Plan the minimum-time motion of ``robot`` along ``path`` under ``limits``.
 
@@ -111,6 +112,10 @@ def plan(
         parametric: project through the robot tree's parametric projection, so that
             planning a variant of a robot (a payload, an inertia or friction error: a
             true plant's own minimum time) compiles nothing.
+        check: how the dense re-check evaluates the torques of the exported motion:
+            ``"compiled"`` (the robot's inverse dynamics in generated C, batched) or
+            ``"pinocchio"`` (``pinocchio.rnea`` point by point, slower; the tests' choice);
+            see :mod:`timescale.recheck`.
 
     Raises:
         TimescaleError: bad input; :class:`~timescale.phase_plane.InfeasiblePathError`
@@ -119,6 +124,8 @@ def plan(
     t_enter = time.perf_counter()
     if method not in METHODS:
         raise TimescaleError(f"method {method!r}: expected one of {', '.join(METHODS)}")
+    if check not in DYNAMICS:
+        raise TimescaleError(f"check {check!r}: expected one of {', '.join(DYNAMICS)}")
     dynamics = robot if isinstance(robot, ProjectedDynamics) else None
     if dynamics is None:
         if path is None:
@@ -147,7 +154,7 @@ def plan(
         "method": method, "grid": int(grid), "versions": versions(),
     }
     trajectory = NominalTrajectory(dynamics, profile, metadata=metadata)
-    check = dense_check(constraints, trajectory)
+    check = dense_check(constraints, trajectory, dynamics=check)
     warnings = list(profile.info.get("warnings", []))
     if check.max_ratio > 1 + DENSE_CHECK_TOLERANCE:
         what = max((check.max_torque_ratio, f"torque {check.worst_torque_joint} "

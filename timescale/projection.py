@@ -86,7 +86,7 @@ class ProjectedDynamics:
             raise TimescaleError("ProjectedDynamics: parameters need parametric=True")
         path.check_fits(robot)
         self.robot, self.path, self.n = robot, path, robot.n
-        self.compiled = compiled
+        self.compiled, self.parametric = compiled, parametric
         if parametric:  # one function for every variant of the robot's tree
             shared = robot.parametric_projection(compiled=compiled, cache_dir=cache_dir)
             theta, damping = ((robot.tree.inertial_parameters(), robot.damping)

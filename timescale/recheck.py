@@ -3,9 +3,14 @@
 It reads what the user gets: the :class:`~timescale.trajectory.NominalTrajectory`
 evaluates ``q = f(s)``, ``q' = f'(s) s'`` and ``q'' = f'(s) s'' + f''(s) s'^2`` with
 ``s' = sqrt(x(s))`` and ``s'' = (1/2) dx/ds`` of the profile's own cubic (the same
-numbers its CSV and npz files hold), and **Pinocchio** (``pinocchio.rnea`` plus
-viscous friction ``D q'``), not the CasADi expressions the planners used,
-gives the torques.  Points: ``factor`` times the planner's cells, uniform in
+numbers its CSV and npz files hold), and inverse dynamics of that motion (plus
+viscous friction ``D q'``), not the path-projected coefficients the planners used,
+gives the torques: with ``dynamics="pinocchio"``, ``pinocchio.rnea`` point by point
+(the tests' choice: nothing of ours in it); with ``"compiled"`` (``plan()``'s default),
+the robot's own inverse dynamics in generated C, batched - about 15x faster, and checked
+against Pinocchio to 1e-9 by ``tests/test_dynamics_vs_pinocchio.py`` (a parametric
+projection - a variant that compiles nothing - and one on CasADi's virtual machine are
+checked by Pinocchio either way).  Points: ``factor`` times the planner's cells, uniform in
 ``s``, three inside every cell of the profile (however short), and every node of
 the profile from both sides (where ``s''`` jumps).
 It reports the largest ``|tau_i| / tau_max_i``, ``|q'_i| / qd_max_i`` and
@@ -21,6 +26,7 @@ import pinocchio as pin
 
 from .constraint_kinds import Motion
 from .constraints import PathConstraints
+from .errors import TimescaleError
 from .profile import PathProfile
 from .tolerances import DENSE_CHECK_FACTOR
 from .trajectory import NominalTrajectory
@@ -71,9 +77,16 @@ def check_points(profile: PathProfile, factor: int = DENSE_CHECK_FACTOR
     return s, left
 
 
+#: How :func:`dense_check` evaluates the torques (see the module docstring).
+DYNAMICS = ("compiled", "pinocchio")
+
+
 def dense_check(constraints: PathConstraints, trajectory: NominalTrajectory | PathProfile,
-                factor: int = DENSE_CHECK_FACTOR) -> DenseCheck:
-    """Check a trajectory (or a profile on ``constraints``' path) against the limits."""
+                factor: int = DENSE_CHECK_FACTOR, dynamics: str = "pinocchio") -> DenseCheck:
+    """Check a trajectory (or a profile on ``constraints``' path) against the limits;
+    ``dynamics``: ``"pinocchio"`` or ``"compiled"`` (see the module docstring)."""
+    if dynamics not in DYNAMICS:
+        raise TimescaleError(f"dynamics {dynamics!r}: expected one of {', '.join(DYNAMICS)}")
     if isinstance(trajectory, PathProfile):
         trajectory = NominalTrajectory(constraints.dynamics, trajectory)
     profile = trajectory.profile
@@ -85,13 +98,17 @@ def dense_check(constraints: PathConstraints, trajectory: NominalTrajectory | Pa
     qd = np.vstack([right.qd, lft.qd])
     qdd = np.vstack([right.qdd, lft.qdd])
     where = np.concatenate([s[~left], s[left]])
-    model = robot.pinocchio_model
-    data = model.createData()
-    qp = robot.to_pinocchio_configuration(q)
-    tau = np.empty_like(q)
-    for k in range(where.size):
-        tau[k] = pin.rnea(model, data, qp[k], qd[k], qdd[k])
-    tau += robot.damping * qd
+    projected = constraints.dynamics
+    if dynamics == "compiled" and projected.compiled and not projected.parametric:
+        tau = robot.inverse_dynamics(q, qd, qdd)
+    else:
+        model = robot.pinocchio_model
+        data = model.createData()
+        qp = robot.to_pinocchio_configuration(q)
+        tau = np.empty_like(q)
+        for k in range(where.size):
+            tau[k] = pin.rnea(model, data, qp[k], qd[k], qdd[k])
+    tau = tau + robot.damping * qd
     motion = Motion(where, q, qd, qdd, tau)
     ratio = np.abs(tau) / constraints.torque_max
     k, j = np.unravel_index(np.argmax(ratio), ratio.shape)
