@@ -550,6 +550,7 @@ def plan_phase_plane(constraints: PathConstraints, grid: int = 1000) -> PathProf
     singular = zero_inertia_points(constraints, int(grid))
     sub = SubGrid.build(_grid(path, int(grid), singular))
     rows_all = constraints.rows(sub.points)
+    halves, rows_half = _halves(sub, rows_all)
     eps = constraints.zero_inertia_eps
     margins = Margins(sub, rows_all.n_rows, (path.sf - path.s0) / grid)
     max_cells = REFINE_MAX_FACTOR * max(sub.s.size - 1, REFINE_MIN_BUDGET)
@@ -560,8 +561,7 @@ def plan_phase_plane(constraints: PathConstraints, grid: int = 1000) -> PathProf
     refined = 0
     for _ in range(BACKOFF_ROUNDS + 1):
         try:
-            halves, idx = sub.halves()
-            profile = _solve(halves, margins.apply(rows_all.take(idx), 2), eps, constraints,
+            profile = _solve(halves, margins.apply(rows_half, 2), eps, constraints,
                              lambda q, m=margins: m.apply_at(constraints.rows(q)), memo=memo)
         except InfeasiblePathError:
             if not margins.active:
@@ -625,6 +625,7 @@ def plan_phase_plane(constraints: PathConstraints, grid: int = 1000) -> PathProf
             depth = np.repeat(depth + levels, pieces)
             sub = SubGrid.build(s_new)
             rows_all = constraints.rows_extended(rows_all, sub.points)
+            halves, rows_half = _halves(sub, rows_all)
             margins = margins.remapped(sub)
             refined += int(split.sum())
     if not cert.holds(CERTIFY_TOLERANCE):
@@ -650,6 +651,12 @@ def plan_phase_plane(constraints: PathConstraints, grid: int = 1000) -> PathProf
         [*[e for e, k in zip((path.s0, path.sf), (0, -1))
            if (np.abs(rows_all.A[sub.nodes[k]]) <= eps).any()], *singular.tolist()])
     return profile
+
+
+def _halves(sub: SubGrid, rows: ConstraintRows) -> tuple[SubGrid, ConstraintRows]:
+    """The grid of the sweeps (nodes and cell middles) and ``rows`` there."""
+    halves, idx = sub.halves()
+    return halves, rows.take(idx)
 
 
 def sweep_time(constraints: PathConstraints, grid: int = 1000) -> float:
