@@ -25,9 +25,10 @@ import shutil
 import subprocess
 import tempfile
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from functools import lru_cache
 from pathlib import Path
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -375,6 +376,42 @@ def compile_functions(
         return functions
     flags = _cflags()
     key = library_key(functions, compiler, flags)
+    return _load(lambda: functions, names, name, key, compiler, flags, directory)
+
+
+def compile_recipe(build: Callable[[], Sequence[ca.Function]], names: Sequence[str],
+                   name: str, recipe: str, *, directory: str | Path | None = None
+                   ) -> list[ca.Function]:
+    """:func:`compile_functions` of ``build()``, keyed by ``recipe`` instead of by the
+    functions' serialisation, so that a library already on disk is loaded without
+    building its graphs (hundreds of milliseconds for the planner's).
+
+    ``recipe`` must determine what ``build`` returns - e.g. the hash of the source that
+    builds the functions and every parameter it reads (:func:`source_hash`); ``names``:
+    the functions' names, in order.
+    """
+    compiler = c_compiler()
+    if compiler is None:
+        return compile_functions(build(), name, directory=directory)
+    flags = _cflags()
+    h = hashlib.sha256(library_key([], compiler, flags).encode())
+    h.update(recipe.encode())
+    h.update(" ".join(names).encode())
+    return _load(build, list(names), name, "r" + h.hexdigest(), compiler, flags, directory)
+
+
+def source_hash(*modules: Any) -> str:
+    """SHA-256 of the source files of ``modules`` (for :func:`compile_recipe`)."""
+    h = hashlib.sha256()
+    for module in modules:
+        h.update(Path(module.__file__).read_bytes())
+    return h.hexdigest()
+
+
+def _load(build, names: list[str], name: str, key: str, compiler: str, flags: list[str],
+          directory) -> list[ca.Function]:
+    """The library ``name_key`` from the cache folder, built from ``build()`` first if it
+    is not there (one process at a time), and its functions ``names``."""
     folder = Path(directory) if directory is not None else cache_dir()
     folder.mkdir(parents=True, exist_ok=True)
     lib = folder / f"{name}_{key[:20]}.so"
@@ -382,6 +419,10 @@ def compile_functions(
         with open(folder / f"{lib.name}.lock", "w") as lock:
             fcntl.flock(lock, fcntl.LOCK_EX)
             if not lib.exists():
+                functions = list(build())
+                built = [f.name() for f in functions]
+                if built != names:
+                    raise CompilationError(f"library {name}: built {built}, expected {names}")
                 _build(functions, lib, compiler, flags, key)
                 stats["compiled"] += 1
             else:

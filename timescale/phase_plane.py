@@ -26,14 +26,16 @@ nodes, the limits are tightened by the excess and the plan is made again.
 
 from __future__ import annotations
 
+import sys
 import time
 from dataclasses import replace
 
 import casadi as ca
 import numpy as np
 
+from . import tolerances
 from .admissibility import Certificate, Margins, SubGrid, certify
-from .compile import compile_functions, native_batch
+from .compile import compile_recipe, native_batch, source_hash
 from .constraints import ConstraintRows, PathConstraints
 from .errors import NotAdmissibleError, TimescaleError
 from .profile import PathProfile, SwitchPoint, hermite
@@ -133,11 +135,23 @@ def _sx_first_positive_root(a, b, c):
     return ca.fmin(r1, r2)
 
 
+def _recipe(R: int) -> str:
+    """What the planner's generated functions for ``R`` rows are made from: this module's
+    source and the tolerances' (for :func:`~timescale.compile.compile_recipe`)."""
+    return f"R={R} " + source_hash(sys.modules[__name__], tolerances)
+
+
 def _mvc_function(R: int):
     """Generated-C twin of :func:`max_velocity_curve` for one point: (A, B, C, D, lo, hi,
     eps, x_velocity) -> x_mvc (``-1`` where even ``s' = 0`` is infeasible)."""
-    if R in _MVC_CACHE:
-        return _MVC_CACHE[R]
+    if R not in _MVC_CACHE:
+        compiled = compile_recipe(lambda: [_mvc_graph(R)], [f"mvc_{R}"], f"mvc_{R}",
+                                  _recipe(R))[0]
+        _MVC_CACHE[R] = native_batch(compiled) or compiled
+    return _MVC_CACHE[R]
+
+
+def _mvc_graph(R: int) -> ca.Function:
     A, B, C, D, lo, hi, eps = (ca.SX.sym(n, R) for n in ("A", "B", "C", "D", "lo", "hi", "eps"))
     xv = ca.SX.sym("x_velocity")
     pos = [A[r] > eps[r] for r in range(R)]
@@ -169,11 +183,8 @@ def _mvc_function(R: int):
         slack = 1e-12 * ca.fabs(hi[r])
         ok = ok * (act[r] + (lo[r] - D[r] <= slack) * (hi[r] - D[r] >= -slack) > 0)
     x = ca.fmin(ca.fmin(z, float(np.sqrt(MVC_X_CAP))) ** 2, xv)
-    fn = ca.Function(f"mvc_{R}", [A, B, C, D, lo, hi, eps, xv], [ca.if_else(ok, x, -1.0)],
-                     ["A", "B", "C", "D", "lo", "hi", "eps", "x_velocity"], ["x_mvc"])
-    compiled = compile_functions([fn], f"mvc_{R}")[0]
-    _MVC_CACHE[R] = native_batch(compiled) or compiled
-    return _MVC_CACHE[R]
+    return ca.Function(f"mvc_{R}", [A, B, C, D, lo, hi, eps, xv], [ca.if_else(ok, x, -1.0)],
+                       ["A", "B", "C", "D", "lo", "hi", "eps", "x_velocity"], ["x_mvc"])
 
 
 def max_velocity_curve_c(rows: ConstraintRows, eps: np.ndarray) -> np.ndarray:
@@ -271,8 +282,14 @@ def _implicit_solver(R: int, upper: bool) -> ca.Function:
 
 def _step_functions(R: int):
     """RK4 steps of ``dx/ds = 2 u_max`` (forward) and ``2 u_min`` (backward), clamped."""
-    if R in _STEP_CACHE:
-        return _STEP_CACHE[R]
+    if R not in _STEP_CACHE:
+        compiled = compile_recipe(lambda: _step_graphs(R), [f"pp_forward_{R}",
+                                  f"pp_backward_{R}"], f"phase_plane_{R}", _recipe(R))
+        _STEP_CACHE[R] = tuple(native_batch(f) or f for f in compiled)
+    return _STEP_CACHE[R]
+
+
+def _step_graphs(R: int) -> list[ca.Function]:
     x = ca.SX.sym("x")
     coef = ca.SX.sym("coef", 12 * R)  # A, B, C, D at the cell's start, middle and end
     lo, hi, eps = ca.SX.sym("lo", R), ca.SX.sym("hi", R), ca.SX.sym("eps", R)
@@ -349,10 +366,7 @@ def _step_functions(R: int):
         free = ca.if_else(plausible * (free < 0.5 * eu), eu, free)
         fns.append(ca.Function(f"{name}_{R}", [*mx, mcap], [ca.fmin(free, mcap), free, st],
                                [*names, "cap"], ["x_next", "x_free", "stiff"]))
-    compiled = compile_functions(fns, f"phase_plane_{R}")
-    steps = tuple(native_batch(f) or f for f in compiled)
-    _STEP_CACHE[R] = steps
-    return steps
+    return fns
 
 
 def _coef_stack(rows: ConstraintRows, idx_a, idx_m, idx_b) -> np.ndarray:

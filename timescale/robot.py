@@ -16,6 +16,7 @@ own signal units (volts), as eq. (25) does.
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from functools import cached_property
@@ -25,9 +26,10 @@ import casadi as ca
 import numpy as np
 import pinocchio as pin
 
+from . import batch, rigid_body, spatial
 from .batch import BatchFunction, dense_function
 from .compile import c_identifier as _c_name
-from .compile import compile_functions
+from .compile import compile_functions, compile_recipe, source_hash
 from .errors import RobotModelError
 from .rigid_body import KinematicTree
 from .tolerances import MIN_MASS_MATRIX_EIGENVALUE
@@ -52,6 +54,11 @@ class JointLimits:
 
 #: parametric projections by kinematic-tree structure (shared by every variant of a robot)
 _PARAMETRIC_PROJECTIONS: dict[tuple, Any] = {}
+
+#: The robot's compiled functions (:attr:`Robot.functions`), in library order.
+ROBOT_FUNCTIONS = ("inverse_dynamics", "mass_matrix", "bias", "gravity", "friction",
+                   "forward_dynamics")
+
 
 class Robot:
     """A robot arm with 1-DoF joints, its limits, viscous friction and symbolic dynamics.
@@ -163,10 +170,13 @@ class Robot:
         per robot, cached on disk) or CasADi's virtual machine."""
         key = (compiled, None if cache_dir is None else str(cache_dir))
         if key not in self._projections:
-            fn = self._projection_sx
             if compiled:
-                fn = compile_functions([fn], f"projection_{_c_name(self.name)}",
-                                       directory=cache_dir)[0]
+                fn = compile_recipe(lambda: [self._projection_sx],
+                                    [f"{_c_name(self.name)}_projection"],
+                                    f"projection_{_c_name(self.name)}", self._recipe(),
+                                    directory=cache_dir)[0]
+            else:
+                fn = self._projection_sx
             self._projections[key] = BatchFunction(fn)
         return self._projections[key]
 
@@ -209,10 +219,21 @@ class Robot:
     @cached_property
     def _batch(self) -> dict[str, BatchFunction]:
         """Numeric evaluators: the functions compiled into one cached C library."""
-        names = list(self.functions)
-        compiled = compile_functions([self.functions[k] for k in names],
-                                     f"robot_{_c_name(self.name)}")
-        return {k: BatchFunction(f) for k, f in zip(names, compiled)}
+        tag = _c_name(self.name)
+        compiled = compile_recipe(lambda: [self.functions[k] for k in ROBOT_FUNCTIONS],
+                                  [f"{tag}_{k}" for k in ROBOT_FUNCTIONS], f"robot_{tag}",
+                                  self._recipe())
+        return dict(zip(ROBOT_FUNCTIONS, (BatchFunction(f) for f in compiled)))
+
+    def _recipe(self) -> str:
+        """Everything the robot's generated functions are made from: its name, its tree
+        (structure and inertial parameters), friction, and the source of the modules that
+        build them (for :func:`~timescale.compile.compile_recipe`: a library on disk loads
+        without building its graphs)."""
+        return " ".join([self.name, repr(self.tree.structure()),
+                         self.tree.inertial_parameters().tobytes().hex(),
+                         self.damping.tobytes().hex(),
+                         source_hash(sys.modules[__name__], rigid_body, spatial, batch)])
 
     def inverse_dynamics(self, q: ArrayOrSymbol, v: ArrayOrSymbol, a: ArrayOrSymbol):
         """Rigid-body inverse dynamics ``M(q) a + c(q, v) + g(q)`` (n,), friction excluded."""
