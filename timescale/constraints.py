@@ -95,19 +95,24 @@ class ConstraintRows:
             None if self.velocity_binding is None else self.velocity_binding[idx],
             None if self.x_velocity_joints is None else self.x_velocity_joints[idx])
 
-    def merged(self, other: ConstraintRows) -> ConstraintRows:
-        """These rows and ``other``'s (the same limits at more points), ordered by ``s``."""
-        both = (self.s, other.s)
-        order = np.argsort(np.concatenate(both), kind="stable")
+    def placed(self, have: np.ndarray, idx: np.ndarray, other: ConstraintRows
+               ) -> ConstraintRows:
+        """Rows at ``have.size`` points: where ``have``, these rows' points ``idx``; the
+        others, ``other``'s in order (the same limits)."""
 
-        def cat(a, b):
-            return None if a is None else np.concatenate([a, b])[order]
+        def put(a, b):
+            if a is None:
+                return None
+            out = np.empty((have.size,) + a.shape[1:], a.dtype)
+            out[have], out[~have] = a[idx], b
+            return out
 
+        f = ("s", "A", "B", "C", "D")
         return ConstraintRows(
-            *(cat(getattr(self, f), getattr(other, f)) for f in ("s", "A", "B", "C", "D")),
-            self.lo, self.hi, cat(self.x_velocity, other.x_velocity), self.labels,
-            self.velocity_labels, cat(self.velocity_binding, other.velocity_binding),
-            cat(self.x_velocity_joints, other.x_velocity_joints))
+            *(put(getattr(self, k), getattr(other, k)) for k in f), self.lo, self.hi,
+            put(self.x_velocity, other.x_velocity), self.labels, self.velocity_labels,
+            put(self.velocity_binding, other.velocity_binding),
+            put(self.x_velocity_joints, other.x_velocity_joints))
 
     def sddot_bounds(self, x: np.ndarray, eps: np.ndarray):
         """``u_min, u_max`` (N,) on ``s''`` at ``s'^2 = x`` (N,), and whether the rows
@@ -183,7 +188,7 @@ class PathConstraints:
         have = known.s[j] == s
         if have.all():
             return known.take(j)
-        return known.take(j[have]).merged(self.rows(s[~have]))
+        return known.placed(have, j[have], self.rows(s[~have]))
 
     @cached_property
     def zero_inertia_eps(self) -> np.ndarray:
