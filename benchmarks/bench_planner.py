@@ -11,7 +11,9 @@ is planned once by each tool, so nothing is re-used but what a process keeps
 (robot libraries loaded once):
 
 * ``timescale plan()``: all of it - projection, phase-plane planner with its
-  certification rounds, trajectory, and the independent Pinocchio re-check;
+  certification rounds, trajectory, and its dense re-check of the exported motion
+  (the robot's compiled inverse dynamics; the "max ratio" columns re-check both tools'
+  motions with Pinocchio, outside the timing);
 * ``toppra``: ``TOPPRA`` + ``ParametrizeConstAccel`` on the same path (instance
   built each call), at N = 1000, and at "equal accuracy": the first N in 1000,
   2000, 4000, ... whose time is within 0.1 % of ours (ours holds its limits at every
@@ -115,7 +117,9 @@ def main() -> None:
                 t0 = time.perf_counter()
                 result = plan(robot, path, limits)
                 ours.append(time.perf_counter() - t0)
-                worst = max(worst, result.check.max_ratio)
+                # (outside the timing: Pinocchio on our exported motion, as for toppra's)
+                worst = max(worst, dense_check(result.constraints, result.trajectory,
+                                               dynamics="pinocchio").max_ratio)
                 top = solve_toppra(robot, path, limits, grid=1000)
                 theirs.append(top.solve_time)
                 rel.append(top.traversal_time / result.traversal_time)
