@@ -371,12 +371,8 @@ def _step_graphs(R: int) -> list[ca.Function]:
 
 def _coef_stack(rows: ConstraintRows, idx_a, idx_m, idx_b) -> np.ndarray:
     """(cells, 12 R): A, B, C, D at each cell's start, middle and end, as the step reads them."""
-    R = rows.n_rows
-    out = np.empty((len(idx_a), 12 * R))
-    for p, idx in enumerate((idx_a, idx_m, idx_b)):
-        for j, c in enumerate("ABCD"):
-            out[:, (4 * p + j) * R:(4 * p + j + 1) * R] = getattr(rows, c)[idx]
-    return out
+    per_point = np.hstack([rows.A, rows.B, rows.C, rows.D])
+    return np.hstack([per_point[idx_a], per_point[idx_m], per_point[idx_b]])
 
 
 class SweepMemo:
@@ -747,7 +743,7 @@ def _solve(sub: SubGrid, rows_all: ConstraintRows, eps: np.ndarray,
     cells = np.arange(s.size - 1)
     node, mid = sub.nodes, sub.mids
     coef_f = _coef_stack(rows_all, node[cells], mid, node[cells + 1])
-    coef_b = _coef_stack(rows_all, node[cells + 1], mid, node[cells])[::-1].copy()
+    coef_b = _coef_stack(rows_all, node[cells + 1][::-1], mid[::-1], node[cells][::-1])
     K_rev, Kfree_rev, stiff_rev = memo.scan(bwd, x_end, coef_b, rows, eps, -h[::-1],
                                         np.ascontiguousarray(x_mvc[:-1][::-1]))
     K = np.concatenate([K_rev[::-1], [x_end]])
