@@ -166,24 +166,24 @@ class SweepMemo:
 
     def scan(self, step, x0, coef, rows, eps, h, cap):
         """:func:`_scan`, resumed after the steps that are as last time."""
-        key = np.column_stack([coef, h, cap])
         old = self.scans.get(id(step))
         start = 0
         if old is not None and old[0] == x0:
-            n = min(key.shape[0], old[1].shape[0])
-            differ = np.flatnonzero(~(old[1][:n] == key[:n]).all(axis=1))
-            start = int(differ[0]) if differ.size else n
+            n = min(coef.shape[0], old[1].shape[0])
+            same = (old[1][:n] == coef[:n]).all(axis=1) & (old[2][:n] == h[:n]) & (
+                old[3][:n] == cap[:n])
+            start = int(np.argmin(same)) if not same.all() else n
         if start == 0:
             out = _scan(step, x0, coef, rows, eps, h, cap)
         else:
-            done = tuple(a[:start] for a in old[2])
-            if start == key.shape[0]:
+            done = tuple(a[:start] for a in old[4])
+            if start == coef.shape[0]:
                 out = done
             else:
                 rest = _scan(step, float(done[0][-1]), coef[start:], rows, eps, h[start:],
                              cap[start:])
                 out = tuple(np.concatenate([a, b]) for a, b in zip(done, rest))
-        self.scans[id(step)] = (x0, key, out)
+        self.scans[id(step)] = (x0, coef, h, cap, out)
         return out
 
 
