@@ -326,3 +326,23 @@ def test_compiled_dense_check_equals_pinocchio():
     assert fast.worst_torque_joint == slow.worst_torque_joint
     with pytest.raises(TimescaleError, match="check 'fast'"):
         plan(robot, load_path("ur5-demo"), check="fast")
+
+
+def test_certification_kernel_equals_its_numpy_twin(monkeypatch):
+    """The certification's C kernel (certify_kernel.c) and the numpy code it stands in for
+    (run where there is no C compiler) give the same plan, bit for bit: a ur5 spline with
+    torque, velocity and acceleration limits, whose rounds refine and back off."""
+    from timescale import admissibility, spline_path
+
+    robot = load_robot("ur5", damping=0.0)
+    rng = np.random.default_rng(3)
+    path = spline_path(rng.uniform(-1.5, 1.5, (5, 6)), name="random")
+    constraints = PathConstraints(project(robot, path), Limits(acceleration=[12] * 6))
+    assert admissibility._kernel() is not None
+    fast = plan_phase_plane(constraints, 1000)
+    assert fast.info["backoff"]["rounds"] >= 2
+    monkeypatch.setattr(admissibility, "_KERNEL", [None])
+    slow = plan_phase_plane(constraints, 1000)
+    for what in ("s", "xa", "xb", "da", "db"):
+        np.testing.assert_array_equal(getattr(fast, what), getattr(slow, what))
+    assert fast.info["certified_ratio"] == slow.info["certified_ratio"]

@@ -18,12 +18,14 @@ only where its cubic cells overshoot, and the time this costs is reported.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import ctypes
 from dataclasses import dataclass, replace
+from pathlib import Path as FilePath
 
 import numpy as np
 
-from .constraints import ConstraintRows
+from .compile import compile_c
+from .constraints import ConstraintRows, PathConstraints
 from .profile import PathProfile
 from .tolerances import (
     BACKOFF_CUSHION,
@@ -94,7 +96,8 @@ class Certificate:
 @dataclass(frozen=True)
 class _CellResults:
     """Per profile cell (M,): its key (grid cell ends, own ends, cubic, slide or not),
-    and its largest row ratio (where, which row) and velocity ratio (where)."""
+    and its largest row ratio (where, which row) and velocity ratio (where); and the rows
+    last evaluated at extra points, for the next round to re-use."""
 
     key: np.ndarray
     excess: np.ndarray
@@ -104,6 +107,7 @@ class _CellResults:
     top_row: np.ndarray
     vtop: np.ndarray
     vtop_s: np.ndarray
+    extra_rows: list
 
 
 def row_ratios(rows: ConstraintRows, x: np.ndarray, sddot: np.ndarray) -> np.ndarray:
@@ -140,10 +144,10 @@ def extra_points(profile: PathProfile, grid: SubGrid) -> tuple[np.ndarray, np.nd
 
 
 def certify(profile: PathProfile, grid: SubGrid, rows: ConstraintRows,
-            rows_at: Callable[[np.ndarray], ConstraintRows],
-            previous: Certificate | None = None) -> Certificate:
+            constraints: PathConstraints, previous: Certificate | None = None) -> Certificate:
     """Evaluate ``profile`` against ``rows`` (at ``grid.points``) at every sub-point, and
-    the cells of :func:`extra_points` at their own points (rows from ``rows_at(s)``).
+    the cells of :func:`extra_points` at their own points (rows from ``constraints``:
+    the original limits; those ``previous`` evaluated at the same ``s`` are re-used).
 
     ``previous``: the certificate of an earlier profile on a grid with the same rows at
     the same points; the grid cells whose profile cells are all unchanged (same ends,
@@ -165,13 +169,14 @@ def certify(profile: PathProfile, grid: SubGrid, rows: ConstraintRows,
         dirty = np.bincount(base, weights=~same, minlength=N) > 0
     todo = np.flatnonzero(dirty[base])        # profile cells to evaluate
     res = _CellResults(key, np.zeros((M, R)), np.zeros(M), np.full(M, -np.inf),
-                       np.zeros(M), np.zeros(M, int), np.full(M, -np.inf), np.zeros(M))
+                       np.zeros(M), np.zeros(M, int), np.full(M, -np.inf), np.zeros(M), [])
+    known = None if old is None or not prev.extra_rows else prev.extra_rows[0]
     if old is not None:
         keep = np.flatnonzero(~dirty[base])
         for f in ("excess", "velocity_excess", "top", "top_s", "top_row", "vtop", "vtop_s"):
             getattr(res, f)[keep] = getattr(prev, f)[old[keep]]
     if todo.size:
-        _evaluate(profile, grid, rows, rows_at, np.flatnonzero(dirty), todo, res)
+        _evaluate(profile, grid, rows, constraints, known, np.flatnonzero(dirty), todo, res)
     r, v = int(np.argmax(res.top)), int(np.argmax(res.vtop))
     if res.vtop[v] > res.top[r]:
         return Certificate(res.excess, res.velocity_excess, float(res.vtop[v]),
@@ -180,9 +185,11 @@ def certify(profile: PathProfile, grid: SubGrid, rows: ConstraintRows,
                        float(res.top_s[r]), int(res.top_row[r]), res)
 
 
-def _evaluate(profile, grid, rows, rows_at, groups, todo, res: _CellResults) -> None:
+def _evaluate(profile, grid, rows, constraints, known, groups, todo, res: _CellResults
+              ) -> None:
     """Fill ``res`` for the profile cells ``todo``: the sub-points of the grid cells
-    ``groups`` (which hold them) and the extra points of those of them that have any."""
+    ``groups`` (which hold them) and the extra points of those of them that have any
+    (their rows from ``constraints``, re-using ``known`` rows at the same ``s``)."""
     m = grid.m
     b = np.repeat(groups, m + 1)
     j = np.tile(np.arange(m + 1), groups.size)
@@ -194,7 +201,10 @@ def _evaluate(profile, grid, rows, rows_at, groups, todo, res: _CellResults) -> 
     k = np.clip(k, 0, profile.cells - 1)
     tau = np.clip((s - profile.s[k]) / profile.h[k], 0.0, 1.0)
     tau = np.where(j == m, 1.0, np.where(j == 0, 0.0, tau))
-    parts = [_sampled(profile, rows.take(idx), k, tau, s, groups.size, m + 1)]
+    res.excess[todo] = 0.0
+    res.velocity_excess[todo] = 0.0
+    res.top[todo] = res.vtop[todo] = -np.inf
+    parts = [(rows, idx, k, tau, s, groups.size, m + 1)]
     cells, _ = extra_points(profile, grid)
     cells = cells[np.isin(cells, todo)]
     if cells.size:
@@ -202,26 +212,68 @@ def _evaluate(profile, grid, rows, rows_at, groups, todo, res: _CellResults) -> 
         ke = np.repeat(cells, n)
         te = np.tile(EXTRA_TAU, cells.size)
         se = (profile.s[cells, None] + EXTRA_TAU[None, :] * profile.h[cells, None]).reshape(-1)
-        parts.append(_sampled(profile, rows_at(se), ke, te, se, cells.size, n))
-    k = np.concatenate([p[0] for p in parts])
-    ratio = np.concatenate([p[1] for p in parts])
-    vel = np.concatenate([p[2] for p in parts])
-    where = np.concatenate([p[3] for p in parts])
-    res.excess[todo] = 0.0
-    res.velocity_excess[todo] = 0.0
+        extra = constraints.rows(se) if known is None else constraints.rows_extended(known, se)
+        res.extra_rows.append(extra)
+        parts.append((extra, np.arange(se.size), ke, te, se, cells.size, n))
+    kernel = _kernel()
+    if kernel is not None:
+        for part in parts:
+            _accumulate_c(kernel, profile, *part, res)
+        return
+    sampled = [_sampled(profile, r.take(i), *rest) for r, i, *rest in parts]
+    k = np.concatenate([p[0] for p in sampled])
+    ratio = np.concatenate([p[1] for p in sampled])
+    vel = np.concatenate([p[2] for p in sampled])
+    where = np.concatenate([p[3] for p in sampled])
     np.maximum.at(res.excess, k, np.maximum(ratio - 1.0, 0.0))
     np.maximum.at(res.velocity_excess, k, np.maximum(vel - 1.0, 0.0))
     row = np.argmax(ratio, axis=1)
     top = ratio[np.arange(k.size), row]
     for value, at, out, out_s, out_row in ((top, row, res.top, res.top_s, res.top_row),
                                            (vel, None, res.vtop, res.vtop_s, None)):
-        out[todo] = -np.inf
         np.maximum.at(out, k, value)
         first = np.flatnonzero(value == out[k])
         cell, pick = np.unique(k[first], return_index=True)
         out_s[cell] = where[first[pick]]
         if out_row is not None:
             out_row[cell] = at[first[pick]]
+
+
+_KERNEL: list = []
+
+
+def _kernel():
+    """The C twin of :func:`_sampled` and the accumulation (``certify_kernel.c``: the same
+    operations in the same order, without fused multiply-adds, so the same bits), or
+    None without a C compiler."""
+    if not _KERNEL:
+        lib = compile_c(FilePath(__file__).with_name("certify_kernel.c"),
+                        ["-ffp-contract=off"])
+        if lib is not None:
+            lib.ts_certify.restype = ctypes.c_int
+            lib.ts_certify.argtypes = ([ctypes.c_longlong] * 4 + [ctypes.c_double]
+                                       + [ctypes.c_void_p] * 23)
+        _KERNEL.append(lib)
+    return _KERNEL[0]
+
+
+def _accumulate_c(lib, profile, rows, row_of, k, tau, s, groups, per_group, res) -> None:
+    xv = rows.x_velocity[:, None] if rows.x_velocity_joints is None else rows.x_velocity_joints
+    arrays = [np.ascontiguousarray(k, dtype=np.int64)] + [
+        np.ascontiguousarray(a, dtype=float) for a in (tau, s)] + [
+        np.ascontiguousarray(row_of, dtype=np.int64)] + [
+        np.ascontiguousarray(a, dtype=float) for a in (
+            profile.xa, profile.xb, profile.da, profile.db, profile.h, rows.A, rows.B, rows.C,
+            rows.D, rows.lo, rows.hi, xv)]
+    outs = (res.excess, res.velocity_excess, res.top, res.top_s, res.top_row, res.vtop,
+            res.vtop_s)
+    for o in outs:
+        if not (o.flags.c_contiguous and o.dtype in (np.float64, np.int64)):
+            raise TypeError("certify: result arrays must be contiguous float64/int64")
+    flag = lib.ts_certify(groups, per_group, rows.n_rows, xv.shape[1], _PEAK_BOUND,
+                          *(a.ctypes.data for a in arrays), *(o.ctypes.data for o in outs))
+    if flag:
+        raise MemoryError("certify: the C kernel could not allocate its buffers")
 
 
 def _sampled(profile, rows, k, tau, s, groups, per_group):

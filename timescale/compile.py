@@ -400,6 +400,41 @@ def compile_recipe(build: Callable[[], Sequence[ca.Function]], names: Sequence[s
     return _load(build, list(names), name, "r" + h.hexdigest(), compiler, flags, directory)
 
 
+def compile_c(source: Path, extra_flags: Sequence[str] = (), *,
+              directory: str | Path | None = None) -> ctypes.CDLL | None:
+    """A hand-written C file compiled into a shared library (cached by its text, the
+    compiler, the flags and the CPU, built by one process at a time) and loaded; None
+    without a C compiler (the caller falls back to its numpy twin)."""
+    compiler = c_compiler()
+    if compiler is None:
+        return None
+    flags = [*_cflags(), *extra_flags]
+    text = Path(source).read_bytes()
+    key = hashlib.sha256(library_key([], compiler, flags).encode() + text).hexdigest()
+    folder = Path(directory) if directory is not None else cache_dir()
+    folder.mkdir(parents=True, exist_ok=True)
+    lib = folder / f"{Path(source).stem}_{key[:20]}.so"
+    if not lib.exists():
+        with open(folder / f"{lib.name}.lock", "w") as lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)
+            if not lib.exists():
+                partial = lib.with_name(f".{lib.name}.{os.getpid()}.tmp")
+                cmd = [compiler, *flags, str(source), "-o", str(partial), "-lm"]
+                result = subprocess.run(cmd, capture_output=True, text=True)
+                optional = [f for f in _OPTIONAL_CFLAGS if f in cmd]
+                if result.returncode != 0 and optional:
+                    cmd = [f for f in cmd if f not in optional]
+                    result = subprocess.run(cmd, capture_output=True, text=True)
+                if result.returncode != 0:
+                    partial.unlink(missing_ok=True)
+                    tail = "\n".join(result.stderr.strip().splitlines()[-5:])
+                    raise CompilationError(f"compiling {source} with {compiler} failed "
+                                           f"(exit {result.returncode}): {tail}")
+                os.replace(partial, lib)
+                stats["compiled"] += 1
+    return ctypes.CDLL(str(lib))
+
+
 def source_hash(*modules: Any) -> str:
     """SHA-256 of the source files of ``modules`` (for :func:`compile_recipe`)."""
     h = hashlib.sha256()

@@ -342,7 +342,7 @@ def plan_phase_plane(constraints: PathConstraints, grid: int = 1000) -> PathProf
             warnings.append("backing off further would put a requested end speed above "
                             "the limits; the profile keeps its last back-off")
             break
-        cert = certify(profile, sub, rows_all, constraints.rows, cert)
+        cert = certify(profile, sub, rows_all, constraints, cert)
         if first_time is None:
             first_time = profile.traversal_time
         if cert.holds(CERTIFY_TOLERANCE) or margins.rounds == BACKOFF_ROUNDS:
