@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -136,7 +137,13 @@ class PathProfile:
         if np.any(~np.isfinite(self.xa)) or np.any(~np.isfinite(self.xb)):
             raise TimescaleError("profile s'^2 values must be finite")
         self.h = np.diff(self.s)
-        self.t = np.concatenate([[0.0], np.cumsum(self._cell_time(np.arange(M), 0.0, 1.0))])
+
+    @cached_property
+    def t(self) -> np.ndarray:
+        """Time (s) at each cell boundary (M+1,), from 0 at ``s0`` (computed when first
+        read: a planner's intermediate profiles never need it)."""
+        return np.concatenate([[0.0], np.cumsum(self._cell_time(np.arange(self.cells),
+                                                                 0.0, 1.0))])
 
     # -- where ------------------------------------------------------------------
     @property
