@@ -67,7 +67,9 @@ class ConstraintRows:
 
     ``A, B, C, D``: (N, R); ``lo, hi``: (R,); ``x_velocity``: (N,) the bound on
     ``s'^2`` from joint velocity limits (inf where none); ``labels``: (R,)
-    names such as ``"torque panda_joint1"``.
+    names such as ``"torque panda_joint1"``; ``x_velocity_free``, ``x_velocity_slope``
+    (N,): that bound as the limits give it (a planner's back-off scales ``x_velocity``,
+    not these) and its slope ``d/ds`` (0 where there is none).
     """
 
     s: np.ndarray
@@ -82,6 +84,8 @@ class ConstraintRows:
     velocity_labels: tuple[str, ...] = field(default=())
     velocity_binding: np.ndarray | None = None
     x_velocity_joints: np.ndarray | None = None
+    x_velocity_free: np.ndarray | None = None
+    x_velocity_slope: np.ndarray | None = None
 
     @property
     def n_rows(self) -> int:
@@ -92,8 +96,9 @@ class ConstraintRows:
         return ConstraintRows(
             self.s[idx], self.A[idx], self.B[idx], self.C[idx], self.D[idx], self.lo,
             self.hi, self.x_velocity[idx], self.labels, self.velocity_labels,
-            None if self.velocity_binding is None else self.velocity_binding[idx],
-            None if self.x_velocity_joints is None else self.x_velocity_joints[idx])
+            *(None if a is None else a[idx] for a in (
+                self.velocity_binding, self.x_velocity_joints, self.x_velocity_free,
+                self.x_velocity_slope)))
 
     def placed(self, have: np.ndarray, idx: np.ndarray, other: ConstraintRows
                ) -> ConstraintRows:
@@ -111,8 +116,9 @@ class ConstraintRows:
         return ConstraintRows(
             *(put(getattr(self, k), getattr(other, k)) for k in f), self.lo, self.hi,
             put(self.x_velocity, other.x_velocity), self.labels, self.velocity_labels,
-            put(self.velocity_binding, other.velocity_binding),
-            put(self.x_velocity_joints, other.x_velocity_joints))
+            *(put(getattr(self, k), getattr(other, k)) for k in (
+                "velocity_binding", "x_velocity_joints", "x_velocity_free",
+                "x_velocity_slope")))
 
     def sddot_bounds(self, x: np.ndarray, eps: np.ndarray):
         """``u_min, u_max`` (N,) on ``s''`` at ``s'^2 = x`` (N,), and whether the rows
@@ -229,11 +235,14 @@ class PathConstraints:
 
     def rows_from_sample(self, p: PathSample) -> ConstraintRows:
         blocks = [c.rows(p) for c in self.kinds if c.form == "rows"]
-        xv, _ = self._speed_columns(p)
+        xv, slope = self._speed_columns(p)
+        j = np.argmin(xv, axis=1)
+        k = np.arange(p.s.size)
         return ConstraintRows(
             s=p.s, A=np.hstack([b.A for b in blocks]), B=np.hstack([b.B for b in blocks]),
             C=np.hstack([b.C for b in blocks]), D=np.hstack([b.D for b in blocks]),
             lo=np.concatenate([b.lo for b in blocks]), hi=np.concatenate([b.hi for b in blocks]),
             x_velocity=xv.min(axis=1), labels=self.labels,
             velocity_labels=self.velocity_labels or ("speed",),
-            velocity_binding=np.argmin(xv, axis=1), x_velocity_joints=xv)
+            velocity_binding=j, x_velocity_joints=xv, x_velocity_free=xv[k, j],
+            x_velocity_slope=np.where(np.isfinite(xv[k, j]), slope[k, j], 0.0))

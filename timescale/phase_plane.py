@@ -141,13 +141,6 @@ class SweepMemo:
     def __init__(self) -> None:
         self.mvc: tuple[np.ndarray, np.ndarray] | None = None
         self.scans: dict[int, tuple] = {}
-        self._curve: tuple | None = None
-
-    def velocity_curve(self, constraints: PathConstraints, s: np.ndarray):
-        """``constraints.velocity_curve(s)``, kept while the grid stays the same."""
-        if self._curve is None or not np.array_equal(self._curve[0], s):
-            self._curve = (s.copy(), constraints.velocity_curve(s))
-        return self._curve[1]
 
     def max_velocity_curve(self, rows: ConstraintRows, eps: np.ndarray) -> np.ndarray:
         key = np.column_stack([rows.s, rows.A, rows.B, rows.C, rows.D, rows.x_velocity])
@@ -524,7 +517,7 @@ def _solve(sub: SubGrid, rows_all: ConstraintRows, eps: np.ndarray,
     stiff = stiff_f | stiff_rev[::-1]
     profile = _assemble(s, x, x_free, K, K_free, x_mvc, rows, eps,
                         np.asarray(constraints.dynamics.path.breakpoints), stiff, constraints,
-                        rows_at or constraints.rows, memo)
+                        rows_at or constraints.rows)
     profile.info["free_ends"] = free_ends
     return profile
 
@@ -562,7 +555,7 @@ def _check_no_standstill(s, x, rows: ConstraintRows, constraints: PathConstraint
 
 
 def _assemble(s, x, x_free, K, K_free, x_mvc, rows, eps, breaks, stiff,
-              constraints: PathConstraints, rows_at, memo: SweepMemo) -> PathProfile:
+              constraints: PathConstraints, rows_at) -> PathProfile:
     """Cells from the two sweeps: forward arcs, backward arcs, crossings, MVC slides.
 
     ``rows_at(s)``: the (tightened) rows at any ``s``, for the crossing nodes.
@@ -580,7 +573,7 @@ def _assemble(s, x, x_free, K, K_free, x_mvc, rows, eps, breaks, stiff,
     # slides along the MVC (both ends on it): the MVC's own slope, exact where the
     # joint-velocity limit sets it
     slide = touch[:-1] & touch[1:]  # (clamped or not: a forward arc that just reaches it)
-    mvc_slope = _mvc_slope(s, x_mvc, rows, lambda q: memo.velocity_curve(constraints, q))
+    mvc_slope = _mvc_slope(s, x_mvc, rows)
     da = np.where(slide, mvc_slope[:-1], da)
     db = np.where(slide, mvc_slope[1:], db)
     # nodes where some row loses s'' (a1_i = 0, or f' = 0 at a clamped spline's
@@ -680,15 +673,14 @@ def _stiff_bounds(rows: ConstraintRows, x: np.ndarray, eps: np.ndarray, h: np.nd
     return h * slope[k, up] > STIFF_STEP, h * slope[k, dn] > STIFF_STEP
 
 
-def _mvc_slope(s, x_mvc, rows: ConstraintRows, velocity_curve) -> np.ndarray:
+def _mvc_slope(s, x_mvc, rows: ConstraintRows) -> np.ndarray:
     """``d x_mvc / ds`` at the nodes: analytic where the joint-velocity limit sets the MVC
     (``d/ds (v_i / f'_i)^2``, times the back-off factor on it, and that factor's own
-    slope), else differences.  ``velocity_curve(s)``: the limit curve and its slope
-    (:meth:`~timescale.constraints.PathConstraints.velocity_curve`)."""
+    slope), else differences."""
     slope = np.gradient(x_mvc, s)
     on_velocity = x_mvc >= rows.x_velocity * (1 - 1e-9)
     if on_velocity.any():
-        x_vel, dx_vel = velocity_curve(s)
+        x_vel, dx_vel = rows.x_velocity_free, rows.x_velocity_slope
         finite = np.isfinite(x_vel)
         with np.errstate(invalid="ignore", divide="ignore"):
             scale = np.where(finite, rows.x_velocity / np.where(finite, x_vel, 1.0), 1.0)
