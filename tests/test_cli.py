@@ -1,4 +1,5 @@
-"""The command line: output files, JSON report, and bad input (exit 2, one 'error:' line)."""
+"""The command line: output files, JSON report, and failures (one 'error:' line with a hint;
+exit 2 for bad input, 3 for an infeasible path, 1 for a solver failure or a bug)."""
 
 from __future__ import annotations
 
@@ -59,12 +60,6 @@ def test_plan_collocation(tmp_path):
      "expected 6 finite values > 0"),
     (["--robot", "lab2", "--path", "paper-ellipse", "--out", "x.txt"], "--out 'x.txt'"),
     (["--robot", "lab2", "--path", "paper-ellipse", "--grid", "2"], "--grid 2"),
-    (["--robot", "planar2", "--path", "paper-ellipse", "--torque-scale", "0.2"],
-     "no motion is possible"),
-    # gravity needs 38.13 N m on shoulder_lift_joint over s in [0.769, 0.833], 1.7 % over
-    # the limit 37.5: the admissible speed falls to zero there (a plan would stand still)
-    (["--robot", "ur5", "--path", "ur5-demo", "--torque-scale", "0.25"],
-     "joint 'shoulder_lift_joint' needs 38.12"),
     (["--robot", "lab2", "--path", "nowhere.csv"], "unknown path 'nowhere.csv'"),
     (["--robot", "lab2", "--path", "paper-ellipse", "--acceleration-limits", "inf,inf"],
      "expected 2 finite values > 0"),
@@ -80,6 +75,50 @@ def test_plan_bad_input(args, message):
     assert res.returncode == 2
     lines = res.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("error:") and message in lines[0], res.stderr
+    assert "; hint: " in lines[0] or "--help" in lines[0], lines[0]
+
+
+@pytest.mark.parametrize("args,message", [
+    (["--robot", "planar2", "--path", "paper-ellipse", "--torque-scale", "0.2"],
+     "no motion is possible"),
+    # gravity needs 38.13 N m on shoulder_lift_joint over s in [0.769, 0.833], 1.7 % over
+    # the limit 37.5: the admissible speed falls to zero there (a plan would stand still)
+    (["--robot", "ur5", "--path", "ur5-demo", "--torque-scale", "0.25"],
+     "joint 'shoulder_lift_joint' needs 38.12"),
+])
+def test_plan_infeasible_exits_3(args, message):
+    """No trajectory satisfies the limits: exit 3 (not bad input), one line with a hint;
+    --debug adds the traceback."""
+    res = run("plan", *args)
+    assert res.returncode == 3
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error:") and message in lines[0], res.stderr
+    assert "; hint: raise the torque limits" in lines[0]
+    res = run("--debug", "plan", *args)
+    assert res.returncode == 3 and "Traceback (most recent call last)" in res.stderr
+    assert res.stderr.strip().splitlines()[-1] == lines[0]
+
+
+def test_failures_that_are_not_bad_input(monkeypatch, capsys):
+    """A solver that fails on valid input exits 1, as does a bug (any other exception),
+    each on one line with a hint; neither is reported as bad input."""
+    from timescale import cli
+    from timescale.errors import SolverError
+
+    def solver_fails(args):
+        raise SolverError("collocation on 400 cells did not converge: IPOPT says "
+                          "Maximum_Iterations_Exceeded")
+
+    def bug(args):
+        raise KeyError("oops")
+
+    for fn, code, text in ((solver_fails, 1, "hint: the phase-plane planner"),
+                           (bug, 1, "error: internal error (KeyError: 'oops'); hint: this is "
+                                    "a bug in timescale")):
+        monkeypatch.setitem(cli.COMMANDS, "robots", fn)
+        assert cli.main(["robots"]) == code
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and text in err[0], err
 
 
 def test_simulate_json_keys_exact(tmp_path):

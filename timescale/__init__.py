@@ -31,9 +31,14 @@ _EXPORTS = {
     "TimescaleError": "timescale.errors",
     "RobotModelError": "timescale.errors",
     "PathError": "timescale.errors",
-    "CompilationError": "timescale.errors",
+    "ScenarioError": "timescale.errors",
+    "SweepSpecError": "timescale.errors",
+    "SweepError": "timescale.errors",
+    "InfeasiblePathError": "timescale.errors",
     "NotAdmissibleError": "timescale.errors",
-    "InfeasiblePathError": "timescale.phase_plane",
+    "SolverError": "timescale.errors",
+    "CompilationError": "timescale.errors",
+    "SweepIncomplete": "timescale.errors",
 }
 
 __all__ = sorted(_EXPORTS) + ["__version__"]

@@ -1,8 +1,10 @@
 """The ``timescale`` command line.
 
 Subcommands import CasADi and Pinocchio only when they run, so ``timescale
---help`` stays fast.  Bad input exits with status 2 and one line on stderr
-beginning ``error:``.
+--help`` stays fast.  A failure prints one line on stderr, ``error: ...; hint: ...``
+(the traceback too with ``--debug``), and exits with 2 for bad input, 3 when no
+trajectory satisfies the limits, 1 when a solver, the compiler or timescale itself
+failed (:mod:`timescale.errors`).
 """
 
 from __future__ import annotations
@@ -64,6 +66,8 @@ def _parser() -> argparse.ArgumentParser:
         description="Torque-limited path following by on-line trajectory time scaling "
                     "(Dahl & Nielsen): robot dynamics projected onto a path, compiled to C.",
         epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--debug", action="store_true",
+                   help="on an error, print the traceback as well")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
     pa = sub.add_parser(
         "paper", help="reproduce the paper's case end to end (figures, summary table)",
@@ -420,7 +424,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from .errors import TimescaleError
-    from .sweep import SweepIncomplete, run_sweep
+    from .sweep import run_sweep
     from .sweep_report import write_report
     from .sweep_spec import load_sweep_spec
 
@@ -437,9 +441,6 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     try:
         outcome = run_sweep(spec, out, scheduler=args.scheduler, workers=args.workers,
                             resume=args.resume, progress=args.json != "-")
-    except SweepIncomplete as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 1
     except KeyboardInterrupt:
         print(f"error: interrupted; the batches finished so far are in {out}/results/: "
               "run the same command with --resume to finish", file=sys.stderr)
@@ -483,13 +484,25 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
-    except Exception as exc:  # bad input: one line, no traceback
-        from .errors import TimescaleError
+    except Exception as exc:  # one line (and the traceback only with --debug)
+        return _failed(exc, args.command, args.debug)
 
-        if isinstance(exc, TimescaleError):
-            print(f"error: {exc}", file=sys.stderr)
-            return 2
-        raise
+
+def _failed(exc: Exception, command: str, debug: bool) -> int:
+    """Report ``exc`` on one ``error:`` line with a hint; its exit status (module doc)."""
+    from .errors import TimescaleError
+
+    if debug:
+        import traceback
+
+        traceback.print_exception(exc, file=sys.stderr)
+    if isinstance(exc, TimescaleError):
+        hint = exc.hint or f"see 'timescale {command} --help'"
+        print(f"error: {exc}; hint: {hint}", file=sys.stderr)
+        return exc.exit_code
+    print(f"error: internal error ({type(exc).__name__}: {exc}); hint: this is a bug in "
+          "timescale: rerun with --debug for the traceback, and report it", file=sys.stderr)
+    return 1
 
 
 if __name__ == "__main__":  # pragma: no cover

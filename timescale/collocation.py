@@ -20,7 +20,7 @@ import casadi as ca
 import numpy as np
 
 from .constraints import PathConstraints
-from .errors import TimescaleError
+from .errors import SolverError, TimescaleError
 from .profile import PathProfile
 
 
@@ -95,7 +95,7 @@ def plan_collocation(constraints: PathConstraints, grid: int = 400,
                  lbg=np.concatenate(lbg), ubg=np.concatenate(ubg))
     stats = solver.stats()
     if not stats["success"]:
-        raise TimescaleError(f"collocation on {N} cells did not converge: IPOPT says "
+        raise SolverError(f"collocation on {N} cells did not converge: IPOPT says "
                              f"{stats['return_status']}")
     xs = np.array(sol["x"]).reshape(-1)
     cs, acc = xs[:N + 1], xs[N + 1:]

@@ -33,7 +33,7 @@ import numpy as np
 
 from .admissibility import Certificate, Margins, SubGrid, certify
 from .constraints import ConstraintRows, PathConstraints
-from .errors import NotAdmissibleError, TimescaleError
+from .errors import InfeasiblePathError, NotAdmissibleError, TimescaleError
 from .profile import PathProfile, SwitchPoint, hermite
 from .sweep_code import mvc_function, step_functions
 from .tolerances import (
@@ -54,10 +54,6 @@ from .tolerances import (
     STIFF_STEP,
     ZERO_CROSSING_STEPS,
 )
-
-
-class InfeasiblePathError(TimescaleError):
-    """No trajectory satisfies the limits; the message names where, which joint, which bound."""
 
 
 def _feasible(rows, x, eps):

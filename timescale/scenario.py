@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from .data import models_dir, read_toml
-from .errors import TimescaleError
+from .errors import ScenarioError, TimescaleError
 
 NUM = (int, float)
 
@@ -62,10 +62,6 @@ SCHEMA: dict[str, dict[str, tuple[tuple, bool, Any]]] = {
 _RETIRED = {k: "every run ends by one rule (the reference at s = sf and the robot within "
                "timescale.tolerances.END_TOLERANCE_Q of f(sf)); remove the key"
             for k in ("end_tolerance_s", "end_tolerance_q")}
-
-
-class ScenarioError(TimescaleError):
-    """A scenario file is malformed: the message names the table and key."""
 
 
 @dataclass(frozen=True)

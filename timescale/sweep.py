@@ -33,22 +33,12 @@ from dataclasses import dataclass
 from pathlib import Path as FilePath
 from typing import Any, TextIO
 
-from .errors import TimescaleError
+from .errors import SweepError, SweepIncomplete
 from .sweep_run import RESULT_KEYS, run_batch
 from .sweep_spec import AXES, SweepSpec
 
 RESULTS_DIR = "results"
 META_FILE = "sweep.json"
-
-
-class SweepError(TimescaleError):
-    """A sweep cannot start or finish as asked (an output folder in the way, a
-    scheduler that does not answer, batches that could not be run)."""
-
-
-class SweepIncomplete(SweepError):
-    """Batches the cluster could not run (its workers died more often than Dask allows):
-    their cases stay unfinished, for ``--resume``."""
 
 
 @dataclass

@@ -40,13 +40,9 @@ from typing import Any
 import numpy as np
 
 from .data import read_toml
-from .errors import TimescaleError
+from .errors import SweepSpecError, TimescaleError
 from .online import RUN_ALGORITHMS
 from .scenario import Scenario, ScenarioError, load_scenario
-
-
-class SweepSpecError(TimescaleError):
-    """A sweep spec is malformed: the message names the key."""
 
 
 def _positive(v: float) -> bool:
