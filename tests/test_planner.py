@@ -346,3 +346,18 @@ def test_certification_kernel_equals_its_numpy_twin(monkeypatch):
     for what in ("s", "xa", "xb", "da", "db"):
         np.testing.assert_array_equal(getattr(fast, what), getattr(slow, what))
     assert fast.info["certified_ratio"] == slow.info["certified_ratio"]
+
+
+def test_no_limit_no_ratio():
+    """A limit that was not asked for has no ratio (None, null in the JSON), not 0."""
+    import json
+
+    result = plan(load_robot("lab2"), load_path("paper-ellipse"), Limits(velocity=False))
+    assert result.check.max_acceleration_ratio is None
+    assert result.check.max_velocity_ratio is None
+    report = json.loads(json.dumps(result.summary()))
+    assert report["max_acceleration_ratio"] is None and report["max_velocity_ratio"] is None
+    assert result.check.max_ratio == result.check.max_torque_ratio
+    limited = plan(load_robot("lab2"), load_path("paper-ellipse"),
+                   Limits(acceleration=[50.0, 50.0]))
+    assert 0 < limited.check.max_acceleration_ratio <= DENSE

@@ -303,6 +303,10 @@ def _check_writable(option: str, target, folder: bool) -> None:
                              "folder")
 
 
+def _ratio(value: float | None) -> str:
+    return "(no limit)" if value is None else f"{value:.9f}"
+
+
 def _parse_floats(text: str, what: str) -> list[float]:
     from .errors import TimescaleError
 
@@ -351,8 +355,8 @@ def _cmd_plan(args: argparse.Namespace) -> int:
              f"dense re-check on {result.check.points} points: max |tau|/tau_max = "
              f"{result.check.max_torque_ratio:.9f} (joint {result.check.worst_torque_joint} "
              f"at s = {result.check.worst_torque_s:.4g}), joint velocity "
-             f"{result.check.max_velocity_ratio:.9f}, acceleration "
-             f"{result.check.max_acceleration_ratio:.9f}"]
+             f"{_ratio(result.check.max_velocity_ratio)}, acceleration "
+             f"{_ratio(result.check.max_acceleration_ratio)}"]
     lines += [f"  {label}: max ratio {value:.9f}" for label, value in result.check.others.items()]
     backoff = result.profile.info.get("backoff")
     if backoff and backoff["rounds"]:

@@ -159,8 +159,8 @@ def plan(
     if check.max_ratio > 1 + DENSE_CHECK_TOLERANCE:
         what = max((check.max_torque_ratio, f"torque {check.worst_torque_joint} "
                     f"(at s = {check.worst_torque_s:.6g})"),
-                   (check.max_velocity_ratio, "joint velocity"),
-                   (check.max_acceleration_ratio, "joint acceleration"),
+                   (check.max_velocity_ratio or 0.0, "joint velocity"),
+                   (check.max_acceleration_ratio or 0.0, "joint acceleration"),
                    *((v, k) for k, v in check.others.items()))
         warnings.append(f"the {method} trajectory exceeds its {what[1]} limit by "
                         f"{(what[0] - 1) * 100:.3g} % between grid points (dense re-check)")

@@ -37,7 +37,8 @@ class DenseCheck:
     """Largest limit ratios of a plan on a dense grid (1 = exactly at the limit).
 
     ``max_torque_ratio`` and ``worst_torque_s`` (where, and ``worst_torque_joint``);
-    ``max_velocity_ratio`` and ``max_acceleration_ratio`` (0 where no such limit);
+    ``max_velocity_ratio`` and ``max_acceleration_ratio`` (None where there is no such
+    limit: ``null`` in a JSON report);
     ``points``: how many (s, side) points were checked; ``others``: per extra
     constraint (a tool speed, ...), its largest ratio, by label.
     """
@@ -45,15 +46,16 @@ class DenseCheck:
     max_torque_ratio: float
     worst_torque_s: float
     worst_torque_joint: str
-    max_velocity_ratio: float
-    max_acceleration_ratio: float
+    max_velocity_ratio: float | None
+    max_acceleration_ratio: float | None
     points: int
     others: dict = field(default_factory=dict)
 
     @property
     def max_ratio(self) -> float:
-        return max(self.max_torque_ratio, self.max_velocity_ratio, self.max_acceleration_ratio,
-                   *self.others.values())
+        return max([self.max_torque_ratio, *(r for r in (
+            self.max_velocity_ratio, self.max_acceleration_ratio) if r is not None),
+            *self.others.values()])
 
     def as_dict(self) -> dict:
         return {k: (float(v) if isinstance(v, (float, np.floating)) else v)
@@ -112,7 +114,7 @@ def dense_check(constraints: PathConstraints, trajectory: NominalTrajectory | Pa
     motion = Motion(where, q, qd, qdd, tau)
     ratio = np.abs(tau) / constraints.torque_max
     k, j = np.unravel_index(np.argmax(ratio), ratio.shape)
-    worst = {"velocity": 0.0, "acceleration": 0.0}
+    worst: dict[str, float | None] = {"velocity": None, "acceleration": None}
     others = {}
     for kind in constraints.kinds:
         if kind.kind == "torque":
@@ -121,7 +123,7 @@ def dense_check(constraints: PathConstraints, trajectory: NominalTrajectory | Pa
         if r.size == 0:
             continue
         if kind.kind in worst and kind not in constraints.extra:
-            worst[kind.kind] = max(worst[kind.kind], float(r.max()))
+            worst[kind.kind] = max(worst[kind.kind] or 0.0, float(r.max()))
         else:
             for label, column in zip(kind.labels, r.T):
                 others[label] = float(column.max())
