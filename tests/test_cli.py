@@ -245,3 +245,35 @@ def test_bad_waypoint_csv(tmp_path, text, message):
     res = run("plan", "--robot", "lab2", "--path", str(csv))
     lines = res.stderr.strip().splitlines()
     assert res.returncode == 2 and len(lines) == 1 and message in lines[0], res.stderr
+
+
+def test_help_examples_name_what_exists():
+    """Every example in the --help texts runs as printed from any folder: robots, paths,
+    scenarios and sweep specs it names are built in (no waypoints.csv that is not there)."""
+    import shlex
+
+    from timescale import cli, path_names, robot_names
+    from timescale.scenario import scenario_names
+    from timescale.sweep_spec import sweep_names
+
+    parser = cli._parser()
+    texts = [parser.epilog] + [p.epilog or "" for p in
+                               parser._subparsers._group_actions[0].choices.values()]
+    examples = [line.strip() for text in texts for line in text.splitlines()
+                if line.strip().startswith("timescale ")]
+    assert len(examples) >= 15
+    for example in examples:
+        words = shlex.split(example)[1:]
+        options = dict(zip(words, words[1:]))
+        if "--robot" in options:
+            assert options["--robot"] in robot_names(), example
+        if "--path" in options:
+            assert options["--path"] in path_names(), example
+        if words[0] == "simulate":
+            assert words[1] in scenario_names(), example
+        if words[0] == "sweep":
+            assert words[1] in sweep_names(), example
+        if words[0] == "export-c":
+            assert any(w == "--out" and o == words[1] for e in examples
+                       for w, o in zip(shlex.split(e), shlex.split(e)[1:])), example
+        assert parser.parse_args(words).command == words[0], example

@@ -19,7 +19,7 @@ EPILOG = """examples:
   timescale robots
   timescale plan --robot lab2 --path paper-ellipse --plot figure3.png
   timescale plan --robot ur5 --path ur5-demo --acceleration-limits 8,8,8,10,10,10 --json -
-  timescale plan --robot panda --path my_waypoints.csv --out nominal.csv --dt 0.002
+  timescale plan --robot panda --path panda-demo --out nominal.csv --dt 0.002
   timescale project --robot lab2 --path paper-ellipse --grid 9
   timescale sweep paper-mass --workers 2
 """
@@ -27,7 +27,7 @@ EPILOG = """examples:
 PLAN_EPILOG = """examples:
   timescale plan --robot lab2 --path paper-ellipse --plot figure3.png
   timescale plan --robot ur5 --path ur5-demo --method collocation --grid 400 --json -
-  timescale plan --robot panda --path waypoints.csv --torque-scale 0.5 --out plan.npz
+  timescale plan --robot panda --path panda-demo --torque-scale 0.5 --out plan.npz
 
 ROBOT is a built-in name (timescale robots) or a URDF file; PATH is a built-in
 name (paper-ellipse, ur5-demo, panda-demo) or a CSV of joint-space waypoints
@@ -40,8 +40,8 @@ Every plan is re-checked densely through Pinocchio (max_torque_ratio)."""
 SWEEP_EPILOG = """examples:
   timescale sweep paper-mass --workers 2
   timescale sweep ur5-payload --out ur5-sweep
-  timescale sweep my-spec.toml --out big --resume
-  timescale sweep my-spec.toml --scheduler tcp://10.0.0.5:8786
+  timescale sweep paper-mass --out paper-sweep --resume
+  timescale sweep ur5-payload --scheduler tcp://10.0.0.5:8786
 
 SPEC is a shipped spec name (paper-mass, ur5-payload: models/sweeps/) or a TOML
 file.  A real cluster: 'dask scheduler' on one machine, 'dask worker
@@ -118,7 +118,7 @@ def _parser() -> argparse.ArgumentParser:
                     "nominal model, execute it on the true plant in closed loop (generated C), "
                     "report path error, traversal time and saturation.",
         epilog="examples:\n  timescale simulate paper-fig5 --json -\n"
-               "  timescale simulate models/paper-fig4.toml --plot fig4.png\n"
+               "  timescale simulate paper-fig4 --plot fig4.png\n"
                "  timescale simulate ur5-payload --algorithm nominal --out run.npz",
         formatter_class=argparse.RawDescriptionHelpFormatter)
     sm.add_argument("scenario", help="scenario name in models/ or a TOML file")
