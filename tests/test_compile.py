@@ -72,6 +72,7 @@ def test_concurrent_compilation_is_safe(tmp_path):
     assert all(p.returncode == 0 for p in procs), outs
     assert len(list(tmp_path.glob("*.so"))) == 1
     assert not list(tmp_path.glob(".*.tmp"))
+    assert not list(tmp_path.glob("*.lock"))  # the lock goes with the build
 
 
 def test_no_compiler_falls_back_with_one_warning(tmp_path, monkeypatch):
@@ -93,7 +94,7 @@ def test_broken_compiler_is_a_clear_error(tmp_path, monkeypatch):
     monkeypatch.setenv("CC", "false")
     with pytest.raises(tc.CompilationError, match="f_broken.*failed"):
         tc.compile_function(_test_function("broken"), directory=tmp_path)
-    assert os.listdir(tmp_path) == [] or not list(tmp_path.glob("*.so"))
+    assert os.listdir(tmp_path) == []  # no library, no lock file, no partial build
 
 
 def test_c_identifier_is_a_valid_casadi_name():

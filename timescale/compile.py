@@ -414,25 +414,43 @@ def compile_c(source: Path, extra_flags: Sequence[str] = (), *,
     folder = Path(directory) if directory is not None else cache_dir()
     folder.mkdir(parents=True, exist_ok=True)
     lib = folder / f"{Path(source).stem}_{key[:20]}.so"
-    if not lib.exists():
-        with open(folder / f"{lib.name}.lock", "w") as lock:
-            fcntl.flock(lock, fcntl.LOCK_EX)
-            if not lib.exists():
-                partial = lib.with_name(f".{lib.name}.{os.getpid()}.tmp")
-                cmd = [compiler, *flags, str(source), "-o", str(partial), "-lm"]
-                result = subprocess.run(cmd, capture_output=True, text=True)
-                optional = [f for f in _OPTIONAL_CFLAGS if f in cmd]
-                if result.returncode != 0 and optional:
-                    cmd = [f for f in cmd if f not in optional]
-                    result = subprocess.run(cmd, capture_output=True, text=True)
-                if result.returncode != 0:
-                    partial.unlink(missing_ok=True)
-                    tail = "\n".join(result.stderr.strip().splitlines()[-5:])
-                    raise CompilationError(f"compiling {source} with {compiler} failed "
-                                           f"(exit {result.returncode}): {tail}")
-                os.replace(partial, lib)
-                stats["compiled"] += 1
+
+    def build() -> None:
+        partial = lib.with_name(f".{lib.name}.{os.getpid()}.tmp")
+        cmd = [compiler, *flags, str(source), "-o", str(partial), "-lm"]
+        result = subprocess.run(cmd, capture_output=True, text=True)
+        optional = [f for f in _OPTIONAL_CFLAGS if f in cmd]
+        if result.returncode != 0 and optional:
+            cmd = [f for f in cmd if f not in optional]
+            result = subprocess.run(cmd, capture_output=True, text=True)
+        if result.returncode != 0:
+            partial.unlink(missing_ok=True)
+            tail = "\n".join(result.stderr.strip().splitlines()[-5:])
+            raise CompilationError(f"compiling {source} with {compiler} failed "
+                                   f"(exit {result.returncode}): {tail}")
+        os.replace(partial, lib)
+
+    _build_once(lib, build)
     return ctypes.CDLL(str(lib))
+
+
+def _build_once(lib: Path, build: Callable[[], None]) -> bool:
+    """Run ``build`` (which puts ``lib`` in place) unless ``lib`` exists, one process at a
+    time: a lock file beside it, removed afterwards (a process that waited on it then
+    finds the library; none is left behind).  Returns whether this process built it."""
+    if lib.exists():
+        return False
+    lock_path = lib.with_name(f"{lib.name}.lock")
+    with open(lock_path, "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        try:
+            if lib.exists():
+                return False
+            build()
+            stats["compiled"] += 1
+            return True
+        finally:
+            lock_path.unlink(missing_ok=True)
 
 
 def source_hash(*modules: Any) -> str:
@@ -450,19 +468,15 @@ def _load(build, names: list[str], name: str, key: str, compiler: str, flags: li
     folder = Path(directory) if directory is not None else cache_dir()
     folder.mkdir(parents=True, exist_ok=True)
     lib = folder / f"{name}_{key[:20]}.so"
-    if not lib.exists():
-        with open(folder / f"{lib.name}.lock", "w") as lock:
-            fcntl.flock(lock, fcntl.LOCK_EX)
-            if not lib.exists():
-                functions = list(build())
-                built = [f.name() for f in functions]
-                if built != names:
-                    raise CompilationError(f"library {name}: built {built}, expected {names}")
-                _build(functions, lib, compiler, flags, key)
-                stats["compiled"] += 1
-            else:
-                stats["loaded_from_cache"] += 1
-    else:
+
+    def make() -> None:
+        functions = list(build())
+        built = [f.name() for f in functions]
+        if built != names:
+            raise CompilationError(f"library {name}: built {built}, expected {names}")
+        _build(functions, lib, compiler, flags, key)
+
+    if not _build_once(lib, make):
         stats["loaded_from_cache"] += 1
     loaded = [ca.external(n, str(lib)) for n in names]
     for ext in loaded:
