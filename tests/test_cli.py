@@ -131,6 +131,17 @@ def test_simulate_json_keys_exact(tmp_path):
                             "saturation_fraction", "min_gamma"]
     assert report["reached_end"] is True and report["end_reason"] == "reached the end"
     assert report["end_error"] <= 1e-3 and out.stat().st_size > 1000
+    # the traces by name, with units; the final state is where the metrics say
+    import numpy as np
+
+    with np.load(out) as data:
+        units = json.loads(str(data["units"]))
+        assert set(units) <= set(data.files) and units["t"] == "s"
+        assert data["q"].shape == (data["t"].size, 2) == data["qd"].shape
+        assert data["tau"].shape == (data["t"].size - 1, 2)
+        assert list(data["joint_units"]) == ["m", "m"]  # lab2: two prismatic joints
+        assert json.loads(str(data["metrics"]))["end_error"] == report["end_error"]
+        assert data["s"][-1] == pytest.approx(2 * np.pi, abs=1e-9)  # paper-ellipse: s in [0, 2 pi]
     # the robot ends after the reference arrives, which is after the nominal plan's time
     # (the plant is 5 % heavier: Algorithm 2 slows down)
     assert report["plan_traversal_time"] < report["reference_arrival_time"] \

@@ -59,17 +59,36 @@ class SimulationResult:
         return out
 
     def save(self, file: str | FilePath) -> None:
-        """Write the traces and metrics to ``.npz``."""
+        """Write the traces to ``.npz``, one named array each (:data:`TRACE_UNITS`: ``t``
+        (N+1,) and the state traces ``q, qd`` (N+1, n), ``s, sdot, xf`` (N+1,); the
+        per-step traces ``tau_cmd, tau`` (N, n), ``sddot, sddot_min, sddot_max, gamma,
+        u_s`` (N,)), with ``units`` and ``metrics`` as JSON strings and the scenario name.
+        Angles, torques and their rates are in the joints' own units (rad or m, N m or
+        N); ``joint_units`` says which per joint."""
         import json
 
-        from .errors import TimescaleError
-
         rec = self.record
+        robot = self.config.plant
+        joints = ["m" if j.kind == "prismatic" else "rad" for j in robot.tree.joints]
+        traces = {name: getattr(rec, name) if name != "t" else rec.t for name in TRACE_UNITS}
         try:
-            np.savez(file, t=rec.t, z=rec.z, y=rec.y, n=rec.n,
+            np.savez(file, **traces, scenario=self.scenario,
+                     joint_names=np.array(robot.joint_names), joint_units=np.array(joints),
+                     units=json.dumps(TRACE_UNITS),
                      metrics=json.dumps({k: v for k, v in self.metrics.items()}))
         except OSError as exc:
             raise TimescaleError(f"cannot write {str(file)!r}: {exc.strerror}") from exc
+
+
+#: The traces :meth:`SimulationResult.save` writes, with their units ("joint": rad or m
+#: per joint; its torque N m or N).
+TRACE_UNITS = {
+    "t": "s", "q": "joint", "qd": "joint/s", "s": "1 (path parameter)", "sdot": "1/s",
+    "xf": "1 (Algorithm 2's filter state, eq. 24)",
+    "tau_cmd": "joint torque (N m or N), commanded", "tau": "joint torque, applied",
+    "sddot": "1/s^2", "sddot_min": "1/s^2", "sddot_max": "1/s^2",
+    "gamma": "1 (Algorithm 2's gamma, eq. 24)",
+    "u_s": "1/s^2 (the secondary loop's path acceleration, eqs. 22-23)"}
 
 
 def run_config(cfg: LoopConfig, duration: float, seed: int = 0, hold: float = 0.0, *,
