@@ -40,11 +40,31 @@ from .errors import CompilationError
 #: :func:`cpu_signature`).
 #: ``-fno-semantic-interposition`` lets the compiler inline CasADi's helpers
 #: (``casadi_sq``, ``casadi_fmin``, ...), which ``-fPIC`` alone keeps as calls: a call
-#: in the generated straight-line code spills every live floating-point register.  A
-#: compiler that refuses either is retried without both (:data:`_OPTIONAL_CFLAGS`).
-DEFAULT_CFLAGS = ("-O3", "-march=native", "-fno-semantic-interposition", "-fPIC", "-shared")
+#: in the generated straight-line code spills every live floating-point register.
+#:
+#: The others keep more of the panda closed-loop step's ~22 000 instructions of
+#: straight-line code in registers (together about 10 % of its time with GCC 12 on this
+#: project's machine; see the commit that added them):
+#:
+#: * ``-fno-math-errno``: ``sqrt`` is one instruction, without the call that sets
+#:   ``errno`` for a negative argument (nothing reads ``errno``; the result, NaN, is the
+#:   same); ``-fno-trapping-math``: comparisons and selects (``if_else``, ``fmin``,
+#:   ``fmax``) are compiled as if no floating-point exception trapped, which none does
+#:   (traps are off).  Neither changes a result (the panda rollout is bit for bit the
+#:   same); NaN, inf and -0 are computed as before;
+#: * ``--param=max-inline-insns-auto=1000``: the path's and the profile's lookups
+#:   (CasADi's interpolant functions, four per RK4 stage) inlined, not called (fused
+#:   multiply-adds across them: a rounding-level change);
+#: * ``-fno-gcse``: no global common-subexpression pass, which in this code mostly
+#:   hoists constants into registers and makes the allocator spill others.
+#:
+#: A compiler that refuses one of :data:`_OPTIONAL_CFLAGS` is retried without them.
+DEFAULT_CFLAGS = ("-O3", "-march=native", "-fno-semantic-interposition", "-fno-math-errno",
+                  "-fno-trapping-math", "-fno-gcse", "--param=max-inline-insns-auto=1000",
+                  "-fPIC", "-shared")
 #: flags a build is retried without when it fails (an older compiler, another CPU)
-_OPTIONAL_CFLAGS = ("-march=native", "-fno-semantic-interposition")
+_OPTIONAL_CFLAGS = ("-march=native", "-fno-semantic-interposition", "-fno-gcse",
+                    "--param=max-inline-insns-auto=1000")
 
 #: Counts of what this process did, for tests and reports.
 stats = {"compiled": 0, "loaded_from_cache": 0, "virtual_machine": 0}
