@@ -16,9 +16,10 @@ import numpy as np
 import pytest
 
 from timescale import load_path, plan
+from timescale.progress import Progress
 from timescale.scenario import load_scenario
 from timescale.simulation import simulate
-from timescale.sweep import Progress, SweepError, read_results, run_sweep
+from timescale.sweep import SweepError, read_results, run_sweep
 from timescale.sweep_report import plot_axes, summary_rows
 from timescale.sweep_spec import load_sweep_spec
 
@@ -150,15 +151,23 @@ def test_random_samples_are_seeded(tmp_path):
 
 
 def test_progress_lines_without_a_terminal():
+    """In a log, counted work is one line at each tenth and a named step one line; on a
+    terminal, tqdm's bar, whose line ends when the work does."""
     stream = io.StringIO()
-    bar = Progress(40, stream=stream, tty=False)
+    bar = Progress(40, "sweep", "cases", stream=stream, tty=False)
     for _ in range(20):
         bar.advance(2)
     lines = stream.getvalue().splitlines()
     assert len(lines) == 10 and lines[-1].startswith("sweep: 40/40 cases")
+    steps = io.StringIO()
+    named = Progress(2, "paper", stream=steps, tty=False)
+    named.advance(1, "Figure 3")
+    named.advance(1, "summary")
+    assert [ln.split(" (")[0] for ln in steps.getvalue().splitlines()] == [
+        "paper: [1/2] Figure 3", "paper: [2/2] summary"]
     tty = io.StringIO()
-    Progress(4, stream=tty, tty=True).advance(4)
-    assert tty.getvalue().startswith("\r[") and tty.getvalue().endswith("\n")
+    Progress(4, "sweep", "cases", stream=tty, tty=True).advance(4)
+    assert "4/4" in tty.getvalue() and "\r" in tty.getvalue() and tty.getvalue().endswith("\n")
 
 
 BAD = [

@@ -11,45 +11,17 @@
 from __future__ import annotations
 
 import json
-import sys
 import time
 from pathlib import Path as FilePath
 from typing import Any
 
 from .errors import TimescaleError
+from .progress import Progress
 from .tolerances import END_TOLERANCE_Q
 
 STEPS = ["Figure 3: minimum-time plan", "Figure 2: Algorithm 1", "Figure 4: nominal execution",
          "Figure 5: Algorithm 2", "experiment: Algorithm 2", "experiment: nominal execution",
          "summary"]
-
-
-class Progress:
-    """A progress bar on a terminal, plain lines otherwise."""
-
-    def __init__(self, total: int, stream=None) -> None:
-        self.total, self.done = total, 0
-        self.stream = stream or sys.stderr
-        self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
-        self.t0 = time.perf_counter()
-
-    def step(self, label: str) -> None:
-        elapsed = time.perf_counter() - self.t0
-        if self.tty:
-            width = 30
-            filled = int(width * self.done / self.total)
-            self.stream.write(f"\r[{'#' * filled}{'.' * (width - filled)}] {self.done}/"
-                              f"{self.total} {elapsed:5.1f} s  {label:<40}")
-        else:
-            self.stream.write(f"[{self.done + 1}/{self.total}] {label} ({elapsed:.1f} s)\n")
-        self.stream.flush()
-        self.done += 1
-
-    def finish(self) -> None:
-        if self.tty:
-            self.stream.write(f"\r[{'#' * 30}] {self.total}/{self.total} "
-                              f"{time.perf_counter() - self.t0:5.1f} s{' ' * 42}\n")
-            self.stream.flush()
 
 
 def _writable(folder: FilePath) -> None:
@@ -86,9 +58,9 @@ def run_paper(out: str | FilePath = "paper-results", stream=None) -> dict[str, A
     from .scenario import load_scenario
     from .simulation import simulate
 
-    progress = Progress(len(STEPS), stream)
+    progress = Progress(len(STEPS), "paper", stream=stream)
     t0 = time.perf_counter()
-    progress.step(STEPS[0])
+    progress.advance(1, STEPS[0])
     lab, path = load_robot("lab2"), load_path("paper-ellipse")
     nominal = plan(lab, path)
     plot_plan(nominal, folder / "fig3_minimum_time.png",
@@ -100,7 +72,7 @@ def run_paper(out: str | FilePath = "paper-results", stream=None) -> dict[str, A
             ("paper-experiment", None, "experiment_algorithm2.png"),
             ("paper-experiment", "nominal", "experiment_nominal_execution.png")]
     for (name, algorithm, png), label in zip(jobs, STEPS[1:-1]):
-        progress.step(label)
+        progress.advance(1, label)
         result = simulate(load_scenario(name), algorithm)
         plot_run(result, folder / png)
         key = name if algorithm is None else f"{name}-{algorithm}"
@@ -113,7 +85,7 @@ def run_paper(out: str | FilePath = "paper-results", stream=None) -> dict[str, A
             true_time = true_plans[name]
         rows.append(_row(key, result, result.plan.traversal_time if result.plan else None,
                          true_time))
-    progress.step(STEPS[-1])
+    progress.advance(1, STEPS[-1])
     fig4, fig5 = runs["paper-fig4"].metrics, runs["paper-fig5"].metrics
     summary = {
         "minimum_time_plan": {"traversal_time": nominal.traversal_time,
@@ -127,7 +99,7 @@ def run_paper(out: str | FilePath = "paper-results", stream=None) -> dict[str, A
     }
     with open(folder / "summary.json", "w") as fh:
         json.dump(summary, fh, indent=2)
-    progress.finish()
+    progress.close()
     return summary
 
 

@@ -24,16 +24,15 @@ from __future__ import annotations
 import hashlib
 import json
 import logging
-import math
 import os
-import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path as FilePath
-from typing import Any, TextIO
+from typing import Any
 
 from .errors import SweepError, SweepIncomplete
+from .progress import Progress
 from .sweep_run import RESULT_KEYS, run_batch
 from .sweep_spec import AXES, SweepSpec
 
@@ -156,38 +155,6 @@ def _prepare(out: FilePath, spec: SweepSpec, resume: bool) -> set[str]:
     return done
 
 
-# -- progress ------------------------------------------------------------------------
-class Progress:
-    """Cases finished of the total: a bar redrawn in place on a terminal, else a plain
-    line at each tenth."""
-
-    def __init__(self, total: int, stream: TextIO | None = None,
-                 tty: bool | None = None, quiet: bool = False) -> None:
-        self.total, self.done, self.t0, self.quiet = total, 0, time.perf_counter(), quiet
-        self.stream = sys.stderr if stream is None else stream
-        self.tty = self.stream.isatty() if tty is None else tty
-        self._next_tenth = 1
-
-    def advance(self, cases: int) -> None:
-        self.done += cases
-        if self.quiet:
-            return
-        elapsed = time.perf_counter() - self.t0
-        rate = self.done / elapsed if elapsed > 0 else 0.0
-        eta = (self.total - self.done) / rate if rate > 0 else math.inf
-        text = f"{self.done}/{self.total} cases  {rate:.1f}/s  eta {eta:.0f} s"
-        if self.tty:
-            width = 30
-            fill = int(width * self.done / max(self.total, 1))
-            self.stream.write(f"\r[{'#' * fill}{'.' * (width - fill)}] {text}   ")
-            if self.done >= self.total:
-                self.stream.write("\n")
-        elif self.done * 10 >= self._next_tenth * self.total or self.done >= self.total:
-            self.stream.write(f"sweep: {text}\n")
-            self._next_tenth = self.done * 10 // max(self.total, 1) + 1
-        self.stream.flush()
-
-
 # -- running -------------------------------------------------------------------------
 def _client(scheduler: str | None, workers: int | None):
     """A Dask client: of a new LocalCluster of processes, or of the scheduler at
@@ -242,7 +209,7 @@ def run_sweep(spec: SweepSpec, out: str | FilePath, *, scheduler: str | None = N
                    if k not in done]
         batches = [pending[i:i + spec.batch] for i in range(0, len(pending), spec.batch)]
         bar = progress if isinstance(progress, Progress) else \
-            Progress(len(pending), quiet=not progress)
+            Progress(len(pending), "sweep", "cases", quiet=not progress)
         n_workers = len(client.scheduler_info().get("workers", {}))
         futures = client.map(run_batch, [spec.scenario] * len(batches), batches, pure=False)
         written = 0
