@@ -139,7 +139,7 @@ def test_simulate_json_keys_exact(tmp_path):
         assert set(units) <= set(data.files) and units["t"] == "s"
         assert data["q"].shape == (data["t"].size, 2) == data["qd"].shape
         assert data["tau"].shape == (data["t"].size - 1, 2)
-        assert list(data["joint_units"]) == ["m", "m"]  # lab2: two prismatic joints
+        assert list(data["joint_units"]) == ["V", "V"]  # lab2: signals in volts (paper)
         assert json.loads(str(data["metrics"]))["end_error"] == report["end_error"]
         assert data["s"][-1] == pytest.approx(2 * np.pi, abs=1e-9)  # paper-ellipse: s in [0, 2 pi]
     # the robot ends after the reference arrives, which is after the nominal plan's time

@@ -72,10 +72,27 @@ def test_against_pinocchio(arm, rng, path_kind):
         assert err <= TOL, f"{arm.name} {name}: max abs error {err:.3g}"
 
 
-def test_friction_is_viscous_and_separate(arm, rng):
-    q, v, a, _ = random_states(arm, rng, 5)
-    np.testing.assert_allclose(arm.friction(q, v), arm.damping * v, rtol=0, atol=1e-15)
-    np.testing.assert_allclose(arm.bias(q, v), arm.inverse_dynamics(q, v, 0 * a), atol=1e-12)
+def test_friction_is_viscous_and_separate(rng):
+    """Viscous friction is the coefficients the user gives (a per-joint mapping), times
+    q': in friction(), and in forward dynamics as Pinocchio's aba of tau - D q'; the
+    inverse dynamics and the bias leave it out (pinocchio.rnea, nonLinearEffects)."""
+    base = load_robot("ur5")
+    given = {name: 0.5 + 0.25 * i for i, name in enumerate(base.joint_names)}
+    arm = base.with_friction(given)
+    D = np.array([given[name] for name in base.joint_names])
+    q, v, a, tau = random_states(arm, rng, 8)
+    np.testing.assert_allclose(arm.friction(q, v), D * v, rtol=1e-15, atol=0)
+    model, data = arm.pinocchio_model, arm.pinocchio_model.createData()
+    qp = arm.to_pinocchio_configuration(q)
+    for k in range(q.shape[0]):
+        np.testing.assert_allclose(arm.forward_dynamics(q[k], v[k], tau[k]),
+                                   pin.aba(model, data, qp[k], v[k], tau[k] - D * v[k]),
+                                   rtol=0, atol=TOL)
+        np.testing.assert_allclose(arm.inverse_dynamics(q[k], v[k], a[k]),
+                                   pin.rnea(model, data, qp[k], v[k], a[k]), rtol=0, atol=TOL)
+        np.testing.assert_allclose(arm.bias(q[k], v[k]),
+                                   pin.nonLinearEffects(model, data, qp[k], v[k]), rtol=0,
+                                   atol=TOL)
 
 
 def test_forward_inverts_inverse(arm, rng):

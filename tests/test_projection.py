@@ -38,12 +38,21 @@ def test_projection_identity(robot_name, path_name, rng):
 
 
 def test_terms_are_separate():
-    """a3 is the friction term alone; a4 is gravity alone (lab2: zero, planar2: g(f))."""
-    for name in ("lab2", "planar2"):
-        robot = load_robot(name)
-        sample = project(robot, load_path("paper-ellipse")).sample(np.linspace(0, 6, 7))
-        np.testing.assert_allclose(sample.a3, robot.damping * sample.dq, atol=1e-15)
-        np.testing.assert_allclose(sample.a4, robot.gravity(sample.q), atol=1e-12)
+    """a3 is the friction term alone and a4 gravity alone, each against a reference of
+    its own: lab2's a3 is the paper's d_i f_i'(s) (eq. 25: d = 0.0048, f' = (0.4 sin s,
+    0.8 cos s)) and its a4 zero; planar2's a4 is Pinocchio's generalized gravity at f(s)."""
+    s = np.linspace(0, 6, 7)
+    lab = project(load_robot("lab2"), load_path("paper-ellipse")).sample(s)
+    fd = np.column_stack([0.4 * np.sin(s), 0.8 * np.cos(s)])
+    np.testing.assert_allclose(lab.a3, 0.0048 * fd, rtol=1e-13, atol=1e-16)
+    np.testing.assert_array_equal(lab.a4, 0.0)
+    planar = load_robot("planar2")
+    sample = project(planar, load_path("paper-ellipse")).sample(s)
+    model = planar.pinocchio_model
+    data = model.createData()
+    gravity = np.array([pin.computeGeneralizedGravity(model, data, q) for q in sample.q])
+    assert np.abs(gravity).max() > 1.0  # (gravity acts: the check is not of zeros)
+    np.testing.assert_allclose(sample.a4, gravity, rtol=0, atol=1e-12)
     lab = project(load_robot("lab2"), load_path("paper-ellipse")).sample([1.0])
     np.testing.assert_allclose(lab.a1[0], 0.05 * np.array([0.4 * np.sin(1), 0.8 * np.cos(1)]))
     np.testing.assert_allclose(lab.a2[0], 0.05 * np.array([0.4 * np.cos(1), -0.8 * np.sin(1)]))

@@ -79,4 +79,5 @@ def load_builtin_robot(name: str) -> Robot:
         damping.append(_num(j, "damping", name, 0.0))
     limits = JointLimits(np.array(lower), np.array(upper), np.array(vel), np.array(torque))
     return Robot(name, model, limits, np.array(damping),
-                 description=str(spec.get("description", "")), source=f"models/robots/{name}.toml")
+                 description=str(spec.get("description", "")), source=f"models/robots/{name}.toml",
+                 units=spec.get("units"))

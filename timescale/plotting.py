@@ -27,9 +27,8 @@ def _pyplot():
 
 
 def _unit(robot: Any) -> str:
-    """The unit of the joint coordinates: rad, m, or both."""
-    kinds = {j.kind for j in robot.tree.joints}
-    return "rad" if kinds == {"revolute"} else "m" if kinds == {"prismatic"} else "rad or m"
+    """The unit of the joint coordinates (``Robot.joint_units``: rad, m, V, or a mix)."""
+    return " or ".join(dict.fromkeys(robot.joint_units))
 
 
 def _legend(ax, ncol: int = 1, fontsize: int = 7) -> None:

@@ -77,6 +77,7 @@ class Robot:
         damping: np.ndarray,
         description: str = "",
         source: str = "",
+        units: str | None = None,
     ) -> None:
         self.name = name
         self._model = pin.Model(model)
@@ -89,12 +90,20 @@ class Robot:
             raise RobotModelError(f"robot {name!r}: negative damping {self.damping.tolist()}")
         self.description = description
         self.source = source
+        self.units = units
         self._projections: dict = {}
         self._check_inertias()
 
     # -- identity ------------------------------------------------------------
     def __repr__(self) -> str:
         return f"Robot({self.name!r}, n={self.n}, joints={list(self.joint_names)})"
+
+    @property
+    def joint_units(self) -> list[str]:
+        """Per joint, the unit of its coordinate: ``units`` if the robot has one (the lab
+        robot's signals are volts), else rad (revolute) or m (prismatic)."""
+        return [self.units or ("m" if j.kind == "prismatic" else "rad")
+                for j in self.tree.joints]
 
     @property
     def pinocchio_model(self) -> pin.Model:
@@ -264,6 +273,7 @@ class Robot:
         kwargs = dict(
             name=self.name, model=self._model if model is None else model, limits=self.limits,
             damping=self.damping, description=self.description, source=self.source,
+            units=self.units,
         )
         kwargs.update(changes)
         return Robot(**kwargs)

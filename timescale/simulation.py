@@ -63,13 +63,13 @@ class SimulationResult:
         (N+1,) and the state traces ``q, qd`` (N+1, n), ``s, sdot, xf`` (N+1,); the
         per-step traces ``tau_cmd, tau`` (N, n), ``sddot, sddot_min, sddot_max, gamma,
         u_s`` (N,)), with ``units`` and ``metrics`` as JSON strings and the scenario name.
-        Angles, torques and their rates are in the joints' own units (rad or m, N m or
-        N); ``joint_units`` says which per joint."""
+        Joint coordinates and torques are in the joints' own units (rad or m, N m or N;
+        the lab robot's are volts); ``joint_units`` says which per joint."""
         import json
 
         rec = self.record
         robot = self.config.plant
-        joints = ["m" if j.kind == "prismatic" else "rad" for j in robot.tree.joints]
+        joints = robot.joint_units
         traces = {name: getattr(rec, name) if name != "t" else rec.t for name in TRACE_UNITS}
         try:
             np.savez(file, **traces, scenario=self.scenario,
