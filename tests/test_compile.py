@@ -128,3 +128,48 @@ def test_source_patches_apply_to_this_casadi(tmp_path, monkeypatch):
         ours, theirs = (np.array(f(xv, g, c)).ravel() for f in (patched, plain))
         assert np.array_equal(ours, theirs, equal_nan=True), (xv, ours, theirs)
         assert np.array_equal(np.signbit(ours), np.signbit(theirs)), (xv, ours, theirs)
+
+
+def test_cache_folders_are_private(tmp_path, monkeypatch):
+    """A new cache folder is created 0700; a folder others can write to (where anyone
+    could plant the library timescale loads) is not used: one warning, and the library is
+    built in a private folder of the user's instead."""
+    fresh = tmp_path / "new" / "cache"
+    tc.compile_function(_test_function("fresh"), directory=fresh)
+    assert fresh.stat().st_mode & 0o777 == 0o700 and list(fresh.glob("*.so"))
+    shared = tmp_path / "shared"
+    shared.mkdir()
+    shared.chmod(0o777)
+    monkeypatch.setenv("HOME", str(tmp_path / "home"))
+    with pytest.warns(RuntimeWarning, match="is writable by others: a library planted"):
+        fn = tc.compile_function(_test_function("shared"), directory=shared)
+    assert list(shared.iterdir()) == []
+    private = tmp_path / "home" / ".cache" / f"timescale-private-{os.getuid()}"
+    assert private.stat().st_mode & 0o777 == 0o700 and list(private.glob("*.so"))
+    x, y = np.array([0.1, 0.2, 0.3]), 2.0
+    np.testing.assert_allclose(np.array(fn(x, y)[0]), np.array(_test_function("shared")(x, y)[0]),
+                               rtol=1e-14)
+
+
+def test_plan_and_simulate_without_a_c_compiler(tmp_path):
+    """With no C compiler (CC names none), plan and simulate still run end to end, on
+    CasADi's virtual machine, with one warning, nothing in the cache, and the numbers of
+    the compiled code (to round-off: the VM and the C code round differently)."""
+    import json
+
+    from timescale.scenario import load_scenario
+    from timescale.simulation import simulate
+
+    env = dict(os.environ, CC=str(tmp_path / "no-such-cc"),
+               TIMESCALE_CACHE_DIR=str(tmp_path / "cache"))
+    res = subprocess.run([sys.executable, "-m", "timescale", "simulate", "paper-fig5",
+                          "--json", "-"], capture_output=True, text=True, env=env,
+                         cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    assert res.stderr.count("no C compiler found") == 1
+    assert not list((tmp_path / "cache").glob("**/*.so"))
+    vm = json.loads(res.stdout)
+    compiled = simulate(load_scenario("paper-fig5")).summary()
+    assert vm["reached_end"] and compiled["reached_end"]
+    for key in ("plan_traversal_time", "traversal_time", "max_path_error", "min_gamma"):
+        assert vm[key] == pytest.approx(compiled[key], rel=1e-6), key

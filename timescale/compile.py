@@ -91,6 +91,40 @@ def cache_dir() -> Path:
     return Path(base) / "timescale"
 
 
+_warned_folders: set[str] = set()
+
+
+def private_folder(directory: str | Path | None = None) -> Path:
+    """The folder to build and load libraries in: ``directory`` (default
+    :func:`cache_dir`), created private (0700), if this user owns it and no one else can
+    write to it.  A library there runs as this user, so a shared or world-writable folder
+    (where anyone could plant a ``.so`` under the name timescale will load) is not used:
+    it gets one warning, and a private folder of this user's is used instead."""
+    folder = Path(directory) if directory is not None else cache_dir()
+    try:
+        folder.mkdir(parents=True, exist_ok=True, mode=0o700)
+        st = folder.stat()
+    except OSError as exc:
+        raise CompilationError(f"cache folder {str(folder)!r}: cannot create it: "
+                               f"{exc.strerror}", hint="set TIMESCALE_CACHE_DIR to a "
+                               "folder of yours") from exc
+    if st.st_uid == os.getuid() and not st.st_mode & 0o022:
+        return folder
+    fallback = Path(os.path.expanduser("~")) / ".cache" / f"timescale-private-{os.getuid()}"
+    if str(folder) not in _warned_folders:
+        _warned_folders.add(str(folder))
+        who = "another user's" if st.st_uid != os.getuid() else "writable by others"
+        warnings.warn(f"cache folder {str(folder)!r} is {who}: a library planted there would "
+                      f"run as you; timescale builds and loads its libraries in "
+                      f"{str(fallback)!r} instead", RuntimeWarning, stacklevel=3)
+    if Path(folder).resolve() == fallback.resolve():
+        raise CompilationError(f"cache folder {str(folder)!r} is not private (mode "
+                               f"{oct(st.st_mode & 0o777)}, owner {st.st_uid})",
+                               hint="chmod 700 it, or set TIMESCALE_CACHE_DIR to a folder "
+                               "of yours")
+    return private_folder(fallback)
+
+
 def c_compiler() -> str | None:
     """The C compiler: ``$CC`` if set, else the first of cc, gcc, clang on PATH."""
     env = os.environ.get("CC")
@@ -431,9 +465,7 @@ def compile_c(source: Path, extra_flags: Sequence[str] = (), *,
     flags = [*_cflags(), *extra_flags]
     text = Path(source).read_bytes()
     key = hashlib.sha256(library_key([], compiler, flags).encode() + text).hexdigest()
-    folder = Path(directory) if directory is not None else cache_dir()
-    folder.mkdir(parents=True, exist_ok=True)
-    lib = folder / f"{Path(source).stem}_{key[:20]}.so"
+    lib = private_folder(directory) / f"{Path(source).stem}_{key[:20]}.so"
 
     def build() -> None:
         partial = lib.with_name(f".{lib.name}.{os.getpid()}.tmp")
@@ -485,9 +517,7 @@ def _load(build, names: list[str], name: str, key: str, compiler: str, flags: li
           directory) -> list[ca.Function]:
     """The library ``name_key`` from the cache folder, built from ``build()`` first if it
     is not there (one process at a time), and its functions ``names``."""
-    folder = Path(directory) if directory is not None else cache_dir()
-    folder.mkdir(parents=True, exist_ok=True)
-    lib = folder / f"{name}_{key[:20]}.so"
+    lib = private_folder(directory) / f"{name}_{key[:20]}.so"
 
     def make() -> None:
         functions = list(build())
