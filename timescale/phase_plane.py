@@ -41,9 +41,12 @@ from .tolerances import (
     CERTIFY_TOLERANCE,
     CROSSING_STEPS,
     END_GRADING_LEVELS,
+    GRID_MIN_GAP,
     MVC_TOUCH_RELATIVE,
     MVC_X_CAP,
+    MVC_ZERO_RELATIVE,
     NOT_ADMISSIBLE_ABOVE,
+    ON_CURVE_RELATIVE,
     REFINE_ABOVE,
     REFINE_MAX_DEPTH,
     REFINE_MAX_FACTOR,
@@ -51,14 +54,16 @@ from .tolerances import (
     REFINE_MIN_BUDGET,
     REFINE_SLIDE_DEPTH,
     REFINE_VELOCITY_ABOVE,
+    ROUND_OFF_RELATIVE,
     STIFF_STEP,
+    STUCK_ABOVE,
     ZERO_CROSSING_STEPS,
 )
 
 
 def _feasible(rows, x, eps):
     umin, umax, static = rows.sddot_bounds(x, eps)
-    tol = 1e-12 * (1.0 + np.abs(umin) + np.abs(umax))
+    tol = ROUND_OFF_RELATIVE * (1.0 + np.abs(umin) + np.abs(umax))
     return (umin <= umax + tol) & static & (x <= rows.x_velocity)
 
 
@@ -229,11 +234,11 @@ def illinois(f, lo, hi, f_lo, f_hi, steps: int):
 
 def _grid(path, cells: int, extra: np.ndarray | None = None) -> np.ndarray:
     """Cell boundaries: uniform between the path's breakpoints and ``extra`` points,
-    which are all nodes.  An extra point closer than 1e-3 of a cell to another
+    which are all nodes.  An extra point closer than GRID_MIN_GAP of a cell to another
     node is dropped (it would make a degenerate cell)."""
     inner = np.asarray(path.breakpoints, float)
     if extra is not None and extra.size:
-        gap = 1e-3 * (path.sf - path.s0) / cells
+        gap = GRID_MIN_GAP * (path.sf - path.s0) / cells
         fixed = np.concatenate([[path.s0], inner, [path.sf]])
         keep = np.min(np.abs(extra[:, None] - fixed[None, :]), axis=1) > gap
         extra = extra[keep]
@@ -272,7 +277,7 @@ def _intervals(s: np.ndarray, mask: np.ndarray) -> str:
 
 def _mvc_label(rows: ConstraintRows, x_mvc: np.ndarray, k: int) -> str:
     """The limit that sets the MVC at node k."""
-    if x_mvc[k] >= rows.x_velocity[k] * (1 - 1e-9):
+    if x_mvc[k] >= rows.x_velocity[k] * (1 - ON_CURVE_RELATIVE):
         return rows.velocity_labels[rows.velocity_binding[k]]
     x = np.array([x_mvc[k]])
     sub = replace(rows, s=rows.s[k:k + 1], A=rows.A[k:k + 1], B=rows.B[k:k + 1],
@@ -368,7 +373,7 @@ def plan_phase_plane(constraints: PathConstraints, grid: int = 1000) -> PathProf
         # a cell whose overshoot the last round's back-off did not halve is refined too:
         # backing off more would only move the profile further from what its cubic can
         # follow there (seen: an overshoot growing by a quarter each round)
-        stuck = (excess > 1e2 * CERTIFY_TOLERANCE) & (excess > 0.5 * margins.last_excess)
+        stuck = (excess > STUCK_ABOVE * CERTIFY_TOLERANCE) & (excess > 0.5 * margins.last_excess)
         levels = np.where((levels == 0) & stuck, 1, levels)
         levels = np.minimum(levels, REFINE_MAX_DEPTH - depth).astype(int)
         pieces = 2 ** levels
@@ -460,7 +465,7 @@ def _solve(sub: SubGrid, rows_all: ConstraintRows, eps: np.ndarray,
             f"{_describe_static_violation(rows, np.flatnonzero(bad))}")
     interior = np.zeros(s.size, bool)
     interior[1:-1] = True
-    zero = interior & (x_mvc <= 1e-14 * max(1.0, x_mvc.max()))
+    zero = interior & (x_mvc <= MVC_ZERO_RELATIVE * max(1.0, x_mvc.max()))
     if zero.any():
         k = int(np.flatnonzero(zero)[0])
         raise InfeasiblePathError(
@@ -477,7 +482,7 @@ def _solve(sub: SubGrid, rows_all: ConstraintRows, eps: np.ndarray,
     if clamp_start:
         x_start = min(x_start, x_mvc[0])
     for what, x0, k in (("start", x_start, 0), ("end", x_end, -1)):
-        if x0 > x_mvc[k] * (1 + 1e-12):
+        if x0 > x_mvc[k] * (1 + ROUND_OFF_RELATIVE):
             raise InfeasiblePathError(
                 f"{what} speed {np.sqrt(x0):.6g} 1/s lies above the maximum velocity curve "
                 f"at s = {s[k]:.6g} ({np.sqrt(x_mvc[k]):.6g} 1/s, "
@@ -494,7 +499,7 @@ def _solve(sub: SubGrid, rows_all: ConstraintRows, eps: np.ndarray,
     K_free = np.concatenate([Kfree_rev[::-1], [x_end]])  # backward step before the MVC clamp
     if clamp_start:
         x_start = min(x_start, K[0])
-    if x_start > K[0] * (1 + 1e-9) + 1e-300:
+    if x_start > K[0] * (1 + ON_CURVE_RELATIVE) + 1e-300:
         raise InfeasiblePathError(
             f"start speed {np.sqrt(x_start):.6g} 1/s is too high: from s = {s[0]:.6g} the "
             f"limits allow at most {np.sqrt(K[0]):.6g} 1/s and still reach the end at "
@@ -504,7 +509,7 @@ def _solve(sub: SubGrid, rows_all: ConstraintRows, eps: np.ndarray,
     x_next, x_free, stiff_f = memo.scan(fwd, x_start, coef_f, rows, eps, h,
                                     np.ascontiguousarray(K[1:]))
     x = np.concatenate([[x_start], x_next])
-    if not free_ends[1] and x[-1] < x_end * (1 - 1e-9):
+    if not free_ends[1] and x[-1] < x_end * (1 - ON_CURVE_RELATIVE):
         raise InfeasiblePathError(
             f"end speed {lim.end_speed:.6g} 1/s cannot be reached: from s = {s[0]:.6g} at "
             f"{np.sqrt(x_start):.6g} 1/s the limits allow at most {np.sqrt(x[-1]):.6g} 1/s at "
@@ -521,7 +526,7 @@ def _solve(sub: SubGrid, rows_all: ConstraintRows, eps: np.ndarray,
 def _check_no_standstill(s, x, rows: ConstraintRows, constraints: PathConstraints) -> None:
     """Raise where the profile comes to rest inside the path: that is no plan."""
     still = np.zeros(s.size, bool)
-    still[1:-1] = x[1:-1] <= 1e-12 * max(float(x.max()), 1e-300)
+    still[1:-1] = x[1:-1] <= ROUND_OFF_RELATIVE * max(float(x.max()), 1e-300)
     if not still.any():
         return
     k = int(np.flatnonzero(still)[0])
@@ -559,11 +564,11 @@ def _assemble(s, x, x_free, K, K_free, x_mvc, rows, eps, breaks, stiff,
     h = np.diff(s)
     umin, umax, _ = rows.sddot_bounds(x, eps)
     touch = x >= x_mvc * (1 - MVC_TOUCH_RELATIVE)
-    clamped = x_free > K[1:] * (1 + 1e-12) + 1e-300
+    clamped = x_free > K[1:] * (1 + ROUND_OFF_RELATIVE) + 1e-300
     xa, xb = x[:-1].copy(), x[1:].copy()
     da, db = 2 * umax[:-1], 2 * umax[1:]
     # backward arcs: the cell starts on the backward curve through K[k+1]
-    on_b = clamped & (K_free[:-1] - xa <= 1e-9 * np.maximum(K_free[:-1], 1e-300))
+    on_b = clamped & (K_free[:-1] - xa <= ON_CURVE_RELATIVE * np.maximum(K_free[:-1], 1e-300))
     da = np.where(on_b, 2 * umin[:-1], da)
     db = np.where(clamped, 2 * umin[1:], db)
     # slides along the MVC (both ends on it): the MVC's own slope, exact where the
@@ -581,7 +586,7 @@ def _assemble(s, x, x_free, K, K_free, x_mvc, rows, eps, breaks, stiff,
     # (unless the MVC there is the joint-velocity limit curve, strictly below what the
     # rows allow: that curve is smooth through the node, and its own slope is exact -
     # the chord would leave an O(h^2) overshoot on every slide past a zero-inertia node)
-    on_speed_curve = x_mvc >= rows.x_velocity * (1 - 1e-9)
+    on_speed_curve = x_mvc >= rows.x_velocity * (1 - ON_CURVE_RELATIVE)
     degenerate = _losing_rows(rows.A, eps) & touch & ~on_speed_curve
     # a node's slope comes from the bound that is active there; only where that
     # bound is itself stiff does its value at the node amplify the node's error
@@ -605,7 +610,7 @@ def _assemble(s, x, x_free, K, K_free, x_mvc, rows, eps, breaks, stiff,
     kind[idx] = np.where(starts_on, "MX", np.where(ends_on, "XM", "X"))
     tau, xc, slope_f, slope_b = _split_crossings(s, first, second, idx)
     # a crossing at a cell's end makes no new cell: the cell is the one arc
-    at_start, at_end = tau <= 1e-9, tau >= 1 - 1e-9
+    at_start, at_end = tau <= ON_CURVE_RELATIVE, tau >= 1 - ON_CURVE_RELATIVE
     da[idx] = np.where(at_start, second[2], first[2])
     db[idx] = np.where(at_end, first[3], second[3])
     chord_a = degenerate[:-1] | (stiff & stiff_a)
@@ -613,7 +618,7 @@ def _assemble(s, x, x_free, K, K_free, x_mvc, rows, eps, breaks, stiff,
     kind = kind + np.where(stiff, "s", "") + np.where(degenerate[:-1] | degenerate[1:], "d", "")
     # cells that follow the MVC (slides, and the MVC part of a crossing cell) ...
     # ... and of those, the ones on the joint-velocity limit curve (both ends set by it)
-    velocity = x_mvc >= rows.x_velocity * (1 - 1e-9)
+    velocity = x_mvc >= rows.x_velocity * (1 - ON_CURVE_RELATIVE)
     on_curve = velocity[:-1] & velocity[1:]
     on_mvc = slide & on_curve
     on_mvc[idx] = np.where(at_start, ends_on, np.where(at_end, starts_on, False)) & on_curve[idx]
@@ -674,7 +679,7 @@ def _mvc_slope(s, x_mvc, rows: ConstraintRows) -> np.ndarray:
     (``d/ds (v_i / f'_i)^2``, times the back-off factor on it, and that factor's own
     slope), else differences."""
     slope = np.gradient(x_mvc, s)
-    on_velocity = x_mvc >= rows.x_velocity * (1 - 1e-9)
+    on_velocity = x_mvc >= rows.x_velocity * (1 - ON_CURVE_RELATIVE)
     if on_velocity.any():
         x_vel, dx_vel = rows.x_velocity_free, rows.x_velocity_slope
         finite = np.isfinite(x_vel)
@@ -731,9 +736,9 @@ def _switch_points(s, x, x_mvc, touch, rows, eps, breaks) -> list[SwitchPoint]:
             continue  # starting or stopping at rest is not a switch
         lo_k, hi_k = max(k - 1, 0), min(k + 1, s.size - 1)
         crosses = (np.abs(rows.A[k]) <= eps) | (np.sign(rows.A[lo_k]) * np.sign(rows.A[hi_k]) < 0)
-        if x_mvc[k] >= rows.x_velocity[k] * (1 - 1e-9):
+        if x_mvc[k] >= rows.x_velocity[k] * (1 - ON_CURVE_RELATIVE):
             kind = "velocity"
-        elif breaks.size and np.min(np.abs(breaks - s[k])) <= 1e-12 * (1 + abs(s[k])):
+        elif breaks.size and np.min(np.abs(breaks - s[k])) <= ROUND_OFF_RELATIVE * (1 + abs(s[k])):
             kind = "discontinuity"
         elif crosses.any():
             kind = "singular"

@@ -161,3 +161,27 @@ END_SNAP_Q: float = 1e-4
 #: The closed-loop step holds the profile as data in a table padded to a power of two
 #: of cells, at least this many (a plan of 1000 grid cells refines to 1000-2000).
 PROFILE_MIN_CAPACITY: int = 2048
+
+# -- comparisons inside the phase-plane planner ------------------------------------
+#: Relative round-off: two numbers this close (relative) are equal to the planner -
+#: a bound met with ``u_min <= u_max``, a sweep's step clamped to its cap, a node on a
+#: path breakpoint, a speed at rest inside the path.
+ROUND_OFF_RELATIVE: float = 1e-12
+
+#: A node whose ``s'^2`` lies within this fraction of a curve counts as on it: of the
+#: joint-velocity limit curve (a slide along it), of the backward curve (a cell that
+#: starts on it), of the start and end speeds the sweeps must meet; and a crossing
+#: within this fraction of a cell from its end is at the end (no new cell).
+ON_CURVE_RELATIVE: float = 1e-9
+
+#: The MVC counts as zero inside the path (no motion possible) below this fraction of
+#: its largest value (or of 1).
+MVC_ZERO_RELATIVE: float = 1e-14
+
+#: An extra grid node (a zero-inertia point) closer than this fraction of a cell to
+#: another node is dropped: it would make a degenerate cell.
+GRID_MIN_GAP: float = 1e-3
+
+#: A cell is "stuck" (refined rather than backed off further) when its overshoot is
+#: above this many CERTIFY_TOLERANCE and the last back-off did not halve it.
+STUCK_ABOVE: float = 1e2
