@@ -129,3 +129,58 @@ def test_exported_model_as_data_takes_an_estimate(tmp_path):
         text = " ".join(repr(float(v)) for v in model) + "\n"
         out = subprocess.run([str(exe)], input=text, capture_output=True, text=True)
         assert out.stdout.splitlines()[0] == "-1"
+
+
+def test_set_profile_hands_a_new_plan_to_the_running_step(exported, tmp_path):
+    """ts_set_profile at a sample: from there the C step follows the new profile exactly as
+    the Python loop does when its profile is swapped at that sample (1e-10); a profile
+    that does not end at sf, or has a negative s'^2, is refused (-1) and changes nothing."""
+    from timescale.constraints import Limits
+    from timescale.reference_profile import ReferenceProfile
+
+    cfg, p, exe = exported
+    folder = Path(exe).parent
+    swap_exe = folder / "driver_swap"
+    subprocess.run(["gcc", "-std=c99", "-pedantic", "-O2", "-DTS_PROFILE_SWAP", "-I",
+                    str(folder / "out"), "-o", str(swap_exe), str(DRIVER),
+                    str(folder / "out" / "timescale_online.c"), "-lm"], check=True,
+                   capture_output=True)
+    cfg = dataclasses.replace(cfg, plant=cfg.model.with_scaled_inertia([1.05, 1.05]))
+    slower = plan(cfg.model, cfg.path, Limits(torque_scale=0.8)).profile
+    k, steps, n = 60, int(1.5 * p.traversal_time / cfg.dt), cfg.n
+    first = reference_run(cfg, k)
+    swapped = dataclasses.replace(cfg, profile=ReferenceProfile(slower, True))
+    second = reference_run(swapped, steps - k, z0=first.z[-1])
+    q = np.vstack([first.q[:-1], second.q[:-1]])
+    qd = np.vstack([first.qd[:-1], second.qd[:-1]])
+    rows = np.column_stack([q, qd, np.full(steps, cfg.dt)])
+
+    def run_with(profile_arrays) -> list[list[float]]:
+        head = f"{int(profile_arrays[0])} {int(profile_arrays[1])} "
+        text = head + " ".join(repr(float(v)) for v in profile_arrays[2:]) + "\n" + "\n".join(
+            " ".join(repr(float(v)) for v in r) for r in rows) + "\n"
+        out = subprocess.run([str(swap_exe)], input=text, capture_output=True, text=True,
+                             check=True)
+        return [line.split() for line in out.stdout.splitlines()]
+
+    good = [k, slower.cells, *slower.s, *slower.xa, *slower.xb, *slower.da, *slower.db]
+    lines = run_with(good)
+    assert lines[1 + k] == ["set", "0"]
+    out = np.array([[float(v) for v in ln] for ln in lines[1:1 + k] + lines[2 + k:]])
+    state = np.vstack([first.z[1:, 2 * n:2 * n + 3], second.z[1:, 2 * n:2 * n + 3]])
+    assert np.abs(out[:, 1:4] - state).max() <= 1e-10
+    tau = np.vstack([first.tau_cmd, second.tau_cmd])
+    assert np.abs(out[:, 5:5 + n] - tau).max() <= 1e-10 * max(1.0, np.abs(tau).max())
+    # the new profile is slower: the run after the swap is not the original one
+    original = reference_run(cfg, steps)
+    assert np.abs(original.z[k + 20:, 2 * n + 1] - state[k + 19:, 1]).max() > 1e-3
+    short = list(good)
+    short[2 + slower.cells] *= 0.99                       # s[cells] is not sf
+    negative = list(good)
+    negative[3 + slower.cells + 5] = -1.0                 # xa[5] < 0
+    _, unchanged = _run(exe, rows)              # the same measurements, no new profile
+    for bad in (short, negative):
+        lines = run_with(bad)
+        assert lines[1 + k] == ["set", "-1"]
+        kept = np.array([[float(v) for v in ln] for ln in lines[1:1 + k] + lines[2 + k:]])
+        np.testing.assert_array_equal(kept, unchanged)

@@ -14,6 +14,8 @@ Interface (``timescale_online.h``)::
     int  ts_step(ts_state *state, const double *q, const double *qd, double dt,
                  ts_output *out);                  /* one sample: tau command and the */
                                                    /* reference's s, s', s'' */
+    int  ts_set_profile(int cells, const double *s, const double *xa, const double *xb,
+                        const double *da, const double *db);   /* a new profile, as data */
 
 ``ts_step`` returns (and writes to ``out->status``) :data:`STATUS`: 0 following,
 1 arrived (the reference rests at ``sf``), 2 the bounds conflicted (no ``s''`` kept
@@ -34,6 +36,7 @@ import numpy as np
 from .closed_loop import (
     LoopConfig,
     _law_terms,
+    _layout,
     _sample_update,
     _settled,
     _unpack,
@@ -43,6 +46,7 @@ from .closed_loop import (
 )
 from .controllers import controller_terms
 from .errors import TimescaleError
+from .loop_data import SplineData
 
 #: ``ts_step``'s return values.
 STATUS = {"following": 0, "arrived": 1, "conflict": 2, "bad input": -1}
@@ -111,6 +115,18 @@ void ts_init(ts_state *state);
 
 /* One sample: measured q, q' (TS_N each), the sample period dt (s) - returns the status. */
 int ts_step(ts_state *state, const double *q, const double *qd, double dt, ts_output *out);
+
+/* A new velocity profile as data, at any sample (a re-plan from outside: Algorithm 3's
+ * beside the controller, or a host that plans again): `cells` cubic Hermite cells of
+ * s'^2 over the nodes s[0] < ... < s[cells] (s[cells] = TS_SF; s[0] >= TS_S0: a re-plan
+ * may start where the reference is), with s'^2 at each cell's start and end (xa, xb,
+ * >= 0) and its slope d(s'^2)/ds there (da, db) - a timescale PathProfile's s, xa, xb,
+ * da, db.  At most TS_PROFILE_CAPACITY cells.  Returns 0, or -1 (keeping the profile it
+ * had) for a bad value.  The reference (s, s', x_f) is the caller's state: ts_step goes
+ * on from it (Algorithm 3 restarts x_f at 0 with each re-plan). */
+#define TS_PROFILE_CAPACITY {capacity}
+int ts_set_profile(int cells, const double *s, const double *xa, const double *xb,
+                   const double *da, const double *db);
 {model_api}
 #endif
 """
@@ -137,11 +153,39 @@ int ts_set_model(const double *model) {{
 }}
 """
 
+_PROFILE_WRAPPER = """
+/* The profile block of TS_P, as loop_data.ProfileData.pack lays it out: the nodes padded
+ * past the end to the capacity, the integers 0..capacity (left as they are), per cell its
+ * xa, xb, da, db, width and start (the last cell repeated to the capacity), the count. */
+int ts_set_profile(int cells, const double *s, const double *xa, const double *xb,
+                   const double *da, const double *db) {{
+  double *grid = TS_P + {offset}, *rows = grid + 2 * ({cap} + 1), span;
+  int i;
+  if (cells < 1 || cells > {cap}) return -1;
+  if (!isfinite(s[0]) || s[0] < TS_S0 - 1e-12 * (1.0 + fabs(TS_S0))) return -1;
+  if (!(fabs(s[cells] - TS_SF) <= 1e-9 * (1.0 + fabs(TS_SF)))) return -1;
+  for (i = 0; i < cells; ++i)
+    if (!(s[i + 1] > s[i]) || !isfinite(s[i + 1]) || !isfinite(da[i]) || !isfinite(db[i])
+        || !(xa[i] >= 0.0) || !(xb[i] >= 0.0) || !isfinite(xa[i]) || !isfinite(xb[i]))
+      return -1;
+  span = s[cells] - s[0];
+  if (span < 1.0) span = 1.0;
+  for (i = 0; i <= {cap}; ++i) {{
+    int c = i < cells ? i : cells - 1;
+    grid[i] = i <= cells ? s[i] : s[cells] + span * (double)(i - cells);
+    rows[6 * i] = xa[c]; rows[6 * i + 1] = xb[c]; rows[6 * i + 2] = da[c];
+    rows[6 * i + 3] = db[c]; rows[6 * i + 4] = s[c + 1] - s[c]; rows[6 * i + 5] = s[c];
+  }}
+  rows[6 * ({cap} + 1)] = (double)cells;
+  return 0;
+}}
+"""
+
 _WRAPPER = """
 /* ---- the wrapper: static work arrays, the plan as data, the interface ---- */
 #include "timescale_online.h"
 
-static {const}double TS_P[{np}] = {{
+static double TS_P[{np}] = {{
 {data}
 }};
 static const casadi_real *ts_arg[{sz_arg}];
@@ -204,12 +248,15 @@ def export_c(cfg: LoopConfig, out_dir: str | FilePath) -> dict[str, Any]:
     header = _HEADER.format(what=cfg.name, robot=cfg.model.name, path=cfg.path.name,
                             controller=cfg.controller, algorithm=_describe(cfg), n=cfg.n,
                             s0=cfg.path.s0, sf=cfg.path.sf, sd0=sd0,
-                            model_api=_MODEL_API.format(m=m) if model else "")
+                            model_api=_MODEL_API.format(m=m) if model else "",
+                            capacity=_layout(cfg)[1])
     wrapper = _WRAPPER.format(np=p.size, data=data, sz_arg=fn.sz_arg(), sz_res=fn.sz_res(),
-                              sz_iw=max(fn.sz_iw(), 1), sz_w=max(fn.sz_w(), 1), sd0=sd0,
-                              const="" if model else "const ")
+                              sz_iw=max(fn.sz_iw(), 1), sz_w=max(fn.sz_w(), 1), sd0=sd0)
     if model:  # the model is the last block of the step's data (loop_parameters)
         wrapper += _MODEL_WRAPPER.format(links=cfg.n, offset=p.size - m)
+    path_cap, prof_cap = _layout(cfg)
+    wrapper += _PROFILE_WRAPPER.format(
+        offset=0 if path_cap is None else SplineData.size(path_cap, cfg.n), cap=prof_cap)
     source = out / "timescale_online.c"
     try:
         (out / "timescale_online.h").write_text(header)

@@ -1,7 +1,10 @@
 /* Test driver for the exported on-line step (tests/test_export_c.py).  With the model as
  * data (TS_MODEL_PARAMETERS defined), it first reads that many doubles and prints what
  * ts_set_model returned.  Then it reads q, qd, dt per sample from stdin and prints the
- * initial state, then status, s, sdot, xf, sddot and tau per line. */
+ * initial state, then status, s, sdot, xf, sddot and tau per line.  Built with
+ * -DTS_PROFILE_SWAP, it first reads K and M, then a profile of M cells (s: M + 1 values,
+ * xa, xb, da, db: M each), hands it to ts_set_profile before sample K and prints what
+ * that returned (as the first line, before the initial state). */
 #include <stdio.h>
 #include "timescale_online.h"
 int main(void) {
@@ -11,9 +14,21 @@ int main(void) {
   for (i = 0; i < TS_MODEL_PARAMETERS; ++i) if (scanf("%lf", &model[i]) != 1) return 1;
   printf("%d\n", ts_set_model(model));
 #endif
+#ifdef TS_PROFILE_SWAP
+  static double ps[TS_PROFILE_CAPACITY + 2], pc[4][TS_PROFILE_CAPACITY + 1];
+  int swap_at, cells, k = 0, j;
+  if (scanf("%d %d", &swap_at, &cells) != 2 || cells > TS_PROFILE_CAPACITY + 1) return 1;
+  for (i = 0; i <= cells; ++i) if (scanf("%lf", &ps[i]) != 1) return 1;
+  for (j = 0; j < 4; ++j)
+    for (i = 0; i < cells; ++i) if (scanf("%lf", &pc[j][i]) != 1) return 1;
+#endif
   ts_init(&st);
   printf("%.17g %.17g %.17g\n", st.s, st.sdot, st.xf);
   while (1) {
+#ifdef TS_PROFILE_SWAP
+    if (k++ == swap_at)
+      printf("set %d\n", ts_set_profile(cells, ps, pc[0], pc[1], pc[2], pc[3]));
+#endif
     for (i = 0; i < TS_N; ++i) if (scanf("%lf", &q[i]) != 1) return 0;
     for (i = 0; i < TS_N; ++i) if (scanf("%lf", &qd[i]) != 1) return 0;
     if (scanf("%lf", &dt) != 1) return 0;
