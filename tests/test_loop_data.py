@@ -72,3 +72,34 @@ def test_a_new_plan_compiles_nothing(ur5_plan):
     assert second.record.q[-1] == pytest.approx(waypoints[-1], abs=1e-3)
     assert np.abs(second.record.q[len(second.record.t) // 2]
                   - first.record.q[len(first.record.t) // 2]).max() > 1e-2
+
+
+def test_a_cached_step_loads_without_its_graph_and_is_keyed_by_content():
+    """The closed-loop step's library is found by what it is made of (the robots' content,
+    the loop's structure, the source): a second process loads it without building the
+    step's graph at all, and a plant that differs in a number the step holds as a
+    constant (its torque limits, a payload) gets another library, while the same robot
+    loaded again gets the same one."""
+    import dataclasses
+    import subprocess
+    import sys
+
+    from timescale.closed_loop import _recipe
+    from timescale.scenario import build, load_scenario
+
+    script = ("import sys\nfrom timescale import closed_loop\n"
+              "from timescale.simulation import simulate\n"
+              "if sys.argv[1] == 'load':\n"
+              "    def refuse(cfg):\n        raise AssertionError('built the step graph')\n"
+              "    closed_loop.build_step = refuse\n"
+              "print(simulate('ur5-payload', 'alg2').metrics['max_path_error'])\n")
+    first, second = (subprocess.run([sys.executable, "-c", script, mode], capture_output=True,
+                                    text=True) for mode in ("build", "load"))
+    assert first.returncode == 0 and second.returncode == 0, second.stderr
+    assert float(first.stdout) == float(second.stdout) > 0
+    cfg, _ = build(load_scenario("ur5-payload"), "alg2")
+    again, _ = build(load_scenario("ur5-payload"), "alg2")    # the same robots, rebuilt
+    assert again.plant is not cfg.plant and _recipe(again) == _recipe(cfg)
+    for other in (cfg.plant.with_torque_limits(100.0), cfg.plant.with_payload(1.0)):
+        assert _recipe(dataclasses.replace(cfg, plant=other)) != _recipe(cfg)
+    assert _recipe(dataclasses.replace(cfg, dt=cfg.dt / 2)) != _recipe(cfg)

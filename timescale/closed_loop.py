@@ -31,6 +31,7 @@ Recorded per step: commanded and applied torque, ``s''``, ``s''_min``, ``s''_max
 
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Any
@@ -38,7 +39,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from .compile import c_identifier, compile_functions, native_batch
+from .compile import c_identifier, compile_functions, compile_recipe, native_batch, source_hash
 from .controllers import Gains, ModelFunctions, controller_terms
 from .errors import TimescaleError
 from .loop_data import ProfileData, SplineData, capacity, spline_of
@@ -477,17 +478,55 @@ def _structure(cfg: LoopConfig) -> tuple:
             cfg.n_state)
 
 
+def _recipe(cfg: LoopConfig) -> str | None:
+    """What the generated step is made from, as content (for
+    :func:`~timescale.compile.compile_recipe`: a library on disk then loads without
+    building the step's graph, ~0.4 s for a 6-joint arm): :func:`_structure` with the
+    robots by their content (name, tree, inertias, friction, limits) instead of their
+    identity, and the source of every module that builds it.  None for an analytic path,
+    which enters the step as its own graph (its content is that graph)."""
+    if _layout(cfg)[0] is None:
+        return None
+
+    def robot(r: Robot, parametric: bool):
+        lim = r.limits
+        return (("parametric", r.name, r.tree.structure()) if parametric else
+                (r._recipe(), *(np.asarray(a, float).tobytes().hex() for a in (
+                    lim.lower, lim.upper, lim.velocity, lim.torque))))
+
+    key = list(_structure(cfg))
+    key[0] = robot(cfg.model, cfg.model_parameters is not None)
+    key[1] = robot(cfg.plant, cfg.parametric_plant)
+    if cfg.plant_switch is not None:
+        key[2] = (cfg.plant_switch[0], robot(cfg.plant_switch[1], False))
+    from . import controllers, loop_data, online, profile, rigid_body, spatial, spline
+    from . import robot as robot_module
+    from . import tolerances as tol
+    return repr(key) + source_hash(sys.modules[__name__], controllers, loop_data, online,
+                                   profile, rigid_body, spatial, spline, robot_module, tol)
+
+
 def compiled_step(cfg: LoopConfig):
-    """The step compiled to C (cached on disk by content), with its scan driver.
+    """The step compiled to C (cached on disk by content, :func:`_recipe`), with its scan
+    driver.
 
     A new plan of the same robots, controller, loop and mode reuses it: the path and
     the profile are its data (:func:`loop_parameters`)."""
     key = _structure(cfg)
     if key not in _COMPILED:
-        fn = build_step(cfg)
-        content = hash(fn.serialize())
+        recipe = _recipe(cfg)
+        name = f"loop_{c_identifier(cfg.model.name)}"
+        if recipe is not None:
+            content = hash(recipe)
+            if content not in _BY_CONTENT:
+                ext = compile_recipe(lambda: [build_step(cfg)], ["closed_loop"], name,
+                                     recipe)[0]
+                _BY_CONTENT[content] = native_batch(ext) or ext
+        else:
+            fn = build_step(cfg)
+            content = hash(fn.serialize())
         if content not in _BY_CONTENT:
-            ext = compile_functions([fn], f"loop_{c_identifier(cfg.model.name)}")[0]
+            ext = compile_functions([fn], name)[0]
             _BY_CONTENT[content] = native_batch(ext) or ext
         _COMPILED[key] = (_BY_CONTENT[content], (cfg.model, cfg.plant, cfg.path,
                                                  cfg.plant_switch))
