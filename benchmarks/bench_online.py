@@ -256,8 +256,8 @@ def main() -> None:
             print(f"| {name} | {label} | {steps / wall:,.0f} | {SECONDS / wall:,.1f} | "
                   f"{user / wall:.1f}× |")
         rate = a3_steps / a3_wall
-        print(f"| {name} | Algorithm 3: generated C, estimator and re-plans (50 ms) in "
-              f"Python between calls | {rate:,.0f} | {rate * DT:,.1f} | "
+        print(f"| {name} | Algorithm 3: generated C loop; estimator (C) and re-plans "
+              f"(every 50 ms) between its calls | {rate:,.0f} | {rate * DT:,.1f} | "
               f"{rate / (steps / user):.1f}× |")
 
 

@@ -227,3 +227,38 @@ def test_at_bounds_names_what_the_box_holds():
     assert pm.at_bounds(phi) == ["payload_m", "payload_radius"]
     lab = ParameterMap.of(load_robot("lab2"))
     assert lab.at_bounds(lab.upper.copy()) == list(lab.names)
+
+
+@pytest.mark.parametrize("case", ["ur5 payload + friction, in pieces", "lab2 scales, held"])
+def test_c_estimator_equals_its_numpy_twin(case):
+    """The estimator's per-sample loop in C (rls_kernel.c) and in numpy give the same
+    estimates to 1e-10 (relative to the box) at every sample, with the hold-offs after
+    torque steps, the covariance clipping and the bounds all exercised; fed in pieces of
+    any length, and after as many samples the same state (filters, covariance, counts)."""
+    from timescale import execute, load_path, plan
+    from timescale.estimation import ParameterMap, RecursiveEstimator, _kernel
+
+    assert _kernel() is not None
+    if case.startswith("ur5"):
+        robot = load_robot("ur5", damping=0.5)
+        run = execute(plan(robot, load_path("ur5-demo")), robot.with_payload(3.0, [0, .05, 0]),
+                      kp=2500.0, kv=100.0)
+        params, held = ParameterMap.of(robot, payload_max=10.0, friction=True), False
+    else:
+        robot = load_robot("lab2")
+        run = execute(plan(robot, load_path("paper-ellipse")),
+                      robot.with_scaled_inertia([1.3, 0.8]), kp=81.0, kv=18.0)
+        params, held = ParameterMap.of(robot, friction=True), True
+    rec = run.record
+    q, v, tau = rec.q[:-1], rec.qd[:-1], rec.tau
+    fast, slow = (RecursiveEstimator(params, dt=run.config.dt, held_torque=held, native=nat)
+                  for nat in (True, False))
+    cuts = [0, 1, 7, 400, 401, q.shape[0] // 2, q.shape[0]]
+    a = np.vstack([fast.feed(q[i:j], v[i:j], tau[i:j]) for i, j in zip(cuts[:-1], cuts[1:])])
+    b = np.vstack([slow.feed(q[i:j], v[i:j], tau[i:j]) for i, j in zip(cuts[:-1], cuts[1:])])
+    width = params.upper - params.lower
+    assert a.shape == b.shape and np.abs((a - b) / width).max() <= 1e-10
+    assert fast.updates == slow.updates > q.shape[0] // 2
+    np.testing.assert_allclose(fast.P, slow.P, rtol=1e-9, atol=1e-12 * np.abs(slow.P).max())
+    np.testing.assert_allclose(fast.noise_var, slow.noise_var, rtol=1e-9)
+    assert np.abs(a[-1] - a[len(a) // 2]).max() > 0  # (the estimate moved: not a constant)

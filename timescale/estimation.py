@@ -58,10 +58,13 @@ above :data:`FILTER_HZ`.
 
 from __future__ import annotations
 
+import ctypes
 from dataclasses import dataclass, field
+from pathlib import Path as FilePath
 
 import numpy as np
 
+from .compile import compile_c
 from .errors import TimescaleError
 from .regressor import LINK_DYNAMIC_PARAMETERS, dynamic_parameters, regressor
 from .robot import Robot
@@ -243,6 +246,8 @@ class RecursiveEstimator:
     corner (:class:`timescale.adaptive.Adaptation`).  ``held_torque``: each sample's
     torque was held until the next (a digital controller): :meth:`feed` pairs the central
     difference of ``q'`` with the mean of the two torques held over its window.
+    ``native``: run the per-sample loop of :meth:`feed` in C (``rls_kernel.c``, where a C
+    compiler is found); False: the numpy loop, its twin (the same to round-off).
     """
 
     params: ParameterMap
@@ -252,6 +257,7 @@ class RecursiveEstimator:
     torque_jump: float = TORQUE_JUMP
     settling_periods: float = SETTLING_PERIODS
     held_torque: bool = False
+    native: bool = True
     phi: np.ndarray = field(init=False)
     P: np.ndarray = field(init=False)
     updates: int = field(default=0, init=False)
@@ -365,14 +371,56 @@ class RecursiveEstimator:
         torque = 0.5 * (T[behind] + T[k]) if self.held_torque else T[k]
         h, z = self.rows(Q[k], V[k], a, torque)
         hold = int(np.ceil(self.settling_periods / (self.filter_hz * self.dt)))
-        out = np.empty((k.size, self.params.size))
-        for i in range(k.size):
-            hf, zf = st["filter_h"].step(h[i]), st["filter_z"].step(z[i])
-            st["quiet"] = 0 if jumps[i] else st["quiet"] + 1
-            self.update(hf, zf, use=st["quiet"] > hold)
-            out[i] = self.phi
+        if self.native and _kernel() is not None:
+            out = self._feed_c(h, z, jumps, hold, st)
+        else:
+            out = np.empty((k.size, self.params.size))
+            for i in range(k.size):
+                hf, zf = st["filter_h"].step(h[i]), st["filter_z"].step(z[i])
+                st["quiet"] = 0 if jumps[i] else st["quiet"] + 1
+                self.update(hf, zf, use=st["quiet"] > hold)
+                out[i] = self.phi
         st["started"] = True
         st["held"] = (Q[-2:], V[-2:], T[-2:])
+        return out
+
+    def _feed_c(self, h, z, jumps, hold, st) -> np.ndarray:
+        """The per-sample loop of :meth:`feed` in C (``rls_kernel.c``), on the same state."""
+        n, m = self.params.robot.n, self.params.size
+        N = h.shape[0]
+        fh, fz = st["filter_h"], st["filter_z"]
+        for f, shape in ((fh, (n, m)), (fz, (n,))):
+            if f.state is None:
+                f.state = np.zeros((4, *shape))
+                f.fresh = True
+        started = np.array([0.0 if fh.fresh else 1.0, 0.0 if fz.fresh else 1.0])
+        state = {"quiet": np.array([float(st["quiet"])]),
+                 "largest": np.array([self._largest]), "updates": np.array([float(self.updates)])}
+        self.phi = np.ascontiguousarray(self.phi, float)
+        self.P = np.ascontiguousarray(self.P, float)
+        self.noise_var = np.ascontiguousarray(self.noise_var, float)
+        lp = fh
+        filt = np.array([lp.b[0], lp.b[1], lp.b[2], lp.a1, lp.a2])
+        consts = np.array([EXCITATION_FLOOR, self._forget, self.noise_std**2])
+        out = np.empty((N, m))
+        arrays = [np.ascontiguousarray(h, float), np.ascontiguousarray(z, float),
+                  np.ascontiguousarray(jumps, float), filt]
+        inout = [fh.state, fz.state, started, state["quiet"], self.phi, self.P, self.noise_var,
+                 state["largest"], state["updates"]]
+        const = [np.ascontiguousarray(self.Q, float), np.sqrt(np.diag(self.P0)),
+                 np.ascontiguousarray(self.params.lower, float),
+                 np.ascontiguousarray(self.params.upper, float), consts]
+        ptr = [a.ctypes.data for a in arrays]
+        flag = _kernel().ts_rls_feed(N, n, m, *ptr[:3], ptr[3], hold,
+                                     *(a.ctypes.data for a in inout),
+                                     *(a.ctypes.data for a in const), out.ctypes.data)
+        if flag:
+            raise TimescaleError(f"estimator: the innovation covariance lost its "
+                                 f"definiteness (C kernel status {flag})")
+        fh.fresh = fz.fresh = False
+        st["quiet"] = int(state["quiet"][0])
+        self._largest = float(state["largest"][0])
+        self.updates = int(state["updates"][0])
         return out
 
     def _reset_stream(self) -> None:
@@ -401,16 +449,33 @@ class _LowPass:
         self.b = np.array([w * w, 2 * w * w, w * w]) / a0
         self.a1 = (2 * w * w - 2 * k * k) / a0
         self.a2 = (k * k - 2 * zeta * w * k + w * w) / a0
-        self.state = None
+        self.state: np.ndarray | None = None  # (4, ...): x1, x2, y1, y2
+        self.fresh = True                      # not started: the first sample fills it
 
     def step(self, x: np.ndarray) -> np.ndarray:
-        if self.state is None:
-            self.state = [x, x, x, x]  # x1, x2, y1, y2
+        if self.fresh:
+            self.state = np.array([x, x, x, x], dtype=float)
+            self.fresh = False
         x1, x2, y1, y2 = self.state
         b = self.b
         y = b[0] * x + b[1] * x1 + b[2] * x2 - self.a1 * y1 - self.a2 * y2
-        self.state = [x, x1, y, y1]
+        self.state = np.array([x, x1, y, y1])
         return y
+
+
+_KERNEL: list = []
+
+
+def _kernel():
+    """The estimator's C loop (``rls_kernel.c``), or None without a C compiler."""
+    if not _KERNEL:
+        lib = compile_c(FilePath(__file__).with_name("rls_kernel.c"))
+        if lib is not None:
+            lib.ts_rls_feed.restype = ctypes.c_int
+            lib.ts_rls_feed.argtypes = ([ctypes.c_longlong] * 3 + [ctypes.c_void_p] * 4
+                                        + [ctypes.c_longlong] + [ctypes.c_void_p] * 15)
+        _KERNEL.append(lib)
+    return _KERNEL[0]
 
 
 def _clipped(P: np.ndarray, P0: np.ndarray) -> np.ndarray:
