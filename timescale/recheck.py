@@ -94,8 +94,8 @@ def dense_check(constraints: PathConstraints, trajectory: NominalTrajectory | Pa
     profile = trajectory.profile
     robot = constraints.dynamics.robot
     s, left = check_points(profile, factor)
-    right = trajectory.at_s(s[~left], side="right", with_time=False)
-    lft = trajectory.at_s(s[left], side="left", with_time=False)
+    right = trajectory.at_s(s[~left], side="right", with_time=False, with_torque=False)
+    lft = trajectory.at_s(s[left], side="left", with_time=False, with_torque=False)
     q = np.vstack([right.q, lft.q])
     qd = np.vstack([right.qd, lft.qd])
     qdd = np.vstack([right.qdd, lft.qdd])

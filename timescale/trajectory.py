@@ -99,10 +99,12 @@ class NominalTrajectory:
         _, ts, tsd, tsdd = self.time_table.T
         return np.interp(s, ts, tsd), np.interp(s, ts, tsdd)
 
-    def at_s(self, s: np.ndarray, side: str = "right", with_time: bool = True
-             ) -> TrajectorySample:
+    def at_s(self, s: np.ndarray, side: str = "right", with_time: bool = True,
+             with_torque: bool = True) -> TrajectorySample:
         """Everything at path parameters ``s`` (N,) (``t`` from the time law; NaN with
-        ``with_time=False``, which saves its quadrature).
+        ``with_time=False``, which saves its quadrature; ``tau`` NaN with
+        ``with_torque=False``, which saves the projection - for a check that computes the
+        torques its own way).
 
         ``side`` picks the one-sided ``s''`` at a node where it jumps.
         """
@@ -114,6 +116,11 @@ class NominalTrajectory:
             t = self.profile.time_at(s)
         else:
             t = np.interp(s, self.time_table[:, 1], self.time_table[:, 0])
+        if not with_torque and self.dynamics is not None:
+            q, dq, ddq = (np.reshape(v, (s.size, -1)) for v in self.dynamics.path(s))
+            return TrajectorySample(t, s, sd, sdd, q, dq * sd[:, None],
+                                    dq * sdd[:, None] + ddq * (sd**2)[:, None],
+                                    np.full(q.shape, np.nan))
         return self._joints(t, s, sd, sdd)
 
     # -- in t ----------------------------------------------------------------
