@@ -137,6 +137,7 @@ def test_simulate_json_keys_exact(tmp_path):
     with np.load(out) as data:
         units = json.loads(str(data["units"]))
         assert set(units) <= set(data.files) and units["t"] == "s"
+        assert units["q"] == "V" and units["tau"] == "V, applied"  # lab2: volts (paper)
         assert data["q"].shape == (data["t"].size, 2) == data["qd"].shape
         assert data["tau"].shape == (data["t"].size - 1, 2)
         assert list(data["joint_units"]) == ["V", "V"]  # lab2: signals in volts (paper)

@@ -105,7 +105,7 @@ def _parser() -> argparse.ArgumentParser:
                     help="also limit the Cartesian speed of a tool point to V m/s "
                          "(the last joint's frame origin, or --tool-joint/--tool-offset)")
     pl.add_argument("--tool-joint", metavar="JOINT", help="the tool point's joint frame")
-    pl.add_argument("--tool-offset", metavar="X,Y,Z", default="0,0,0",
+    pl.add_argument("--tool-offset", metavar="X,Y,Z",
                     help="the tool point in that frame, m (default 0,0,0)")
     pl.add_argument("--out", metavar="FILE.npz|FILE.csv", help="write the trajectory")
     pl.add_argument("--dt", type=float, default=0.001,
@@ -193,12 +193,17 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _write_json(obj, target: str) -> None:
+    from .errors import TimescaleError
+
     text = json.dumps(obj, indent=2)
     if target == "-":
         print(text)
-    else:
+        return
+    try:
         with open(target, "w") as fh:
             fh.write(text + "\n")
+    except OSError as exc:
+        raise TimescaleError(f"--json {target!r}: cannot write: {exc.strerror}") from exc
 
 
 def _report(args: argparse.Namespace, summary: dict, lines: list[str]) -> int:
@@ -237,6 +242,7 @@ def _cmd_project(args: argparse.Namespace) -> int:
 
     if args.grid < 2:
         raise TimescaleError(f"--grid {args.grid}: expected an integer >= 2")
+    _check_outputs(args, (".csv",))
     robot, path = load_robot(args.robot), load_path(args.path)
     proj = project(robot, path)
     sample = proj.sample(path.grid(args.grid))
@@ -271,14 +277,20 @@ def _cmd_project(args: argparse.Namespace) -> int:
 
 
 def _check_outputs(args: argparse.Namespace, out_suffixes: tuple[str, ...]) -> None:
-    """--out and --plot must name files of the kinds we write."""
+    """--out and --plot must name files of the kinds we write, and --json (a file) a
+    place that can be written: checked before any work."""
+    from pathlib import Path
+
     from .errors import TimescaleError
 
     for option, target, suffixes in (("--out", args.out, out_suffixes),
-                                     ("--plot", args.plot, (".png", ".pdf", ".svg"))):
+                                     ("--plot", getattr(args, "plot", None),
+                                      (".png", ".pdf", ".svg"))):
         if target is not None and not target.lower().endswith(suffixes):
             raise TimescaleError(f"{option} {target!r}: expected a file name ending in "
                                  f"{' or '.join(suffixes)}")
+    if getattr(args, "json", None) not in (None, "-"):
+        _check_writable("--json", Path(args.json), folder=False)
 
 
 def _check_writable(option: str, target, folder: bool) -> None:
@@ -335,10 +347,13 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     robot, path = load_robot(args.robot), load_path(args.path)
     limits = Limits(torque_scale=args.torque_scale, velocity=args.velocity, acceleration=acc)
     extra = []
+    if args.tool_speed is None and (args.tool_joint or args.tool_offset):
+        raise TimescaleError("--tool-joint and --tool-offset place the point whose speed "
+                             "--tool-speed limits: give --tool-speed V too")
     if args.tool_speed is not None:
         from .constraint_kinds import ToolSpeed
 
-        offset = _parse_floats(args.tool_offset, "--tool-offset")
+        offset = _parse_floats(args.tool_offset or "0,0,0", "--tool-offset")
         extra.append(ToolSpeed(robot, args.tool_speed, joint=args.tool_joint, offset=offset))
     result = plan(robot, path, limits, method=args.method, grid=args.grid,
                   extra_constraints=extra)
@@ -481,6 +496,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command is None:
         parser.print_help()
         return 0
+    import warnings
+
+    def one_line(message, category, filename, lineno, line=None):
+        return f"warning: {message}\n"
+    warnings.formatwarning = one_line   # a warning is one line too, as an error is
     try:
         return COMMANDS[args.command](args)
     except BrokenPipeError:  # the reader went away (``| head``): stop quietly

@@ -33,7 +33,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from .errors import CompilationError
+from .errors import CompilationError, TimescaleError
 
 #: Compiler flags; override with the environment variable TIMESCALE_CFLAGS.
 #: ``-march=native`` (vector units, fused multiply-add) makes the closed-loop step
@@ -105,9 +105,11 @@ def private_folder(directory: str | Path | None = None) -> Path:
         folder.mkdir(parents=True, exist_ok=True, mode=0o700)
         st = folder.stat()
     except OSError as exc:
-        raise CompilationError(f"cache folder {str(folder)!r}: cannot create it: "
-                               f"{exc.strerror}", hint="set TIMESCALE_CACHE_DIR to a "
-                               "folder of yours") from exc
+        what = ("it is a file, not a folder" if folder.is_file()
+                else f"cannot create it: {exc.strerror}")
+        raise TimescaleError(f"cache folder {str(folder)!r} (TIMESCALE_CACHE_DIR or "
+                             f"cache_dir): {what}", hint="set TIMESCALE_CACHE_DIR to a folder "
+                             "of yours") from exc
     if st.st_uid == os.getuid() and not st.st_mode & 0o022:
         return folder
     fallback = Path(os.path.expanduser("~")) / ".cache" / f"timescale-private-{os.getuid()}"

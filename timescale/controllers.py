@@ -47,9 +47,10 @@ class Gains:
                 arr = np.full(n, float(arr[0]))
             low = arr <= 0 if name == "kp" else arr < 0
             if arr.shape != (n,) or not np.all(np.isfinite(arr)) or np.any(low):
+                why = " (kp = 0 would not pull the robot back to the path)" if name == "kp" else ""
                 raise TimescaleError(f"gain {name} = {np.asarray(value).tolist()}: expected one "
                                      f"or {n} finite values {'> 0' if name == 'kp' else '>= 0'}"
-                                     " (kp = 0 would not pull the robot back to the path)")
+                                     + why)
             out.append(arr)
         return cls(*out)
 

@@ -190,7 +190,7 @@ def build(scenario: Scenario, algorithm: str | None = None):
     """
     from .closed_loop import LoopConfig
     from .controllers import Gains
-    from .online import SecondaryLoop
+    from .online import RUN_ALGORITHMS, SecondaryLoop
     from .paths import load_path
     from .planning import plan
     from .reference_profile import ReferenceProfile
@@ -214,6 +214,9 @@ def build(scenario: Scenario, algorithm: str | None = None):
     gains = Gains.of(c["kp"], c["kv"], n)
     lp = spec["loop"]
     kind = algorithm or lp["algorithm"]
+    if kind not in RUN_ALGORITHMS:
+        raise ScenarioError(f"scenario {scenario.name!r}: [loop] algorithm {kind!r}: expected "
+                            f"one of {', '.join(RUN_ALGORITHMS)}")
     # Algorithm 3 runs over Algorithm 2 (timescale.adaptive)
     loop = SecondaryLoop("alg2" if kind == "alg3" else kind, float(lp["alpha"]),
                          float(lp["beta"]), float(lp["k"]), float(lp["a"]), lp["conflict"])

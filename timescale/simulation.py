@@ -71,21 +71,25 @@ class SimulationResult:
         robot = self.config.plant
         joints = robot.joint_units
         traces = {name: getattr(rec, name) if name != "t" else rec.t for name in TRACE_UNITS}
+        q_unit = " or ".join(dict.fromkeys(joints))
+        tau_unit = " or ".join(dict.fromkeys({"rad": "N m", "m": "N"}.get(u, u) for u in joints))
+        units = {k: v.replace("joint torque", tau_unit).replace("joint", q_unit)
+                 for k, v in TRACE_UNITS.items()}
         try:
             np.savez(file, **traces, scenario=self.scenario,
                      joint_names=np.array(robot.joint_names), joint_units=np.array(joints),
-                     units=json.dumps(TRACE_UNITS),
+                     units=json.dumps(units),
                      metrics=json.dumps({k: v for k, v in self.metrics.items()}))
         except OSError as exc:
             raise TimescaleError(f"cannot write {str(file)!r}: {exc.strerror}") from exc
 
 
-#: The traces :meth:`SimulationResult.save` writes, with their units ("joint": rad or m
-#: per joint; its torque N m or N).
+#: The traces :meth:`SimulationResult.save` writes, with their units ("joint": the joints'
+#: own unit, rad, m or the robot's; "joint torque": N m, N or the robot's).
 TRACE_UNITS = {
     "t": "s", "q": "joint", "qd": "joint/s", "s": "1 (path parameter)", "sdot": "1/s",
     "xf": "1 (Algorithm 2's filter state, eq. 24)",
-    "tau_cmd": "joint torque (N m or N), commanded", "tau": "joint torque, applied",
+    "tau_cmd": "joint torque, commanded", "tau": "joint torque, applied",
     "sddot": "1/s^2", "sddot_min": "1/s^2", "sddot_max": "1/s^2",
     "gamma": "1 (Algorithm 2's gamma, eq. 24)",
     "u_s": "1/s^2 (the secondary loop's path acceleration, eqs. 22-23)"}

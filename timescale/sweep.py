@@ -164,8 +164,10 @@ def _client(scheduler: str | None, workers: int | None):
     if scheduler:
         try:
             return Client(scheduler, timeout="10s"), None
-        except (OSError, TimeoutError) as exc:
-            raise SweepError(f"no Dask scheduler answers at {scheduler!r}: {exc}") from exc
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise SweepError(f"no Dask scheduler answers at {scheduler!r}: {exc}",
+                             hint="an address is tcp://HOST:PORT, as 'dask scheduler' "
+                             "prints it") from exc
     n = workers or os.cpu_count() or 1
     cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                            dashboard_address=None, silence_logs=logging.ERROR)
