@@ -37,7 +37,11 @@ class Limits:
         torque_scale: factor on the robot's torque limits (1 = as loaded).
         velocity: use the robot's joint velocity limits (where finite).
         acceleration: joint acceleration limits (n,), rad/s^2 or m/s^2; None for none.
-        start_speed, end_speed: path speed ``s'`` at ``s0`` and ``sf`` (1/s), >= 0.
+        start_speed, end_speed: path speed ``s'`` at ``s0`` and ``sf`` (1/s), >= 0.  Where
+            the path has ``f'(s) = 0`` at that end (a clamped spline: the joints start and
+            stop at rest whatever ``s'`` is) it does not constrain the motion, and the
+            planner leaves or arrives as fast as the limits allow there (``plan()`` says so
+            in its warnings when a speed other than 0 was asked for).
     """
 
     torque_scale: float = 1.0

@@ -156,6 +156,13 @@ def plan(
     trajectory = NominalTrajectory(dynamics, profile, metadata=metadata)
     check = dense_check(constraints, trajectory, dynamics=check)
     warnings = list(profile.info.get("warnings", []))
+    free = profile.info.get("free_ends", (False, False))
+    for what, asked, is_free in (("start_speed", limits.start_speed, free[0]),
+                                 ("end_speed", limits.end_speed, free[1])):
+        if asked > 0 and is_free:
+            warnings.append(f"{what} {asked:g} 1/s has no effect: the path's f'(s) is 0 at "
+                            "that end, so the joints are at rest there whatever s' is, and the "
+                            "plan moves as fast as the limits allow")
     if check.max_ratio > 1 + DENSE_CHECK_TOLERANCE:
         what = max((check.max_torque_ratio, f"torque {check.worst_torque_joint} "
                     f"(at s = {check.worst_torque_s:.6g})"),
