@@ -165,7 +165,11 @@ def test_set_profile_hands_a_new_plan_to_the_running_step(exported, tmp_path):
 
     good = [k, slower.cells, *slower.s, *slower.xa, *slower.xb, *slower.da, *slower.db]
     lines = run_with(good)
-    assert lines[1 + k] == ["set", "0"]
+    assert lines[1 + k] == ["set", "0"] and lines[-1][0] == "again"
+    _, unchanged = _run(exe, rows)              # the same measurements, no new profile
+    # ts_init starts again on the exported plan, not on the profile handed over
+    assert [float(v) for v in lines[-1][1:]] == unchanged[0].tolist()
+    lines = lines[:-1]
     out = np.array([[float(v) for v in ln] for ln in lines[1:1 + k] + lines[2 + k:]])
     state = np.vstack([first.z[1:, 2 * n:2 * n + 3], second.z[1:, 2 * n:2 * n + 3]])
     assert np.abs(out[:, 1:4] - state).max() <= 1e-10
@@ -178,9 +182,12 @@ def test_set_profile_hands_a_new_plan_to_the_running_step(exported, tmp_path):
     short[2 + slower.cells] *= 0.99                       # s[cells] is not sf
     negative = list(good)
     negative[3 + slower.cells + 5] = -1.0                 # xa[5] < 0
-    _, unchanged = _run(exe, rows)              # the same measurements, no new profile
-    for bad in (short, negative):
-        lines = run_with(bad)
+    j = int(np.searchsorted(slower.s, first.s[-1] + 0.1))  # a tail ahead of the reference
+    ahead = [k, slower.cells - j, *slower.s[j:], *(getattr(slower, a)[j:]
+                                                    for a in ("xa", "xb", "da", "db"))]
+    ahead = ahead[:2] + [v for part in ahead[2:] for v in np.atleast_1d(part)]
+    for bad in (short, negative, ahead):
+        lines = run_with(bad)[:-1]
         assert lines[1 + k] == ["set", "-1"]
         kept = np.array([[float(v) for v in ln] for ln in lines[1:1 + k] + lines[2 + k:]])
         np.testing.assert_array_equal(kept, unchanged)

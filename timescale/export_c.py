@@ -14,8 +14,9 @@ Interface (``timescale_online.h``)::
     int  ts_step(ts_state *state, const double *q, const double *qd, double dt,
                  ts_output *out);                  /* one sample: tau command and the */
                                                    /* reference's s, s', s'' */
-    int  ts_set_profile(int cells, const double *s, const double *xa, const double *xb,
-                        const double *da, const double *db);   /* a new profile, as data */
+    int  ts_set_profile(const ts_state *state, int cells, const double *s,
+                        const double *xa, const double *xb, const double *da,
+                        const double *db);                     /* a new profile, as data */
 
 ``ts_step`` returns (and writes to ``out->status``) :data:`STATUS`: 0 following,
 1 arrived (the reference rests at ``sf``), 2 the bounds conflicted (no ``s''`` kept
@@ -46,7 +47,7 @@ from .closed_loop import (
 )
 from .controllers import controller_terms
 from .errors import TimescaleError
-from .loop_data import SplineData
+from .loop_data import ProfileData, SplineData
 
 #: ``ts_step``'s return values.
 STATUS = {"following": 0, "arrived": 1, "conflict": 2, "bad input": -1}
@@ -110,7 +111,8 @@ typedef struct {{
   int status;               /* 0 following, 1 arrived, 2 bounds conflicted, -1 bad input */
 }} ts_output;
 
-/* At the path's start: s = s0, s' = the plan's start speed (s'_n(s0) = {sd0!r}), x_f = 0. */
+/* At the path's start: s = s0, s' = the plan's start speed (s'_n(s0) = {sd0!r}), x_f = 0;
+ * and the exported plan's profile again, if ts_set_profile replaced it. */
 void ts_init(ts_state *state);
 
 /* One sample: measured q, q' (TS_N each), the sample period dt (s) - returns the status. */
@@ -118,15 +120,17 @@ int ts_step(ts_state *state, const double *q, const double *qd, double dt, ts_ou
 
 /* A new velocity profile as data, at any sample (a re-plan from outside: Algorithm 3's
  * beside the controller, or a host that plans again): `cells` cubic Hermite cells of
- * s'^2 over the nodes s[0] < ... < s[cells] (s[cells] = TS_SF; s[0] >= TS_S0: a re-plan
- * may start where the reference is), with s'^2 at each cell's start and end (xa, xb,
- * >= 0) and its slope d(s'^2)/ds there (da, db) - a timescale PathProfile's s, xa, xb,
- * da, db.  At most TS_PROFILE_CAPACITY cells.  Returns 0, or -1 (keeping the profile it
- * had) for a bad value.  The reference (s, s', x_f) is the caller's state: ts_step goes
- * on from it (Algorithm 3 restarts x_f at 0 with each re-plan). */
+ * s'^2 over the nodes s[0] < ... < s[cells] (s[cells] = TS_SF; TS_S0 <= s[0] <= state->s:
+ * a re-plan starts at or behind where the reference is - one that starts ahead of it
+ * would leave the reference at rest short of it), with s'^2 at each cell's start and end
+ * (xa, xb, >= 0) and its slope d(s'^2)/ds there (da, db) - a timescale PathProfile's s,
+ * xa, xb, da, db (arrays of cells + 1 and cells values).  At most TS_PROFILE_CAPACITY
+ * cells.  Returns 0, or -1 (keeping the profile it had) for a bad value.  The reference
+ * (s, s', x_f) stays the caller's state: ts_step goes on from it (Algorithm 3 restarts
+ * x_f at 0 with each re-plan). */
 #define TS_PROFILE_CAPACITY {capacity}
-int ts_set_profile(int cells, const double *s, const double *xa, const double *xb,
-                   const double *da, const double *db);
+int ts_set_profile(const ts_state *state, int cells, const double *s, const double *xa,
+                   const double *xb, const double *da, const double *db);
 {model_api}
 #endif
 """
@@ -157,17 +161,31 @@ _PROFILE_WRAPPER = """
 /* The profile block of TS_P, as loop_data.ProfileData.pack lays it out: the nodes padded
  * past the end to the capacity, the integers 0..capacity (left as they are), per cell its
  * xa, xb, da, db, width and start (the last cell repeated to the capacity), the count. */
-int ts_set_profile(int cells, const double *s, const double *xa, const double *xb,
-                   const double *da, const double *db) {{
+static double ts_profile0[{size}];   /* the exported plan's profile block */
+static int ts_profile_saved = 0;
+
+static void ts_restore_profile(void) {{
+  int i;
+  if (ts_profile_saved)
+    for (i = 0; i < {size}; ++i) TS_P[{offset} + i] = ts_profile0[i];
+}}
+
+int ts_set_profile(const ts_state *state, int cells, const double *s, const double *xa,
+                   const double *xb, const double *da, const double *db) {{
   double *grid = TS_P + {offset}, *rows = grid + 2 * ({cap} + 1), span;
   int i;
   if (cells < 1 || cells > {cap}) return -1;
   if (!isfinite(s[0]) || s[0] < TS_S0 - 1e-12 * (1.0 + fabs(TS_S0))) return -1;
+  if (!(s[0] <= state->s + 1e-12 * (1.0 + fabs(state->s)))) return -1;
   if (!(fabs(s[cells] - TS_SF) <= 1e-9 * (1.0 + fabs(TS_SF)))) return -1;
   for (i = 0; i < cells; ++i)
     if (!(s[i + 1] > s[i]) || !isfinite(s[i + 1]) || !isfinite(da[i]) || !isfinite(db[i])
         || !(xa[i] >= 0.0) || !(xb[i] >= 0.0) || !isfinite(xa[i]) || !isfinite(xb[i]))
       return -1;
+  if (!ts_profile_saved) {{
+    for (i = 0; i < {size}; ++i) ts_profile0[i] = TS_P[{offset} + i];
+    ts_profile_saved = 1;
+  }}
   span = s[cells] - s[0];
   if (span < 1.0) span = 1.0;
   for (i = 0; i <= {cap}; ++i) {{
@@ -193,7 +211,10 @@ static casadi_real *ts_res[{sz_res}];
 static casadi_int ts_iw[{sz_iw}];
 static casadi_real ts_w[{sz_w}];
 
+static void ts_restore_profile(void);
+
 void ts_init(ts_state *state) {{
+  ts_restore_profile();
   state->s = TS_S0;
   state->sdot = {sd0!r};
   state->xf = 0.0;
@@ -256,7 +277,8 @@ def export_c(cfg: LoopConfig, out_dir: str | FilePath) -> dict[str, Any]:
         wrapper += _MODEL_WRAPPER.format(links=cfg.n, offset=p.size - m)
     path_cap, prof_cap = _layout(cfg)
     wrapper += _PROFILE_WRAPPER.format(
-        offset=0 if path_cap is None else SplineData.size(path_cap, cfg.n), cap=prof_cap)
+        offset=0 if path_cap is None else SplineData.size(path_cap, cfg.n), cap=prof_cap,
+        size=ProfileData.size(prof_cap))
     source = out / "timescale_online.c"
     try:
         (out / "timescale_online.h").write_text(header)

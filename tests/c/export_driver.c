@@ -4,11 +4,13 @@
  * initial state, then status, s, sdot, xf, sddot and tau per line.  Built with
  * -DTS_PROFILE_SWAP, it first reads K and M, then a profile of M cells (s: M + 1 values,
  * xa, xb, da, db: M each), hands it to ts_set_profile before sample K and prints what
- * that returned (as the first line, before the initial state). */
+ * that returned ("set R" in its place among the lines); at the end it starts again
+ * (ts_init) and prints the first sample's step once more ("again ..."). */
 #include <stdio.h>
 #include "timescale_online.h"
 int main(void) {
   ts_state st; ts_output out; double q[TS_N], qd[TS_N], dt; int i;
+  double q0[TS_N], qd0[TS_N], dt0 = 0.0;
 #ifdef TS_MODEL_PARAMETERS
   double model[TS_MODEL_PARAMETERS];
   for (i = 0; i < TS_MODEL_PARAMETERS; ++i) if (scanf("%lf", &model[i]) != 1) return 1;
@@ -27,11 +29,26 @@ int main(void) {
   while (1) {
 #ifdef TS_PROFILE_SWAP
     if (k++ == swap_at)
-      printf("set %d\n", ts_set_profile(cells, ps, pc[0], pc[1], pc[2], pc[3]));
+      printf("set %d\n", ts_set_profile(&st, cells, ps, pc[0], pc[1], pc[2], pc[3]));
 #endif
-    for (i = 0; i < TS_N; ++i) if (scanf("%lf", &q[i]) != 1) return 0;
-    for (i = 0; i < TS_N; ++i) if (scanf("%lf", &qd[i]) != 1) return 0;
-    if (scanf("%lf", &dt) != 1) return 0;
+    int got = 1;
+    for (i = 0; i < TS_N && got; ++i) got = scanf("%lf", &q[i]) == 1;
+    for (i = 0; i < TS_N && got; ++i) got = scanf("%lf", &qd[i]) == 1;
+    if (got) got = scanf("%lf", &dt) == 1;
+    if (!got) {
+#ifdef TS_PROFILE_SWAP
+      ts_init(&st);
+      ts_step(&st, q0, qd0, dt0, &out);
+      printf("again %d %.17g %.17g %.17g %.17g", out.status, out.s, out.sdot, st.xf, out.sddot);
+      for (i = 0; i < TS_N; ++i) printf(" %.17g", out.tau[i]);
+      printf("\n");
+#endif
+      return 0;
+    }
+    if (dt0 == 0.0) {
+      for (i = 0; i < TS_N; ++i) { q0[i] = q[i]; qd0[i] = qd[i]; }
+      dt0 = dt;
+    }
     ts_step(&st, q, qd, dt, &out);
     printf("%d %.17g %.17g %.17g %.17g", out.status, out.s, out.sdot, st.xf, out.sddot);
     for (i = 0; i < TS_N; ++i) printf(" %.17g", out.tau[i]);
