@@ -173,3 +173,18 @@ def test_plan_and_simulate_without_a_c_compiler(tmp_path):
     assert vm["reached_end"] and compiled["reached_end"]
     for key in ("plan_traversal_time", "traversal_time", "max_path_error", "min_gamma"):
         assert vm[key] == pytest.approx(compiled[key], rel=1e-6), key
+
+
+def test_a_library_others_can_write_is_not_loaded(tmp_path):
+    """A library file in the (private) cache that others can write to - or that another
+    user owns - could have been replaced: it is not loaded but built again, with a
+    warning."""
+    fn = _test_function("planted")
+    tc.compile_function(fn, directory=tmp_path)
+    (lib,) = tmp_path.glob("*.so")
+    lib.chmod(0o666)
+    with pytest.warns(RuntimeWarning, match="writable by others: it is not loaded"):
+        again = tc.compile_function(fn, directory=tmp_path)
+    assert lib.stat().st_mode & 0o022 == 0
+    x = np.array([0.1, 0.2, 0.3])
+    np.testing.assert_allclose(np.array(again(x, 2.0)[0]), np.array(fn(x, 2.0)[0]), rtol=1e-14)

@@ -56,8 +56,9 @@ class _Parser(argparse.ArgumentParser):
         hint = ""
         if "expected one argument" in message:
             hint = " (a value that starts with '-' goes after '=', e.g. --option=-1,1)"
-        self.exit(2, f"error: {message}{hint}; see 'timescale {self.prog.split()[-1]} --help'\n"
-                  if " " in self.prog else f"error: {message}{hint}; see 'timescale --help'\n")
+        self.exit(2, f"error: {message}{hint}; hint: see 'timescale {self.prog.split()[-1]} "
+                  "--help'\n" if " " in self.prog else
+                  f"error: {message}{hint}; hint: see 'timescale --help'\n")
 
 
 def _parser() -> argparse.ArgumentParser:

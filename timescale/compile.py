@@ -488,10 +488,20 @@ def compile_c(source: Path, extra_flags: Sequence[str] = (), *,
     return ctypes.CDLL(str(lib))
 
 
+def _foreign(file: Path) -> bool:
+    """Whether ``file`` is not this user's own, or others may write to it."""
+    st = file.stat()
+    return st.st_uid != os.getuid() or bool(st.st_mode & 0o022)
+
+
 def _build_once(lib: Path, build: Callable[[], None]) -> bool:
     """Run ``build`` (which puts ``lib`` in place) unless ``lib`` exists, one process at a
     time: a lock file beside it, removed afterwards (a process that waited on it then
     finds the library; none is left behind).  Returns whether this process built it."""
+    if lib.exists() and _foreign(lib):
+        warnings.warn(f"library {str(lib)!r} is another user's or writable by others: it is "
+                      "not loaded, and built again", RuntimeWarning, stacklevel=3)
+        lib.unlink()
     if lib.exists():
         return False
     lock_path = lib.with_name(f"{lib.name}.lock")
