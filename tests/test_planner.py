@@ -373,3 +373,37 @@ def test_an_end_speed_on_a_clamped_spline_is_said_to_have_no_effect():
     assert asked.traversal_time == base.traversal_time
     assert sum("has no effect" in w for w in asked.warnings) == 2
     assert not any("has no effect" in w for w in base.warnings)
+
+
+def test_sweep_kernel_equals_the_generated_step(monkeypatch):
+    """The hand-written C sweep (sweep_kernel.c) and the generated step it stands in for
+    give the same sweeps - every step of every round of two plans (a ur5 with friction, so
+    that the viscous term and the stiff steps near zero-inertia points are exercised) to
+    1e-13 relative, the same stiff flags - and the same plan."""
+    from timescale import phase_plane, spline_path
+
+    robot = load_robot("ur5", damping=2.0)
+    rng = np.random.default_rng(4)
+    constraints = PathConstraints(project(robot, spline_path(rng.uniform(-1.5, 1.5, (5, 6)))),
+                                  Limits(acceleration=[12] * 6))
+    calls = []
+    scan = phase_plane._scan
+
+    def record(*args):
+        calls.append(args)
+        return scan(*args)
+    monkeypatch.setattr(phase_plane, "_scan", record)
+    fast = plan_phase_plane(constraints, 1000)
+    monkeypatch.setattr(phase_plane, "_scan", scan)
+    stiff = 0
+    for args in calls:
+        monkeypatch.setattr(phase_plane, "USE_SWEEP_KERNEL", True)
+        a = scan(*args)
+        monkeypatch.setattr(phase_plane, "USE_SWEEP_KERNEL", False)
+        b = scan(*args)
+        np.testing.assert_allclose(a[0], b[0], rtol=1e-13, atol=1e-300)
+        np.testing.assert_array_equal(a[2], b[2])
+        stiff += int(b[2].sum())
+    assert len(calls) >= 4 and stiff > 0
+    slow = plan_phase_plane(constraints, 1000)
+    assert fast.traversal_time == pytest.approx(slow.traversal_time, rel=1e-12)

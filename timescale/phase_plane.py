@@ -35,13 +35,14 @@ from .admissibility import Certificate, Margins, SubGrid, certify
 from .constraints import ConstraintRows, PathConstraints
 from .errors import InfeasiblePathError, NotAdmissibleError, TimescaleError
 from .profile import PathProfile, SwitchPoint, hermite
-from .sweep_code import mvc_function, step_functions
+from .sweep_code import mvc_function, step_functions, sweep_kernel
 from .tolerances import (
     BACKOFF_ROUNDS,
     CERTIFY_TOLERANCE,
     CROSSING_STEPS,
     END_GRADING_LEVELS,
     GRID_MIN_GAP,
+    IMPLICIT_SOLVE_STEPS,
     MVC_TOUCH_RELATIVE,
     MVC_X_CAP,
     MVC_ZERO_RELATIVE,
@@ -181,8 +182,22 @@ class SweepMemo:
         return out
 
 
+#: run the sweeps through sweep_kernel.c where it builds (False: the generated step,
+#: its reference)
+USE_SWEEP_KERNEL = True
+
+
 def _scan(step, x0, coef, rows, eps, h, cap):
     lo, hi = np.ascontiguousarray(rows.lo), np.ascontiguousarray(rows.hi)
+    kernel = sweep_kernel() if USE_SWEEP_KERNEL else None
+    if kernel is not None:
+        N, R = coef.shape[0], rows.n_rows
+        out = [np.empty(N) for _ in range(3)]
+        data = [np.ascontiguousarray(a, float) for a in (coef, lo, hi, eps, h, cap)]
+        kernel.ts_sweep(N, R, int(step is step_functions(R)[0]), float(x0),
+                        *(a.ctypes.data for a in data), float(STIFF_STEP),
+                        IMPLICIT_SOLVE_STEPS, *(o.ctypes.data for o in out))
+        return out[0], out[1], out[2] > 0.5
     inputs = [coef, lo, hi, np.ascontiguousarray(eps), np.ascontiguousarray(h[:, None]),
               np.ascontiguousarray(cap[:, None])]
     if hasattr(step, "scan"):

@@ -9,13 +9,15 @@ and the tolerances', so a library on disk loads without building its graphs).
 
 from __future__ import annotations
 
+import ctypes
 import sys
+from pathlib import Path as FilePath
 
 import casadi as ca
 import numpy as np
 
 from . import tolerances
-from .compile import compile_recipe, native_batch, source_hash
+from .compile import compile_c, compile_recipe, native_batch, source_hash
 from .tolerances import IMPLICIT_SOLVE_STEPS, MVC_X_CAP, STIFF_STEP
 
 _MVC_CACHE: dict[int, object] = {}
@@ -257,3 +259,21 @@ def _step_graphs(R: int) -> list[ca.Function]:
         fns.append(ca.Function(f"{name}_{R}", [*mx, mcap], [ca.fmin(free, mcap), free, st],
                                [*names, "cap"], ["x_next", "x_free", "stiff"]))
     return fns
+
+
+_SWEEP_KERNEL: list = []
+
+
+def sweep_kernel():
+    """The hand-written C sweep (``sweep_kernel.c``: the same step as :func:`step_functions`'
+    graphs, evaluating a branch only when taken), or None without a C compiler."""
+    if not _SWEEP_KERNEL:
+        lib = compile_c(FilePath(__file__).with_name("sweep_kernel.c"))
+        if lib is not None:
+            lib.ts_sweep.restype = None
+            lib.ts_sweep.argtypes = ([ctypes.c_longlong] * 2 + [ctypes.c_int, ctypes.c_double]
+                                     + [ctypes.c_void_p] * 6 + [ctypes.c_double,
+                                                                ctypes.c_longlong]
+                                     + [ctypes.c_void_p] * 3)
+        _SWEEP_KERNEL.append(lib)
+    return _SWEEP_KERNEL[0]
