@@ -142,7 +142,7 @@ class SweepMemo:
 
     def __init__(self) -> None:
         self.mvc: tuple[np.ndarray, np.ndarray] | None = None
-        self.scans: dict[int, tuple] = {}
+        self.scans: dict[str, tuple] = {}
 
     def max_velocity_curve(self, rows: ConstraintRows, eps: np.ndarray) -> np.ndarray:
         key = np.column_stack([rows.s, rows.A, rows.B, rows.C, rows.D, rows.x_velocity])
@@ -159,9 +159,9 @@ class SweepMemo:
         self.mvc = (key, x)
         return x
 
-    def scan(self, step, x0, coef, rows, eps, h, cap):
+    def scan(self, step: str, x0, coef, rows, eps, h, cap):
         """:func:`_scan`, resumed after the steps that are as last time."""
-        old = self.scans.get(id(step))
+        old = self.scans.get(step)
         start = 0
         if old is not None and old[0] == x0:
             n = min(coef.shape[0], old[1].shape[0])
@@ -178,7 +178,7 @@ class SweepMemo:
                 rest = _scan(step, float(done[0][-1]), coef[start:], rows, eps, h[start:],
                              cap[start:])
                 out = tuple(np.concatenate([a, b]) for a, b in zip(done, rest))
-        self.scans[id(step)] = (x0, coef, h, cap, out)
+        self.scans[step] = (x0, coef, h, cap, out)
         return out
 
 
@@ -187,17 +187,22 @@ class SweepMemo:
 USE_SWEEP_KERNEL = True
 
 
-def _scan(step, x0, coef, rows, eps, h, cap):
+def _scan(direction: str, x0, coef, rows, eps, h, cap):
+    """One sweep (``direction`` "forward" or "backward") over the cells of ``coef``:
+    ``x_next, x_free, stiff`` per step, by :func:`~timescale.sweep_code.sweep_kernel`, or
+    by the generated step (its reference, and where no C compiler builds the kernel -
+    which then need not be compiled at all)."""
     lo, hi = np.ascontiguousarray(rows.lo), np.ascontiguousarray(rows.hi)
     kernel = sweep_kernel() if USE_SWEEP_KERNEL else None
     if kernel is not None:
         N, R = coef.shape[0], rows.n_rows
         out = [np.empty(N) for _ in range(3)]
         data = [np.ascontiguousarray(a, float) for a in (coef, lo, hi, eps, h, cap)]
-        kernel.ts_sweep(N, R, int(step is step_functions(R)[0]), float(x0),
+        kernel.ts_sweep(N, R, int(direction == "forward"), float(x0),
                         *(a.ctypes.data for a in data), float(STIFF_STEP),
                         IMPLICIT_SOLVE_STEPS, *(o.ctypes.data for o in out))
         return out[0], out[1], out[2] > 0.5
+    step = step_functions(rows.n_rows)[0 if direction == "forward" else 1]
     inputs = [coef, lo, hi, np.ascontiguousarray(eps), np.ascontiguousarray(h[:, None]),
               np.ascontiguousarray(cap[:, None])]
     if hasattr(step, "scan"):
@@ -502,7 +507,7 @@ def _solve(sub: SubGrid, rows_all: ConstraintRows, eps: np.ndarray,
                 f"{what} speed {np.sqrt(x0):.6g} 1/s lies above the maximum velocity curve "
                 f"at s = {s[k]:.6g} ({np.sqrt(x_mvc[k]):.6g} 1/s, "
                 f"{_mvc_label(rows, x_mvc, k if k >= 0 else s.size - 1)})")
-    fwd, bwd = step_functions(rows.n_rows)
+    fwd, bwd = "forward", "backward"
     h = np.diff(s)
     cells = np.arange(s.size - 1)
     node, mid = sub.nodes, sub.mids
