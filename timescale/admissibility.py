@@ -97,7 +97,7 @@ class Certificate:
 class _CellResults:
     """Per profile cell (M,): its key (grid cell ends, own ends, cubic, slide or not),
     and its largest row ratio (where, which row) and velocity ratio (where); and the rows
-    last evaluated at extra points, for the next round to re-use."""
+    evaluated at extra points so far, for the next rounds to re-use."""
 
     key: np.ndarray
     excess: np.ndarray
@@ -177,6 +177,8 @@ def certify(profile: PathProfile, grid: SubGrid, rows: ConstraintRows,
             getattr(res, f)[keep] = getattr(prev, f)[old[keep]]
     if todo.size:
         _evaluate(profile, grid, rows, constraints, known, np.flatnonzero(dirty), todo, res)
+    if not res.extra_rows and known is not None:
+        res.extra_rows.append(known)               # (kept for the rounds after)
     r, v = int(np.argmax(res.top)), int(np.argmax(res.vtop))
     if res.vtop[v] > res.top[r]:
         return Certificate(res.excess, res.velocity_excess, float(res.vtop[v]),
@@ -213,7 +215,7 @@ def _evaluate(profile, grid, rows, constraints, known, groups, todo, res: _CellR
         te = np.tile(EXTRA_TAU, cells.size)
         se = (profile.s[cells, None] + EXTRA_TAU[None, :] * profile.h[cells, None]).reshape(-1)
         extra = constraints.rows(se) if known is None else constraints.rows_extended(known, se)
-        res.extra_rows.append(extra)
+        res.extra_rows.append(extra if known is None else known.union(extra))
         parts.append((extra, np.arange(se.size), ke, te, se, cells.size, n))
     kernel = _kernel()
     if kernel is not None:
