@@ -188,3 +188,23 @@ def test_a_library_others_can_write_is_not_loaded(tmp_path):
     assert lib.stat().st_mode & 0o022 == 0
     x = np.array([0.1, 0.2, 0.3])
     np.testing.assert_allclose(np.array(again(x, 2.0)[0]), np.array(fn(x, 2.0)[0]), rtol=1e-14)
+
+
+def test_one_evaluator_native_or_virtual_machine(tmp_path, rng):
+    """compile.Evaluator evaluates a batch and a recurrence the same way whether its
+    function was compiled here (the library's C loop) or not (CasADi's VM): the same
+    shapes and the same numbers (1e-12), and never None."""
+    x, u = ca.SX.sym("x", 2), ca.SX.sym("u", 2)
+    fn = ca.Function("rec", [x, u], [ca.vertcat(x[0] + 0.1 * ca.sin(x[1]), 0.9 * x[1] + u[0]),
+                                     x[0] * u[1]], ["x", "u"], ["x_next", "y"])
+    native, vm = tc.Evaluator(tc.compile_function(fn, directory=tmp_path)), tc.Evaluator(fn)
+    assert native.native is not None and vm.native is None
+    states, inputs = rng.normal(size=(50, 2)), rng.normal(size=(50, 2))
+    for a, b in zip(native.batch([states, inputs], 50), vm.batch([states, inputs], 50)):
+        assert a.shape == b.shape and np.abs(a - b).max() <= 1e-12
+    same = native.batch([states, np.array([0.5, -1.0])], 50)[1]    # an input held fixed
+    np.testing.assert_allclose(same[:, 0], states[:, 0] * -1.0, rtol=1e-15)
+    for a, b in zip(native.scan(states[0], [inputs], 50, with_initial=True),
+                    vm.scan(states[0], [inputs], 50, with_initial=True)):
+        assert a.shape == b.shape and np.abs(a - b).max() <= 1e-12
+    assert native.scan(states[0], [inputs], 50, with_initial=True)[0].shape == (51, 2)

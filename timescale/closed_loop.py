@@ -39,7 +39,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from .compile import c_identifier, compile_functions, compile_recipe, native_batch, source_hash
+from .compile import Evaluator, c_identifier, compile_functions, compile_recipe, source_hash
 from .controllers import Gains, ModelFunctions, controller_terms
 from .errors import TimescaleError
 from .loop_data import ProfileData, SplineData, capacity, spline_of
@@ -521,13 +521,13 @@ def compiled_step(cfg: LoopConfig):
             if content not in _BY_CONTENT:
                 ext = compile_recipe(lambda: [build_step(cfg)], ["closed_loop"], name,
                                      recipe)[0]
-                _BY_CONTENT[content] = native_batch(ext) or ext
+                _BY_CONTENT[content] = Evaluator(ext)
         else:
             fn = build_step(cfg)
             content = hash(fn.serialize())
         if content not in _BY_CONTENT:
             ext = compile_functions([fn], name)[0]
-            _BY_CONTENT[content] = native_batch(ext) or ext
+            _BY_CONTENT[content] = Evaluator(ext)
         _COMPILED[key] = (_BY_CONTENT[content], (cfg.model, cfg.plant, cfg.path,
                                                  cfg.plant_switch))
     return _COMPILED[key][0]
@@ -602,21 +602,11 @@ def rollout(cfg: LoopConfig, steps: int, z0: np.ndarray | None = None,
     step = compiled_step(cfg) if step is None else step
     z0 = initial_state(cfg) if z0 is None else np.asarray(z0, float)
     p = loop_parameters(cfg)
-    if hasattr(step, "scan"):
-        if w is None and not _has_inputs(cfg):
-            w_in = np.zeros(3 * cfg.n)  # the same input at every step: passed once
-        else:
-            w_in = disturbance_inputs(cfg, steps) if w is None else np.ascontiguousarray(w, float)
-        z, y = step.scan(z0, [w_in, p], steps, with_initial=True)
-        return RunRecord(z[:, 2 * cfg.n + 3], z, y, cfg.n)
-    w = disturbance_inputs(cfg, steps) if w is None else np.ascontiguousarray(w, float)
-    zs, ys, zk = [z0], [], z0  # no C compiler: CasADi's VM, one call per step
-    for k in range(steps):
-        zk, yk = step(zk, w[k], p)
-        zk = np.array(zk).reshape(-1)
-        zs.append(zk)
-        ys.append(np.array(yk).reshape(-1))
-    z, y = np.array(zs), np.array(ys)
+    if w is None and not _has_inputs(cfg):
+        w_in = np.zeros(3 * cfg.n)  # the same input at every step: passed once
+    else:
+        w_in = disturbance_inputs(cfg, steps) if w is None else np.ascontiguousarray(w, float)
+    z, y = step.scan(z0, [w_in, p], steps, with_initial=True)
     return RunRecord(z[:, 2 * cfg.n + 3], z, y, cfg.n)
 
 

@@ -561,6 +561,58 @@ def native_batch(fn: ca.Function) -> NativeBatch | None:
     return NativeBatch(entry[0], fn) if dense else None
 
 
+class Evaluator:
+    """One way to evaluate a dense CasADi function on numbers: on a batch of points
+    (:meth:`batch`) or as a recurrence (:meth:`scan`), through its library's one-call C
+    loop where :func:`compile_functions` compiled it, else on CasADi's virtual machine
+    (where there is no C compiler: :func:`compile_functions` has warned once) - the same
+    interface and shapes either way, never None.
+
+    Inputs are per input an array (n, size) or (size,) (the same at every point or step);
+    outputs per output an array (n, size).
+    """
+
+    def __init__(self, fn: ca.Function) -> None:
+        self.function = fn
+        self.native = native_batch(fn)
+
+    @property
+    def name(self) -> str:
+        return self.function.name()
+
+    def batch(self, inputs: Sequence, n_points: int) -> list[np.ndarray]:
+        """``fn`` at ``n_points`` points."""
+        arrays = [np.ascontiguousarray(a, float) for a in inputs]
+        if self.native is not None:
+            return self.native(arrays, n_points)
+        fn = self.function
+        stacked = [ca.DM(a.T) if a.ndim == 2 else ca.DM(np.tile(a[:, None], (1, n_points)))
+                   for a in arrays]
+        outs = fn.map(n_points).call(stacked)
+        return [np.array(o).T.reshape(n_points, -1) for o in outs]
+
+    def scan(self, initial: np.ndarray, inputs: Sequence, n_steps: int,
+             with_initial: bool = False) -> list[np.ndarray]:
+        """The recurrence ``state, outputs = fn(state, inputs_k)`` for ``n_steps`` steps
+        (see :meth:`NativeBatch.scan`)."""
+        arrays = [np.ascontiguousarray(a, float) for a in inputs]
+        initial = np.ascontiguousarray(initial, float).reshape(-1)
+        if self.native is not None:
+            return self.native.scan(initial, arrays, n_steps, with_initial=with_initial)
+        fn, state, rows = self.function, initial, []
+        for k in range(n_steps):
+            outs = fn.call([ca.DM(state), *(ca.DM(a[k] if a.ndim == 2 else a)
+                                            for a in arrays)])
+            outs = [np.array(o).reshape(-1) for o in outs]
+            state = outs[0]
+            rows.append(outs)
+        result = [np.array([r[j] for r in rows]).reshape(n_steps, -1)
+                  for j in range(fn.n_out())]
+        if with_initial:
+            result[0] = np.vstack([initial[None, :], result[0]])
+        return result
+
+
 def compile_function(fn: ca.Function, *, directory: str | Path | None = None) -> ca.Function:
     """Compile one function (see :func:`compile_functions`)."""
     return compile_functions([fn], fn.name(), directory=directory)[0]

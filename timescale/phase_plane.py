@@ -120,10 +120,7 @@ def max_velocity_curve_c(rows: ConstraintRows, eps: np.ndarray) -> np.ndarray:
     fn = mvc_function(rows.n_rows)
     inputs = [np.ascontiguousarray(v) for v in (rows.A, rows.B, rows.C, rows.D, rows.lo,
                                                 rows.hi, eps, rows.x_velocity[:, None])]
-    if hasattr(fn, "scan"):
-        return fn(inputs, rows.s.size)[0][:, 0]
-    return np.array([float(fn(*[v[k] if v.ndim == 2 else v for v in inputs]))
-                     for k in range(rows.s.size)])
+    return fn.batch(inputs, rows.s.size)[0][:, 0]
 
 
 def _coef_stack(rows: ConstraintRows, idx_a, idx_m, idx_b) -> np.ndarray:
@@ -205,17 +202,8 @@ def _scan(direction: str, x0, coef, rows, eps, h, cap):
     step = step_functions(rows.n_rows)[0 if direction == "forward" else 1]
     inputs = [coef, lo, hi, np.ascontiguousarray(eps), np.ascontiguousarray(h[:, None]),
               np.ascontiguousarray(cap[:, None])]
-    if hasattr(step, "scan"):
-        out, free, stiff = step.scan(np.array([x0]), inputs, coef.shape[0])
-        return out[:, 0], free[:, 0], stiff[:, 0] > 0.5
-    xs, frees, stiffs, x = [], [], [], x0  # CasADi VM fallback (no C compiler)
-    for k in range(coef.shape[0]):
-        nxt, fr, st = step(x, coef[k], lo, hi, eps, h[k], cap[k])
-        x = float(nxt)
-        xs.append(x)
-        frees.append(float(fr))
-        stiffs.append(float(st) > 0.5)
-    return np.array(xs), np.array(frees), np.array(stiffs)
+    out, free, stiff = step.scan(np.array([x0]), inputs, coef.shape[0])
+    return out[:, 0], free[:, 0], stiff[:, 0] > 0.5
 
 
 # -- the planner ------------------------------------------------------------------

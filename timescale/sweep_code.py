@@ -17,7 +17,7 @@ import casadi as ca
 import numpy as np
 
 from . import tolerances
-from .compile import compile_c, compile_recipe, native_batch, source_hash
+from .compile import Evaluator, compile_c, compile_recipe, source_hash
 from .tolerances import IMPLICIT_SOLVE_STEPS, MVC_X_CAP, STIFF_STEP
 
 _MVC_CACHE: dict[int, object] = {}
@@ -50,7 +50,7 @@ def mvc_function(R: int):
     if R not in _MVC_CACHE:
         compiled = compile_recipe(lambda: [_mvc_graph(R)], [f"mvc_{R}"], f"mvc_{R}",
                                   _recipe(R))[0]
-        _MVC_CACHE[R] = native_batch(compiled) or compiled
+        _MVC_CACHE[R] = Evaluator(compiled)
     return _MVC_CACHE[R]
 
 
@@ -177,7 +177,7 @@ def step_functions(R: int):
     if R not in _STEP_CACHE:
         compiled = compile_recipe(lambda: _step_graphs(R), [f"pp_forward_{R}",
                                   f"pp_backward_{R}"], f"phase_plane_{R}", _recipe(R))
-        _STEP_CACHE[R] = tuple(native_batch(f) or f for f in compiled)
+        _STEP_CACHE[R] = tuple(Evaluator(f) for f in compiled)
     return _STEP_CACHE[R]
 
 
