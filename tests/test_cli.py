@@ -243,7 +243,10 @@ def test_unparsable_urdf(tmp_path):
     urdf = tmp_path / "broken.urdf"
     urdf.write_text("<robot name='x'><link name='a'>")
     res = run("plan", "--robot", str(urdf), "--path", "paper-ellipse")
-    assert res.returncode == 2 and "could not be parsed" in res.stderr
+    lines = res.stderr.strip().splitlines()
+    # one line: the parser's own (C++) complaint is folded into it, not printed before it
+    assert res.returncode == 2 and len(lines) == 1 and "could not be parsed" in lines[0]
+    assert "XML_ERROR" in lines[0], lines
 
 
 @pytest.mark.parametrize("text,message", [

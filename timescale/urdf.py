@@ -8,7 +8,11 @@ silently; :class:`timescale.robot.Robot` checks those itself.
 
 from __future__ import annotations
 
+import contextlib
 import importlib.metadata as metadata
+import os
+import sys
+import tempfile
 from collections.abc import Mapping, Sequence
 from functools import lru_cache
 from pathlib import Path
@@ -68,6 +72,25 @@ def example_robot_urdf(name: str) -> Path:
     return files[rel]
 
 
+@contextlib.contextmanager
+def _stderr_captured():
+    """Capture what C++ code writes to file descriptor 2 (urdfdom's parse errors), so
+    that a failure is one line naming the reason rather than the parser's lines before
+    timescale's; yields a function returning the captured text."""
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with tempfile.TemporaryFile(mode="w+b") as tmp:
+        os.dup2(tmp.fileno(), 2)
+        text: list[str] = []
+        try:
+            yield lambda: "".join(text)
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            tmp.seek(0)
+            text.append(tmp.read().decode(errors="replace"))
+
+
 def load_urdf(
     path: str | Path,
     *,
@@ -97,9 +120,13 @@ def load_urdf(
     if not path.is_file():
         raise RobotModelError(f"URDF file {str(path)!r} does not exist")
     try:
-        model = pin.buildModelFromUrdf(str(path))
+        with _stderr_captured() as said:   # urdfdom writes its own lines to stderr
+            model = pin.buildModelFromUrdf(str(path))
+        if said().strip():                 # (warnings of a file that parsed: pass them on)
+            sys.stderr.write(said())
     except Exception as exc:  # Pinocchio raises plain exceptions on parse errors
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        reasons = [ln.strip() for ln in (said() + "\n" + str(exc)).splitlines() if ln.strip()]
+        first = reasons[0] if reasons else type(exc).__name__
         raise RobotModelError(f"URDF file {str(path)!r} could not be parsed: {first}") from exc
     if model.nv == 0:
         raise RobotModelError(f"URDF file {str(path)!r} has no movable joints")
