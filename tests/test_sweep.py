@@ -137,6 +137,11 @@ def test_resume_runs_only_the_missing_cases(tmp_path, client):
     other = load_sweep_spec(_spec(tmp_path, num=4))
     with pytest.raises(SweepError, match="holds the results of other cases"):
         run_sweep(other, out, client=client, progress=False, resume=True)
+    # resuming into a folder with nothing to resume says so, and runs every case
+    with pytest.warns(RuntimeWarning, match="holds no results of this sweep yet"):
+        fresh = run_sweep(spec, tmp_path / "fresh", client=client, progress=False,
+                          resume=True)
+    assert (fresh.ran, fresh.skipped) == (6, 0)
 
 
 def test_random_samples_are_seeded(tmp_path):

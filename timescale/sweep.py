@@ -26,6 +26,7 @@ import json
 import logging
 import os
 import time
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path as FilePath
@@ -147,6 +148,9 @@ def _prepare(out: FilePath, spec: SweepSpec, resume: bool) -> set[str]:
                              f"spec {spec.name!r} has {len(spec.cases)}, or other values "
                              "or base scenario): choose another --out")
         done = finished_keys(out) & set(spec.keys())
+    elif resume:
+        warnings.warn(f"--resume: {str(out)!r} holds no results of this sweep yet; every "
+                      "case runs", RuntimeWarning, stacklevel=3)
     try:
         results_dir(out).mkdir(parents=True, exist_ok=True)
         meta_file.write_text(json.dumps(meta, indent=2) + "\n")
