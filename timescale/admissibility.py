@@ -457,12 +457,18 @@ class Margins:
         s = self.grid.s
         add = np.zeros((N + 1, excess.shape[1]))
         flat, ramp = BACKOFF_WINDOW * self.spacing, (BACKOFF_RAMP + 1) * self.spacing
-        for b in np.flatnonzero(per_cell.max(axis=1) > 0):
-            lo = np.searchsorted(s, s[b] - flat - ramp)
-            hi = np.searchsorted(s, s[b + 1] + flat + ramp, side="right")
-            out = np.maximum(np.maximum((s[b] - flat) - s[lo:hi], s[lo:hi] - (s[b + 1] + flat)), 0)
+        cells = np.flatnonzero(per_cell.max(axis=1) > 0)
+        if cells.size:  # every (cell, node within its reach) pair at once
+            lo = np.searchsorted(s, s[cells] - flat - ramp)
+            hi = np.searchsorted(s, s[cells + 1] + flat + ramp, side="right")
+            counts = hi - lo
+            b = np.repeat(cells, counts)
+            node = np.repeat(lo, counts) + (np.arange(counts.sum())
+                                            - np.repeat(np.cumsum(counts) - counts, counts))
+            out = np.maximum(np.maximum((s[b] - flat) - s[node], s[node] - (s[b + 1] + flat)),
+                             0)
             weight = 0.5 * (1.0 + np.cos(np.pi * np.minimum(out / ramp, 1.0)))
-            np.maximum(add[lo:hi], weight[:, None] * per_cell[b][None, :], out=add[lo:hi])
+            np.maximum.at(add, node, weight[:, None] * per_cell[b])
         self.mu = np.minimum(self.mu + BACKOFF_FACTOR * add[:, :-1], BACKOFF_MAX)
         self.mu_velocity = np.minimum(self.mu_velocity + BACKOFF_FACTOR * add[:, -1],
                                       BACKOFF_MAX)
