@@ -97,7 +97,8 @@ class Certificate:
 class _CellResults:
     """Per profile cell (M,): its key (grid cell ends, own ends, cubic, slide or not),
     and its largest row ratio (where, which row) and velocity ratio (where); and the rows
-    evaluated at extra points so far, for the next rounds to re-use."""
+    last evaluated at extra points, for the next round to re-use (keeping every round's
+    was measured slower: the merges cost more than the projections they save)."""
 
     key: np.ndarray
     excess: np.ndarray
@@ -215,7 +216,7 @@ def _evaluate(profile, grid, rows, constraints, known, groups, todo, res: _CellR
         te = np.tile(EXTRA_TAU, cells.size)
         se = (profile.s[cells, None] + EXTRA_TAU[None, :] * profile.h[cells, None]).reshape(-1)
         extra = constraints.rows(se) if known is None else constraints.rows_extended(known, se)
-        res.extra_rows.append(extra if known is None else known.union(extra))
+        res.extra_rows.append(extra)
         parts.append((extra, np.arange(se.size), ke, te, se, cells.size, n))
     kernel = _kernel()
     if kernel is not None:

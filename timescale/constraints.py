@@ -104,24 +104,6 @@ class ConstraintRows:
                 self.velocity_binding, self.x_velocity_joints, self.x_velocity_free,
                 self.x_velocity_slope)))
 
-    def union(self, other: ConstraintRows) -> ConstraintRows:
-        """These rows and ``other``'s (the same limits), ordered by ``s``, each ``s`` once
-        (the rows at an ``s`` both hold are the same numbers)."""
-        s = np.concatenate([self.s, other.s])
-        order = np.argsort(s, kind="stable")
-        keep = order[np.concatenate([[True], np.diff(s[order]) > 0])]
-
-        def cat(a, b):
-            return None if a is None else np.concatenate([a, b])[keep]
-
-        f = ("s", "A", "B", "C", "D")
-        return ConstraintRows(
-            *(cat(getattr(self, k), getattr(other, k)) for k in f), self.lo, self.hi,
-            cat(self.x_velocity, other.x_velocity), self.labels, self.velocity_labels,
-            *(cat(getattr(self, k), getattr(other, k)) for k in (
-                "velocity_binding", "x_velocity_joints", "x_velocity_free",
-                "x_velocity_slope")))
-
     def placed(self, have: np.ndarray, idx: np.ndarray, other: ConstraintRows
                ) -> ConstraintRows:
         """Rows at ``have.size`` points: where ``have``, these rows' points ``idx``; the
