@@ -57,6 +57,7 @@ from .projection import ProjectedDynamics
 from .reference_profile import ReferenceProfile
 from .regressor import inertial_parameters
 from .simulation import run_config
+from .tolerances import GRID_MIN_GAP
 
 #: cells of a re-plan's profile table, per cell of the plan's grid (crossings add cells)
 PROFILE_CAPACITY_FACTOR = 2
@@ -144,7 +145,7 @@ class Replanner:
         self.nodes = _grid(self.path, grid, zero_inertia_points(constraints, grid))
         self.limits = dataclasses.replace(
             constraints.limits, torque_scale=constraints.limits.torque_scale * headroom)
-        self.min_cell = 1e-3 * (self.path.sf - self.path.s0) / grid
+        self.min_cell = GRID_MIN_GAP * (self.path.sf - self.path.s0) / grid
 
     def profile(self, theta: np.ndarray, damping: np.ndarray, s: float,
                 sd: float) -> PathProfile | None:

@@ -26,7 +26,7 @@ import numpy as np
 from .constraint_kinds import Constraint, JointAcceleration, JointTorque, JointVelocity
 from .errors import TimescaleError
 from .projection import PathSample, ProjectedDynamics
-from .tolerances import PATH_LIMIT_CHECK_POINTS, ZERO_INERTIA_RELATIVE
+from .tolerances import PATH_LIMIT_CHECK_POINTS, ROUND_OFF_RELATIVE, ZERO_INERTIA_RELATIVE
 
 
 @dataclass(frozen=True)
@@ -138,7 +138,7 @@ class ConstraintRows:
         safe = np.where(pos | neg, self.A, 1.0)
         upper = np.where(pos, up / safe, np.where(neg, dn / safe, np.inf))
         lower = np.where(pos, dn / safe, np.where(neg, up / safe, -np.inf))
-        slack = 1e-12 * np.abs(self.hi)
+        slack = ROUND_OFF_RELATIVE * np.abs(self.hi)
         static = np.where(pos | neg, True, (dn <= slack) & (up >= -slack))
         return lower.max(axis=1), upper.min(axis=1), static.all(axis=1)
 

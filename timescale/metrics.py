@@ -24,6 +24,7 @@ from .paths import Path
 from .tolerances import (
     END_REST_SPEED,
     END_TOLERANCE_Q,
+    SATURATED_RELATIVE,
     STALL_SPEED_FRACTION,
     STALL_WINDOW,
 )
@@ -135,7 +136,7 @@ def run_metrics(cfg: LoopConfig, rec: RunRecord) -> dict:
     tracking = np.linalg.norm(ref - q, axis=1)
     steps = max(k_end, 1)
     tmax = cfg.plant.torque_limits
-    sat = (np.abs(rec.tau_cmd[:steps]) >= tmax * (1 - 1e-9)).any(axis=1)
+    sat = (np.abs(rec.tau_cmd[:steps]) >= tmax * (1 - SATURATED_RELATIVE)).any(axis=1)
     dt = np.diff(rec.t[:steps + 1])
     if reached:
         reason = "reached the end"

@@ -185,3 +185,7 @@ GRID_MIN_GAP: float = 1e-3
 #: A cell is "stuck" (refined rather than backed off further) when its overshoot is
 #: above this many CERTIFY_TOLERANCE and the last back-off did not halve it.
 STUCK_ABOVE: float = 1e2
+
+#: A commanded torque within this fraction of its limit counts as saturated (a run's
+#: ``saturation_fraction``).
+SATURATED_RELATIVE: float = 1e-9
