@@ -147,7 +147,7 @@ static int update(ts_int n, ts_int m, const double* h, const double* z, int use,
       for (j = 0; j < m; ++j) {
         double sum = 0.0;
         for (k = 0; k < m; ++k) sum += h[i * m + k] * P[k * m + j];
-        HP[i * m + j] = sum;
+        HP[i * m + j] = clip[i * m + j] = sum;   /* (clip keeps H P: the solve overwrites HP) */
       }
     for (i = 0; i < n; ++i)
       for (j = 0; j < n; ++j) {
@@ -180,21 +180,15 @@ static int update(ts_int n, ts_int m, const double* h, const double* z, int use,
         HP[i * m + j] = x / S[i * n + i];
       }
     }
-    /* phi += G innov; P -= G H P, with H P = S G^T recomputed from the rows */
+    /* phi += G innov; P -= G H P */
     for (j = 0; j < m; ++j) {
       double sum = 0.0;
       for (i = 0; i < n; ++i) sum += HP[i * m + j] * innov[i];
       phi[j] += sum;
     }
     {
-      double* hp = clip;           /* H P again (n x m), before P changes */
+      const double* hp = clip;     /* H P, kept from before the solve */
       double* dP = clip + n * m;   /* G H P (m x m) */
-      for (i = 0; i < n; ++i)
-        for (j = 0; j < m; ++j) {
-          double sum = 0.0;
-          for (k = 0; k < m; ++k) sum += h[i * m + k] * P[k * m + j];
-          hp[i * m + j] = sum;
-        }
       for (i = 0; i < m; ++i)
         for (j = 0; j < m; ++j) {
           double sum = 0.0;
