@@ -470,19 +470,7 @@ def compile_c(source: Path, extra_flags: Sequence[str] = (), *,
     lib = private_folder(directory) / f"{Path(source).stem}_{key[:20]}.so"
 
     def build() -> None:
-        partial = lib.with_name(f".{lib.name}.{os.getpid()}.tmp")
-        cmd = [compiler, *flags, str(source), "-o", str(partial), "-lm"]
-        result = subprocess.run(cmd, capture_output=True, text=True)
-        optional = [f for f in _OPTIONAL_CFLAGS if f in cmd]
-        if result.returncode != 0 and optional:
-            cmd = [f for f in cmd if f not in optional]
-            result = subprocess.run(cmd, capture_output=True, text=True)
-        if result.returncode != 0:
-            partial.unlink(missing_ok=True)
-            tail = "\n".join(result.stderr.strip().splitlines()[-5:])
-            raise CompilationError(f"compiling {source} with {compiler} failed "
-                                   f"(exit {result.returncode}): {tail}")
-        os.replace(partial, lib)
+        _link([str(source)], lib, compiler, flags, str(source))
 
     _build_once(lib, build)
     return ctypes.CDLL(str(lib))
@@ -631,17 +619,24 @@ def _build(functions: list[ca.Function], lib: Path, compiler: str, flags: list[s
         batch_c = os.path.join(tmp, "timescale_batch.c")
         with open(batch_c, "w") as fh:
             fh.write(_BATCH_C)
-        partial = lib.with_name(f".{lib.name}.{os.getpid()}.tmp")
-        cmd = [compiler, *flags, os.path.join(tmp, cname), batch_c, "-o", str(partial), "-lm"]
+        _link([os.path.join(tmp, cname), batch_c], lib, compiler, flags,
+              ", ".join(f.name() for f in functions))
+
+
+def _link(sources: list[str], lib: Path, compiler: str, flags: list[str], what: str) -> None:
+    """Compile ``sources`` into the shared library ``lib``: into a partial file first,
+    moved into place when done; retried without :data:`_OPTIONAL_CFLAGS` when the
+    compiler refuses (an older compiler, another CPU)."""
+    partial = lib.with_name(f".{lib.name}.{os.getpid()}.tmp")
+    cmd = [compiler, *flags, *sources, "-o", str(partial), "-lm"]
+    result = subprocess.run(cmd, capture_output=True, text=True)
+    optional = [f for f in _OPTIONAL_CFLAGS if f in cmd]
+    if result.returncode != 0 and optional:
+        cmd = [f for f in cmd if f not in optional]
         result = subprocess.run(cmd, capture_output=True, text=True)
-        optional = [f for f in _OPTIONAL_CFLAGS if f in cmd]
-        if result.returncode != 0 and optional:
-            cmd = [f for f in cmd if f not in optional]  # a compiler or CPU without them
-            result = subprocess.run(cmd, capture_output=True, text=True)
-        if result.returncode != 0:
-            partial.unlink(missing_ok=True)
-            tail = "\n".join(result.stderr.strip().splitlines()[-5:])
-            raise CompilationError(
-                f"compiling {', '.join(f.name() for f in functions)} with {compiler} failed "
-                f"(exit {result.returncode}): {tail}")
-        os.replace(partial, lib)
+    if result.returncode != 0:
+        partial.unlink(missing_ok=True)
+        tail = "\n".join(result.stderr.strip().splitlines()[-5:])
+        raise CompilationError(f"compiling {what} with {compiler} failed "
+                               f"(exit {result.returncode}): {tail}")
+    os.replace(partial, lib)
