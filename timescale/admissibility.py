@@ -208,13 +208,13 @@ def _evaluate(profile, grid, rows, constraints, known, groups, todo, res: _CellR
     res.velocity_excess[todo] = 0.0
     res.top[todo] = res.vtop[todo] = -np.inf
     parts = [(rows, idx, k, tau, s, groups.size, m + 1)]
-    cells, _ = extra_points(profile, grid)
-    cells = cells[np.isin(cells, todo)]
+    cells, se = extra_points(profile, grid)
+    n = EXTRA_TAU.size
+    wanted = np.isin(cells, todo)
+    cells, se = cells[wanted], se.reshape(-1, n)[wanted].reshape(-1)
     if cells.size:
-        n = EXTRA_TAU.size
         ke = np.repeat(cells, n)
         te = np.tile(EXTRA_TAU, cells.size)
-        se = (profile.s[cells, None] + EXTRA_TAU[None, :] * profile.h[cells, None]).reshape(-1)
         extra = constraints.rows(se) if known is None else constraints.rows_extended(known, se)
         res.extra_rows.append(extra)
         parts.append((extra, np.arange(se.size), ke, te, se, cells.size, n))
