@@ -17,11 +17,12 @@ velocity curve (MVC), where ``u_min <= u_max`` and the velocity limits hold.
 3. Where a forward curve meets a backward one inside a cell, the crossing is
    located on the two cubic arcs and becomes a node of the profile.
 
-Both sweeps integrate with RK4 in generated C (:mod:`timescale.sweep_code`; one call
-per sweep over the whole grid, :meth:`timescale.compile.NativeBatch.scan`), as does the
-MVC (the smallest root over pairs of rows, per node).  The result is then re-checked densely by
-:mod:`timescale.recheck` and, where the cubic cells overshoot a limit between
-nodes, the limits are tightened by the excess and the plan is made again.
+Both sweeps integrate with RK4 in C, one call per sweep over the whole grid
+(:func:`timescale.sweep_code.sweep_kernel`, hand-written; the generated step of
+:mod:`timescale.sweep_code` is its reference and the no-compiler path); the MVC (the
+smallest root over pairs of rows, per node) is generated C.  The result is then
+re-checked densely by :mod:`timescale.recheck` and, where the cubic cells overshoot a
+limit between nodes, the limits are tightened by the excess and the plan is made again.
 """
 
 from __future__ import annotations
@@ -495,13 +496,12 @@ def _solve(sub: SubGrid, rows_all: ConstraintRows, eps: np.ndarray,
                 f"{what} speed {np.sqrt(x0):.6g} 1/s lies above the maximum velocity curve "
                 f"at s = {s[k]:.6g} ({np.sqrt(x_mvc[k]):.6g} 1/s, "
                 f"{_mvc_label(rows, x_mvc, k if k >= 0 else s.size - 1)})")
-    fwd, bwd = "forward", "backward"
     h = np.diff(s)
     cells = np.arange(s.size - 1)
     node, mid = sub.nodes, sub.mids
     coef_f = _coef_stack(rows_all, node[cells], mid, node[cells + 1])
     coef_b = _coef_stack(rows_all, node[cells + 1][::-1], mid[::-1], node[cells][::-1])
-    K_rev, Kfree_rev, stiff_rev = memo.scan(bwd, x_end, coef_b, rows, eps, -h[::-1],
+    K_rev, Kfree_rev, stiff_rev = memo.scan("backward", x_end, coef_b, rows, eps, -h[::-1],
                                         np.ascontiguousarray(x_mvc[:-1][::-1]))
     K = np.concatenate([K_rev[::-1], [x_end]])
     K_free = np.concatenate([Kfree_rev[::-1], [x_end]])  # backward step before the MVC clamp
@@ -514,7 +514,7 @@ def _solve(sub: SubGrid, rows_all: ConstraintRows, eps: np.ndarray,
             f"{lim.end_speed:.6g} 1/s")
     if free_ends[0] and not clamp_start:
         x_start = K[0]
-    x_next, x_free, stiff_f = memo.scan(fwd, x_start, coef_f, rows, eps, h,
+    x_next, x_free, stiff_f = memo.scan("forward", x_start, coef_f, rows, eps, h,
                                     np.ascontiguousarray(K[1:]))
     x = np.concatenate([[x_start], x_next])
     if not free_ends[1] and x[-1] < x_end * (1 - ON_CURVE_RELATIVE):
