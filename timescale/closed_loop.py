@@ -519,15 +519,13 @@ def compiled_step(cfg: LoopConfig):
         if recipe is not None:
             content = hash(recipe)
             if content not in _BY_CONTENT:
-                ext = compile_recipe(lambda: [build_step(cfg)], ["closed_loop"], name,
-                                     recipe)[0]
-                _BY_CONTENT[content] = Evaluator(ext)
+                _BY_CONTENT[content] = Evaluator(compile_recipe(
+                    lambda: [build_step(cfg)], ["closed_loop"], name, recipe)[0])
         else:
             fn = build_step(cfg)
             content = hash(fn.serialize())
-        if content not in _BY_CONTENT:
-            ext = compile_functions([fn], name)[0]
-            _BY_CONTENT[content] = Evaluator(ext)
+            if content not in _BY_CONTENT:
+                _BY_CONTENT[content] = Evaluator(compile_functions([fn], name)[0])
         _COMPILED[key] = (_BY_CONTENT[content], (cfg.model, cfg.plant, cfg.path,
                                                  cfg.plant_switch))
     return _COMPILED[key][0]

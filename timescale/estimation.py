@@ -399,8 +399,7 @@ class RecursiveEstimator:
         self.phi = np.ascontiguousarray(self.phi, float)
         self.P = np.ascontiguousarray(self.P, float)
         self.noise_var = np.ascontiguousarray(self.noise_var, float)
-        lp = fh
-        filt = np.array([lp.b[0], lp.b[1], lp.b[2], lp.a1, lp.a2])
+        filt = np.array([*fh.b, fh.a1, fh.a2])
         consts = np.array([EXCITATION_FLOOR, self._forget, self.noise_std**2])
         out = np.empty((N, m))
         arrays = [np.ascontiguousarray(h, float), np.ascontiguousarray(z, float),
@@ -410,8 +409,7 @@ class RecursiveEstimator:
         const = [np.ascontiguousarray(self.Q, float), np.sqrt(np.diag(self.P0)),
                  np.ascontiguousarray(self.params.lower, float),
                  np.ascontiguousarray(self.params.upper, float), consts]
-        ptr = [a.ctypes.data for a in arrays]
-        flag = _kernel().ts_rls_feed(N, n, m, *ptr[:3], ptr[3], hold,
+        flag = _kernel().ts_rls_feed(N, n, m, *(a.ctypes.data for a in arrays), hold,
                                      *(a.ctypes.data for a in inout),
                                      *(a.ctypes.data for a in const), out.ctypes.data)
         if flag:
