@@ -7,7 +7,7 @@ numbers its CSV and npz files hold), and inverse dynamics of that motion (plus
 viscous friction ``D q'``), not the path-projected coefficients the planners used,
 gives the torques: with ``dynamics="pinocchio"``, ``pinocchio.rnea`` point by point
 (the tests' choice: nothing of ours in it); with ``"compiled"`` (``plan()``'s default),
-the robot's own inverse dynamics in generated C, batched - about 15x faster, and checked
+the robot's own inverse dynamics in generated C, batched - several times faster, checked
 against Pinocchio to 1e-9 by ``tests/test_dynamics_vs_pinocchio.py`` (a parametric
 projection - a variant that compiles nothing - and one on CasADi's virtual machine are
 checked by Pinocchio either way).  Points: ``factor`` times the planner's cells, uniform in

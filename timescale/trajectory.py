@@ -116,12 +116,7 @@ class NominalTrajectory:
             t = self.profile.time_at(s)
         else:
             t = np.interp(s, self.time_table[:, 1], self.time_table[:, 0])
-        if not with_torque and self.dynamics is not None:
-            q, dq, ddq = (np.reshape(v, (s.size, -1)) for v in self.dynamics.path(s))
-            return TrajectorySample(t, s, sd, sdd, q, dq * sd[:, None],
-                                    dq * sdd[:, None] + ddq * (sd**2)[:, None],
-                                    np.full(q.shape, np.nan))
-        return self._joints(t, s, sd, sdd)
+        return self._joints(t, s, sd, sdd, with_torque)
 
     # -- in t ----------------------------------------------------------------
     def path_state(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -139,12 +134,17 @@ class NominalTrajectory:
         s, sd, sdd = self.path_state(t)
         return self._joints(t, s, sd, sdd)
 
-    def _joints(self, t, s, sd, sdd) -> TrajectorySample:
+    def _joints(self, t, s, sd, sdd, with_torque: bool = True) -> TrajectorySample:
         if self.dynamics is not None:
-            p = self.dynamics.sample(s)
-            qd = p.dq * sd[:, None]
-            qdd = p.dq * sdd[:, None] + p.ddq * (sd**2)[:, None]
-            return TrajectorySample(t, s, sd, sdd, p.q, qd, qdd, p.torque(sd, sdd))
+            if with_torque:
+                p = self.dynamics.sample(s)
+                q, dq, ddq = p.q, p.dq, p.ddq
+            else:  # the path alone: no projection
+                q, dq, ddq = (np.reshape(v, (s.size, -1)) for v in self.dynamics.path(s))
+            qd = dq * sd[:, None]
+            qdd = dq * sdd[:, None] + ddq * (sd**2)[:, None]
+            tau = p.torque(sd, sdd) if with_torque else np.full(q.shape, np.nan)
+            return TrajectorySample(t, s, sd, sdd, q, qd, qdd, tau)
         if self.joint_table is None:
             raise TimescaleError("this trajectory was loaded without its robot: only s(t), "
                                  "s'(t), s''(t) are available")
