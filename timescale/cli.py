@@ -280,8 +280,6 @@ def _cmd_project(args: argparse.Namespace) -> int:
 def _check_outputs(args: argparse.Namespace, out_suffixes: tuple[str, ...]) -> None:
     """--out and --plot must name files of the kinds we write, and --json (a file) a
     place that can be written: checked before any work."""
-    from pathlib import Path
-
     from .errors import TimescaleError
 
     for option, target, suffixes in (("--out", args.out, out_suffixes),
@@ -290,6 +288,13 @@ def _check_outputs(args: argparse.Namespace, out_suffixes: tuple[str, ...]) -> N
         if target is not None and not target.lower().endswith(suffixes):
             raise TimescaleError(f"{option} {target!r}: expected a file name ending in "
                                  f"{' or '.join(suffixes)}")
+    _check_json(args)
+
+
+def _check_json(args: argparse.Namespace) -> None:
+    """--json naming a file: a place that can be written, checked before any work."""
+    from pathlib import Path
+
     if getattr(args, "json", None) not in (None, "-"):
         _check_writable("--json", Path(args.json), folder=False)
 
@@ -456,8 +461,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     spec = load_sweep_spec(args.spec)          # every key checked before any work starts
     out = Path(args.out or f"sweep-{spec.name}")
     _check_writable("--out", out, folder=True)
-    if args.json not in (None, "-"):
-        _check_writable("--json", Path(args.json), folder=False)
+    _check_json(args)
     try:
         outcome = run_sweep(spec, out, scheduler=args.scheduler, workers=args.workers,
                             resume=args.resume, progress=args.json != "-")

@@ -1,5 +1,6 @@
-"""The phase-plane planner's generated C: the maximum velocity curve at one point and the
-RK4 / implicit sweep steps, as CasADi graphs over ``R`` constraint rows given as data.
+"""The phase-plane planner's compiled code: the maximum velocity curve at one point and the
+RK4 / implicit sweep steps, as CasADi graphs over ``R`` constraint rows given as data, and
+the hand-written C sweep that stands in for the steps (:func:`sweep_kernel`).
 
 They depend on the number of rows alone (never on a robot or a path), and are compiled
 once per ``R`` (:func:`~timescale.compile.compile_recipe`, keyed by this module's source
