@@ -127,6 +127,14 @@ class Adaptation:
         return ParameterMap.of(robot, scales=self.scales, payload_max=self.payload_max,
                                payload_radius=self.payload_radius, friction=self.friction)
 
+    def estimator(self, robot, dt: float, held_torque: bool) -> RecursiveEstimator:
+        """The estimator of ``robot``'s error sampled every ``dt`` (s); ``held_torque``: the
+        torque is held between samples (a digital controller: the sampled loop)."""
+        corner = (min(DEFAULT_FILTER_HZ, 0.2 / dt) if self.filter_hz is None
+                  else float(self.filter_hz))
+        return RecursiveEstimator(self.parameter_map(robot), dt, self.noise_std, corner,
+                                  self.torque_jump, held_torque=held_torque)
+
 
 class Replanner:
     """The minimum-time profile of an estimated model from a state ``(s, s')`` to the end.
@@ -234,11 +242,8 @@ def run_adaptive(cfg: LoopConfig, constraints: PathConstraints, grid: int,
     """
     cfg = adaptive_config(cfg, grid)
     n, dt = cfg.n, cfg.dt
-    pmap = adaptation.parameter_map(cfg.model)
-    corner = (min(DEFAULT_FILTER_HZ, 0.2 / dt) if adaptation.filter_hz is None
-              else float(adaptation.filter_hz))
-    est = RecursiveEstimator(pmap, dt, adaptation.noise_std, corner, adaptation.torque_jump,
-                             held_torque=cfg.mode == "sampled")
+    est = adaptation.estimator(cfg.model, dt, held_torque=cfg.mode == "sampled")
+    pmap = est.params
     replanner = Replanner(constraints, grid, adaptation.headroom)
     limits = cfg.model.torque_limits
     estimates = []

@@ -180,7 +180,23 @@ def _parser() -> argparse.ArgumentParser:
                     help="derivative gain(s) (default 100)")
     ex.add_argument("--algorithm", choices=["nominal", "alg1", "alg2", "alg3"], default="alg2",
                     help="alg3: Algorithm 2 with the controller's model as data, which "
-                         "ts_set_model replaces (an estimator beside it: not exported)")
+                         "ts_set_model replaces, and Algorithm 3's estimator beside it "
+                         "(ts_estimator_feed, ts_estimate_model; the re-planner is not "
+                         "exported: ts_set_profile takes its profiles)")
+    est = ex.add_argument_group("Algorithm 3's estimator (with --algorithm alg3; the "
+                                "[adaptation] keys of a scenario)")
+    est.add_argument("--payload-max", type=float, metavar="KG",
+                     help="estimate a payload on the last link up to this mass (default 0: "
+                          "none)")
+    est.add_argument("--payload-radius", type=float, metavar="M",
+                     help="its centre of mass within this distance of the last joint's "
+                          "frame (default 0.2 m)")
+    est.add_argument("--scales", action=argparse.BooleanOptionalAction, default=None,
+                     help="an inertia scale per link (default on)")
+    est.add_argument("--friction", action=argparse.BooleanOptionalAction, default=None,
+                     help="an added viscous friction per joint (default on)")
+    est.add_argument("--noise-std", type=float, metavar="NM",
+                     help="the torque noise the estimator expects (default 0.05 N m)")
     ex.add_argument("--alpha", type=float, default=20.0)
     ex.add_argument("--beta", type=float, default=1.0)
     ex.add_argument("--k", type=float, default=4.0)
@@ -430,16 +446,26 @@ def _cmd_export_c(args: argparse.Namespace) -> int:
                          args.a, args.conflict)
     cfg = config_from_file(args.plan, args.controller, lambda n: Gains.of(kp, kv, n), loop,
                            args.dt)
+    keys = {"payload_max": args.payload_max, "payload_radius": args.payload_radius,
+            "scales": args.scales, "friction": args.friction, "noise_std": args.noise_std}
+    given = {k: v for k, v in keys.items() if v is not None}
+    estimator = None
+    if given and not adaptive:
+        flags = ", ".join("--" + k.replace("_", "-") for k in given)
+        raise TimescaleError(f"{flags}: the estimator's settings need --algorithm alg3")
     if adaptive:
         import dataclasses
 
+        from .adaptive import Adaptation
         from .closed_loop import model_parameters
 
         if args.controller != "computed-torque":
             raise TimescaleError("--algorithm alg3 adapts the computed-torque controller, "
                                  f"not {args.controller!r}")
         cfg = dataclasses.replace(cfg, model_parameters=model_parameters(cfg.model))
-    written = export_c(cfg, args.out)
+        # the exported step is a digital controller: its torque is held over each sample
+        estimator = Adaptation(**given).estimator(cfg.model, cfg.dt, held_torque=True)
+    written = export_c(cfg, args.out, estimator)
     return _report(args, written, [f"wrote {written['source']} and {written['header']} "
                                    f"({written['parameters']} doubles of plan data, "
                                    f"{written['work_doubles']} of work)"])

@@ -370,7 +370,7 @@ class RecursiveEstimator:
         # hold (a digital controller) the mean of the two held over its window
         torque = 0.5 * (T[behind] + T[k]) if self.held_torque else T[k]
         h, z = self.rows(Q[k], V[k], a, torque)
-        hold = int(np.ceil(self.settling_periods / (self.filter_hz * self.dt)))
+        hold = self.hold
         if self.native and _kernel() is not None:
             out = self._feed_c(h, z, jumps, hold, st)
         else:
@@ -399,16 +399,13 @@ class RecursiveEstimator:
         self.phi = np.ascontiguousarray(self.phi, float)
         self.P = np.ascontiguousarray(self.P, float)
         self.noise_var = np.ascontiguousarray(self.noise_var, float)
-        filt = np.array([*fh.b, fh.a1, fh.a2])
-        consts = np.array([EXCITATION_FLOOR, self._forget, self.noise_std**2])
+        c = self.kernel_constants()
         out = np.empty((N, m))
         arrays = [np.ascontiguousarray(h, float), np.ascontiguousarray(z, float),
-                  np.ascontiguousarray(jumps, float), filt]
+                  np.ascontiguousarray(jumps, float), c["filter"]]
         inout = [fh.state, fz.state, started, state["quiet"], self.phi, self.P, self.noise_var,
                  state["largest"], state["updates"]]
-        const = [np.ascontiguousarray(self.Q, float), np.sqrt(np.diag(self.P0)),
-                 np.ascontiguousarray(self.params.lower, float),
-                 np.ascontiguousarray(self.params.upper, float), consts]
+        const = [c["Q"], c["w"], c["lower"], c["upper"], c["consts"]]
         flag = _kernel().ts_rls_feed(N, n, m, *(a.ctypes.data for a in arrays), hold,
                                      *(a.ctypes.data for a in inout),
                                      *(a.ctypes.data for a in const), out.ctypes.data)
@@ -420,6 +417,23 @@ class RecursiveEstimator:
         self._largest = float(state["largest"][0])
         self.updates = int(state["updates"][0])
         return out
+
+    @property
+    def hold(self) -> int:
+        """Samples after a torque step that do not update (``settling_periods`` of the
+        filter's corner)."""
+        return int(np.ceil(self.settling_periods / (self.filter_hz * self.dt)))
+
+    def kernel_constants(self) -> dict[str, np.ndarray]:
+        """The constants of ``rls_kernel.c``'s loop, as contiguous float arrays: ``filter``
+        (b0, b1, b2, a1, a2), ``Q`` (m, m), ``w`` = sqrt(diag P0) (m,), ``lower``, ``upper``
+        (m,), ``consts`` (excitation floor, forgetting, noise_std^2)."""
+        f = _LowPass(self.dt, self.filter_hz)
+        return {"filter": np.array([*f.b, f.a1, f.a2]),
+                "Q": np.ascontiguousarray(self.Q, float), "w": np.sqrt(np.diag(self.P0)),
+                "lower": np.ascontiguousarray(self.params.lower, float),
+                "upper": np.ascontiguousarray(self.params.upper, float),
+                "consts": np.array([EXCITATION_FLOOR, self._forget, self.noise_std**2])}
 
     def _reset_stream(self) -> None:
         self.__dict__.pop("_stream_state", None)

@@ -18,6 +18,12 @@ Interface (``timescale_online.h``)::
                         const double *xa, const double *xb, const double *da,
                         const double *db);                     /* a new profile, as data */
 
+With ``--algorithm alg3`` the controller's model is data (``ts_set_model``) and
+Algorithm 3's estimator comes with it (:mod:`timescale.export_estimator`)::
+
+    int  ts_estimator_feed(const double *q, const double *qd, const double *tau);
+    int  ts_estimate_model(const double *phi, double *model);  /* for ts_set_model */
+
 ``ts_step`` returns (and writes to ``out->status``) :data:`STATUS`: 0 following,
 1 arrived (the reference rests at ``sf``), 2 the bounds conflicted (no ``s''`` kept
 every torque in its limits; the conflict rule chose one), -1 bad input (a NaN or
@@ -47,6 +53,8 @@ from .closed_loop import (
 )
 from .controllers import controller_terms
 from .errors import TimescaleError
+from .estimation import RecursiveEstimator
+from .export_estimator import estimator_c, rls_source, rows_function
 from .loop_data import ProfileData, SplineData
 
 #: ``ts_step``'s return values.
@@ -244,12 +252,20 @@ int ts_step(ts_state *state, const double *q, const double *qd, double dt, ts_ou
 """
 
 
-def export_c(cfg: LoopConfig, out_dir: str | FilePath) -> dict[str, Any]:
+def export_c(cfg: LoopConfig, out_dir: str | FilePath,
+             estimator: RecursiveEstimator | None = None) -> dict[str, Any]:
     """Write ``timescale_online.c`` / ``.h`` for ``cfg`` (its model, path, profile,
-    controller, gains and secondary loop) into ``out_dir``; return what was written."""
+    controller, gains and secondary loop) into ``out_dir``; return what was written.
+
+    ``estimator``: Algorithm 3's (:meth:`timescale.adaptive.Adaptation.estimator`, at the
+    export's ``dt``), written beside the step (:mod:`timescale.export_estimator`); it
+    needs the model as data (``cfg.model_parameters``), which its estimates replace."""
     if cfg.delay or cfg.noise != (0.0, 0.0) or cfg.disturbance is not None:
         raise TimescaleError("export-c writes the controller side only: delay, noise and "
                              "disturbance belong to the simulated plant")
+    if estimator is not None and cfg.model_parameters is None:
+        raise TimescaleError("export-c: an estimator needs the controller's model as data "
+                             "(Algorithm 3: cfg.model_parameters)")
     out = FilePath(out_dir)
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -259,6 +275,9 @@ def export_c(cfg: LoopConfig, out_dir: str | FilePath) -> dict[str, Any]:
     gen = ca.CodeGenerator("ts_online_gen.c", {"with_header": False, "main": False,
                                                 "mex": False})
     gen.add(fn)
+    rows = None if estimator is None else rows_function(estimator)
+    if rows is not None:
+        gen.add(rows)
     code = gen.dump()
     p = export_parameters(cfg)
     data = "\n".join(textwrap.wrap(", ".join(repr(float(v)) for v in p), 96,
@@ -266,10 +285,11 @@ def export_c(cfg: LoopConfig, out_dir: str | FilePath) -> dict[str, Any]:
     sd0 = float(initial_state(cfg)[2 * cfg.n + 1])
     model = cfg.model_parameters is not None
     m = 0 if not model else int(np.asarray(cfg.model_parameters).size)
+    est_header, est_source = ("", "") if rows is None else estimator_c(estimator, rows)
     header = _HEADER.format(what=cfg.name, robot=cfg.model.name, path=cfg.path.name,
                             controller=cfg.controller, algorithm=_describe(cfg), n=cfg.n,
                             s0=cfg.path.s0, sf=cfg.path.sf, sd0=sd0,
-                            model_api=_MODEL_API.format(m=m) if model else "",
+                            model_api=(_MODEL_API.format(m=m) if model else "") + est_header,
                             capacity=_layout(cfg)[1])
     wrapper = _WRAPPER.format(np=p.size, data=data, sz_arg=fn.sz_arg(), sz_res=fn.sz_res(),
                               sz_iw=max(fn.sz_iw(), 1), sz_w=max(fn.sz_w(), 1), sd0=sd0)
@@ -279,6 +299,8 @@ def export_c(cfg: LoopConfig, out_dir: str | FilePath) -> dict[str, Any]:
     wrapper += _PROFILE_WRAPPER.format(
         offset=0 if path_cap is None else SplineData.size(path_cap, cfg.n), cap=prof_cap,
         size=ProfileData.size(prof_cap))
+    if rows is not None:
+        wrapper += "\n" + rls_source() + est_source
     source = out / "timescale_online.c"
     try:
         (out / "timescale_online.h").write_text(header)
@@ -286,7 +308,8 @@ def export_c(cfg: LoopConfig, out_dir: str | FilePath) -> dict[str, Any]:
     except OSError as exc:
         raise TimescaleError(f"cannot write into {str(out)!r}: {exc.strerror}") from exc
     return {"source": str(source), "header": str(out / "timescale_online.h"),
-            "parameters": int(p.size), "work_doubles": int(fn.sz_w())}
+            "parameters": int(p.size), "work_doubles": int(fn.sz_w()),
+            "estimates": None if estimator is None else list(estimator.params.names)}
 
 
 def config_from_file(file: str | FilePath, controller: str, gains: Any, loop: Any,

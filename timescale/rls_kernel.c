@@ -212,6 +212,29 @@ static int update(ts_int n, ts_int m, const double* h, const double* z, int use,
   return did;
 }
 
+/* One sample: its rows h (n m) and z (n) before the filters, jump 1 where a torque step
+   (or the stream's start) restarts the hold-off; the state and constants as ts_rls_feed's;
+   hf (n m), zf (n) and work (TS_RLS_WORK(n, m)) scratch.  Returns 1 if it updated, 0 if
+   not, -1 (a covariance that lost its definiteness). */
+#define TS_RLS_WORK(n, m) ((n) + (n) * (m) + (n) * (n) + 2 * (m) * (m) + 2 * (m) + (n) * (m) \
+                           + (m) * (m))
+static int rls_sample(ts_int n, ts_int m, const double* h, const double* z, double jump,
+                      const double* filter, ts_int hold, double* fh, double* fz,
+                      double* started, double* quiet, double* phi, double* P,
+                      double* noise_var, double* largest, double* updates, const double* Q,
+                      const double* w, const double* lower, const double* upper,
+                      const double* consts, double* hf, double* zf, double* work) {
+  int flag;
+  lowpass(n * m, filter, h, fh, &started[0], hf);
+  lowpass(n, filter, z, fz, &started[1], zf);
+  *quiet = jump != 0.0 ? 0.0 : *quiet + 1.0;
+  flag = update(n, m, hf, zf, *quiet > (double)hold, phi, P, noise_var, largest, Q, w,
+                lower, upper, consts, work);
+  if (flag > 0) *updates += 1.0;
+  return flag;
+}
+
+#ifndef TS_RLS_EXPORT
 /* The samples 0..N-1: rows h (N, n, m) and z (N, n) before the filters, jump (N) 1 where
    a torque step (or the stream's start) restarts the hold-off.  State, updated in place:
    filter states fh (4 n m) and fz (4 n) with their started flags (2), quiet (1: samples
@@ -225,22 +248,21 @@ int ts_rls_feed(ts_int N, ts_int n, ts_int m, const double* h, const double* z,
                 double* noise_var, double* largest, double* updates, const double* Q,
                 const double* w, const double* lower, const double* upper,
                 const double* consts, double* out) {
-  ts_int s, size = n + n * m + n * n + 2 * m * m + 2 * m + n * m + m * m;
-  double* hf = (double*)malloc(sizeof(double) * (size_t)(n * m + n + size));
+  ts_int s;
+  double* hf = (double*)malloc(sizeof(double) * (size_t)(n * m + n + TS_RLS_WORK(n, m)));
   double *zf, *work;
   int flag = 0;
   if (!hf) return -2;
   zf = hf + n * m;
   work = zf + n;
   for (s = 0; s < N && !flag; ++s) {
-    lowpass(n * m, filter, h + s * n * m, fh, &started[0], hf);
-    lowpass(n, filter, z + s * n, fz, &started[1], zf);
-    *quiet = jump[s] != 0.0 ? 0.0 : *quiet + 1.0;
-    flag = update(n, m, hf, zf, *quiet > (double)hold, phi, P, noise_var, largest, Q, w,
-                  lower, upper, consts, work);
-    if (flag > 0) { *updates += 1.0; flag = 0; }
+    flag = rls_sample(n, m, h + s * n * m, z + s * n, jump[s], filter, hold, fh, fz, started,
+                      quiet, phi, P, noise_var, largest, updates, Q, w, lower, upper, consts,
+                      hf, zf, work);
+    if (flag > 0) flag = 0;
     memcpy(out + s * m, phi, sizeof(double) * (size_t)m);
   }
   free(hf);
   return flag;
 }
+#endif
