@@ -407,3 +407,51 @@ def test_sweep_kernel_equals_the_generated_step(monkeypatch):
     assert len(calls) >= 4 and stiff > 0
     slow = plan_phase_plane(constraints, 1000)
     assert fast.traversal_time == pytest.approx(slow.traversal_time, rel=1e-12)
+
+
+def test_assembly_kernel_equals_its_numpy_twin(monkeypatch):
+    """The assembly's numeric core in C (assemble_kernel.c) and in numpy (run where there
+    is no C compiler) give the same bits at every round of three plans - the lab robot
+    (zero-inertia points, switch points), a ur5 with friction and its velocity limits
+    (slides on the velocity curve), a panda with acceleration limits - with every kind of
+    cell exercised (crossings into and out of the MVC, stiff and degenerate cells), and
+    the same plans."""
+    from timescale import assembly, spline_path
+
+    assert assembly._kernel() is not None
+    rng = np.random.default_rng(8)
+    panda = load_robot("panda", damping=0.0)
+    mid = 0.5 * (panda.limits.lower + panda.limits.upper)
+    span = panda.limits.upper - panda.limits.lower
+    cases = [PathConstraints(project(load_robot("lab2"), load_path("paper-ellipse")),
+                             Limits()),
+             PathConstraints(project(load_robot("ur5", damping=2.0),
+                                     spline_path(rng.uniform(-1.5, 1.5, (5, 6)))),
+                             Limits(acceleration=[12] * 6)),
+             PathConstraints(project(panda, spline_path(
+                 mid + 0.25 * span * rng.uniform(-1.0, 1.0, (6, 7)))),
+                 Limits(acceleration=[10] * 7))]
+    calls = []
+    core_c = assembly._core_c
+
+    def record(*args):
+        calls.append(args)
+        return core_c(*args)
+    monkeypatch.setattr(assembly, "_core_c", record)
+    fast = [plan_phase_plane(c, 1000) for c in cases]
+    monkeypatch.setattr(assembly, "_core_c", core_c)
+    kinds = set()
+    for lib, *args in calls:
+        a, b = core_c(lib, *args), assembly._core_numpy(*args)
+        for field in a.__dataclass_fields__:
+            np.testing.assert_array_equal(getattr(a, field), getattr(b, field), err_msg=field)
+        kinds |= set(assembly._KIND_LABELS[a.kind])
+    base = {k.rstrip("sd") for k in kinds}
+    assert {"F", "B", "S", "X", "MX", "XM"} <= base, kinds
+    assert any("s" in k[1:] for k in kinds) and any(k.endswith("d") for k in kinds), kinds
+    monkeypatch.setattr(assembly, "USE_KERNEL", False)
+    for c, f in zip(cases, fast):
+        slow = plan_phase_plane(c, 1000)
+        for what in ("s", "xa", "xb", "da", "db"):
+            np.testing.assert_array_equal(getattr(f, what), getattr(slow, what))
+        assert f.info["cell_kind"] == slow.info["cell_kind"] and f.binding == slow.binding

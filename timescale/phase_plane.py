@@ -33,18 +33,17 @@ from dataclasses import replace
 import numpy as np
 
 from .admissibility import Certificate, Margins, SubGrid, certify
+from .assembly import assemble, illinois
 from .constraints import ConstraintRows, PathConstraints
 from .errors import InfeasiblePathError, NotAdmissibleError, TimescaleError
-from .profile import PathProfile, SwitchPoint, hermite
+from .profile import PathProfile
 from .sweep_code import mvc_function, step_functions, sweep_kernel
 from .tolerances import (
     BACKOFF_ROUNDS,
     CERTIFY_TOLERANCE,
-    CROSSING_STEPS,
     END_GRADING_LEVELS,
     GRID_MIN_GAP,
     IMPLICIT_SOLVE_STEPS,
-    MVC_TOUCH_RELATIVE,
     MVC_X_CAP,
     MVC_ZERO_RELATIVE,
     NOT_ADMISSIBLE_ABOVE,
@@ -221,24 +220,6 @@ def zero_inertia_points(constraints: PathConstraints, cells: int) -> np.ndarray:
     roots = illinois(lambda m: constraints.rows(m).A[idx, r], s[k], s[k + 1], A[k, r],
                      A[k + 1, r], ZERO_CROSSING_STEPS)
     return np.unique(roots)
-
-
-def illinois(f, lo, hi, f_lo, f_hi, steps: int):
-    """The Illinois variant of regula falsi, vectorised: brackets ``[lo, hi]`` with
-    ``f(lo) f(hi) < 0`` shrink around the roots (superlinearly).  Returns, per bracket,
-    the end where ``|f|`` is smaller."""
-    side = np.zeros(lo.shape, dtype=int)  # which end was replaced last: -1 lo, +1 hi
-    for _ in range(steps):
-        m = np.clip((lo * f_hi - hi * f_lo) / np.where(f_hi != f_lo, f_hi - f_lo, 1.0), lo, hi)
-        f_m = f(m)
-        left = np.sign(f_m) == np.sign(f_lo)  # the root lies in [m, hi]
-        f_hi = np.where(left & (side == -1), 0.5 * f_hi, f_hi)
-        f_lo = np.where(~left & (side == 1), 0.5 * f_lo, f_lo)
-        lo, f_lo = np.where(left, m, lo), np.where(left, f_m, f_lo)
-        hi, f_hi = np.where(left, hi, m), np.where(left, f_hi, f_m)
-        side = np.where(left, -1, 1)
-    return np.where(np.abs(f_lo) <= np.abs(f_hi), lo, hi)
-
 
 
 def _grid(path, cells: int, extra: np.ndarray | None = None) -> np.ndarray:
@@ -524,7 +505,7 @@ def _solve(sub: SubGrid, rows_all: ConstraintRows, eps: np.ndarray,
             f"s = {s[-1]:.6g}")
     _check_no_standstill(s, x, rows, constraints)
     stiff = stiff_f | stiff_rev[::-1]
-    profile = _assemble(s, x, x_free, K, K_free, x_mvc, rows, eps,
+    profile = assemble(s, x, x_free, K, K_free, x_mvc, rows, eps,
                         np.asarray(constraints.dynamics.path.breakpoints), stiff, constraints,
                         rows_at or constraints.rows)
     profile.info["free_ends"] = free_ends
@@ -561,210 +542,3 @@ def _check_no_standstill(s, x, rows: ConstraintRows, constraints: PathConstraint
     raise InfeasiblePathError(
         f"the path cannot be traversed: the admissible speed falls to zero at s = {s[k]:.6g} "
         f"({_mvc_label(rows, np.maximum(x, 1e-300), k)})")
-
-
-def _assemble(s, x, x_free, K, K_free, x_mvc, rows, eps, breaks, stiff,
-              constraints: PathConstraints, rows_at) -> PathProfile:
-    """Cells from the two sweeps: forward arcs, backward arcs, crossings, MVC slides.
-
-    ``rows_at(s)``: the (tightened) rows at any ``s``, for the crossing nodes.
-    """
-    h = np.diff(s)
-    umin, umax, _ = rows.sddot_bounds(x, eps)
-    touch = x >= x_mvc * (1 - MVC_TOUCH_RELATIVE)
-    clamped = x_free > K[1:] * (1 + ROUND_OFF_RELATIVE) + 1e-300
-    xa, xb = x[:-1].copy(), x[1:].copy()
-    da, db = 2 * umax[:-1], 2 * umax[1:]
-    # backward arcs: the cell starts on the backward curve through K[k+1]
-    on_b = clamped & (K_free[:-1] - xa <= ON_CURVE_RELATIVE * np.maximum(K_free[:-1], 1e-300))
-    da = np.where(on_b, 2 * umin[:-1], da)
-    db = np.where(clamped, 2 * umin[1:], db)
-    # slides along the MVC (both ends on it): the MVC's own slope, exact where the
-    # joint-velocity limit sets it
-    slide = touch[:-1] & touch[1:]  # (clamped or not: a forward arc that just reaches it)
-    mvc_slope = _mvc_slope(s, x_mvc, rows)
-    da = np.where(slide, mvc_slope[:-1], da)
-    db = np.where(slide, mvc_slope[1:], db)
-    # nodes where some row loses s'' (a1_i = 0, or f' = 0 at a clamped spline's
-    # end): the bound there is a limit from one side only; use the chord
-    # Stiff cells (next to a zero-inertia point, where d u / d x ~ 1/a1): the
-    # bound at a node amplifies the node's integration error; use the chord too.
-    # (at a zero-inertia node below the MVC the row that loses s'' does not bind, and
-    # the bound of the other rows is exact there)
-    # (unless the MVC there is the joint-velocity limit curve, strictly below what the
-    # rows allow: that curve is smooth through the node, and its own slope is exact -
-    # the chord would leave an O(h^2) overshoot on every slide past a zero-inertia node)
-    on_speed_curve = x_mvc >= rows.x_velocity * (1 - ON_CURVE_RELATIVE)
-    degenerate = _losing_rows(rows.A, eps) & touch & ~on_speed_curve
-    # a node's slope comes from the bound that is active there; only where that
-    # bound is itself stiff does its value at the node amplify the node's error
-    stiff_up, stiff_dn = _stiff_bounds(rows, x, eps, np.minimum(np.r_[h, h[-1]],
-                                                                np.r_[h[0], h]))
-    stiff_a = np.where(on_b, stiff_dn[:-1], stiff_up[:-1]) & ~slide
-    stiff_b = np.where(clamped, stiff_dn[1:], stiff_up[1:]) & ~slide
-    cross = clamped & ~on_b & ~slide
-    kind = np.where(slide, "S", np.where(clamped, np.where(on_b, "B", "X"), "F")).astype(object)
-    # In a crossing cell the profile passes from the arc it enters on to the one it
-    # leaves on: forward arc -> backward arc, forward arc -> MVC (it reaches the
-    # velocity limit, say), or MVC -> backward arc (it leaves it).
-    idx = np.flatnonzero(cross)
-    up, dn = rows.take(idx + 1), rows.take(idx)
-    fwd = (x[idx], x_free[idx], 2 * umax[idx], 2 * up.sddot_bounds(x_free[idx], eps)[1])
-    bwd = (K_free[idx], x[idx + 1], 2 * dn.sddot_bounds(K_free[idx], eps)[0], 2 * umin[idx + 1])
-    mvc = (x_mvc[idx], x_mvc[idx + 1], mvc_slope[idx], mvc_slope[idx + 1])
-    starts_on, ends_on = touch[idx], touch[idx + 1]
-    first = tuple(np.where(starts_on, m, f) for m, f in zip(mvc, fwd))
-    second = tuple(np.where(ends_on, m, b) for m, b in zip(mvc, bwd))
-    kind[idx] = np.where(starts_on, "MX", np.where(ends_on, "XM", "X"))
-    tau, xc, slope_f, slope_b = _split_crossings(s, first, second, idx)
-    # a crossing at a cell's end makes no new cell: the cell is the one arc
-    at_start, at_end = tau <= ON_CURVE_RELATIVE, tau >= 1 - ON_CURVE_RELATIVE
-    da[idx] = np.where(at_start, second[2], first[2])
-    db[idx] = np.where(at_end, first[3], second[3])
-    chord_a = degenerate[:-1] | (stiff & stiff_a)
-    chord_b = degenerate[1:] | (stiff & stiff_b)
-    kind = kind + np.where(stiff, "s", "") + np.where(degenerate[:-1] | degenerate[1:], "d", "")
-    # cells that follow the MVC (slides, and the MVC part of a crossing cell) ...
-    # ... and of those, the ones on the joint-velocity limit curve (both ends set by it)
-    velocity = x_mvc >= rows.x_velocity * (1 - ON_CURVE_RELATIVE)
-    on_curve = velocity[:-1] & velocity[1:]
-    on_mvc = slide & on_curve
-    on_mvc[idx] = np.where(at_start, ends_on, np.where(at_end, starts_on, False)) & on_curve[idx]
-    inside = ~at_start & ~at_end
-    split, sc = idx[inside], s[idx[inside]] + tau[inside] * h[idx[inside]]
-    xc, slope_f, slope_b = xc[inside], slope_f[inside], slope_b[inside]
-    if split.size:
-        # at a crossing node, as at every other node, an arc's slope is the bound there
-        # (the arcs' cubics locate the node; their slopes inside a cell are O(h^3) off)
-        lower, upper, _ = rows_at(sc).sddot_bounds(xc, eps)
-        slope_f = np.where(starts_on[inside] | ~np.isfinite(upper), slope_f, 2 * upper)
-        slope_b = np.where(ends_on[inside] | ~np.isfinite(lower), slope_b, 2 * lower)
-    # insert the crossing nodes: cell k becomes [s_k, s_c] (first arc) and [s_c, s_k+1]
-    pos = split + 1
-    S = np.insert(s, pos, sc)
-    XA = np.insert(xa, pos, xc)
-    XB = np.insert(xb, split, xc)
-    DA = np.insert(da, pos, slope_b)
-    DB = np.insert(db, split, slope_f)
-    # the chord where a node's slope is not to be trusted: of the cell it ends up in
-    # (a crossing node's slopes are the arcs' own)
-    CA = np.insert(chord_a, pos, False)
-    CB = np.insert(chord_b, split, False)
-    chord = (XB - XA) / np.diff(S)
-    DA = np.where(CA | ~np.isfinite(DA), chord, DA)
-    DB = np.where(CB | ~np.isfinite(DB), chord, DB)
-    KIND = np.insert(kind, pos, kind[split] + ">")
-    KIND[pos + np.arange(split.size) - 1] = kind[split] + "<"
-    ON_MVC = np.insert(on_mvc, pos, ends_on[inside] & on_curve[split])
-    ON_MVC[pos + np.arange(split.size) - 1] = starts_on[inside] & on_curve[split]
-    profile = PathProfile(S, XA, XB, DA, DB, method="phase-plane", grid=h.size,
-                          mvc_s=s, mvc_x=x_mvc)
-    profile.info["cell_kind"] = KIND.tolist()
-    profile.info["on_velocity_limit"] = ON_MVC
-    profile.switch_points = _switch_points(s, x, x_mvc, touch, rows, eps, breaks)
-    u_node = np.clip(0.5 * np.concatenate([da, db[-1:]]), umin, np.maximum(umax, umin))
-    profile.binding = binding_labels(rows, x, np.where(np.isfinite(u_node), u_node, 0.0))
-    return profile
-
-
-def _stiff_bounds(rows: ConstraintRows, x: np.ndarray, eps: np.ndarray, h: np.ndarray):
-    """Per node, whether the active upper (lower) bound on ``s''`` is stiff in ``x``:
-    ``h |d(2 u_r)/dx| > STIFF_STEP`` for its row ``r``, ``u_r = (lim - B x - C sqrt(x) - D)/A``."""
-    xx = np.maximum(x, 1e-300)[:, None]
-    rest = rows.B * xx + rows.C * np.sqrt(xx) + rows.D
-    pos, neg = rows.A > eps, rows.A < -eps
-    safe = np.where(pos | neg, rows.A, 1.0)
-    upper = np.where(pos, (rows.hi - rest) / safe, np.where(neg, (rows.lo - rest) / safe, np.inf))
-    lower = np.where(pos, (rows.lo - rest) / safe, np.where(neg, (rows.hi - rest) / safe, -np.inf))
-    slope = np.abs(2 * (rows.B + rows.C / (2 * np.sqrt(xx))) / safe)
-    k = np.arange(x.size)
-    up, dn = np.argmin(upper, axis=1), np.argmax(lower, axis=1)
-    return h * slope[k, up] > STIFF_STEP, h * slope[k, dn] > STIFF_STEP
-
-
-def _mvc_slope(s, x_mvc, rows: ConstraintRows) -> np.ndarray:
-    """``d x_mvc / ds`` at the nodes: analytic where the joint-velocity limit sets the MVC
-    (``d/ds (v_i / f'_i)^2``, times the back-off factor on it, and that factor's own
-    slope), else differences."""
-    slope = np.gradient(x_mvc, s)
-    on_velocity = x_mvc >= rows.x_velocity * (1 - ON_CURVE_RELATIVE)
-    if on_velocity.any():
-        x_vel, dx_vel = rows.x_velocity_free, rows.x_velocity_slope
-        finite = np.isfinite(x_vel)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            scale = np.where(finite, rows.x_velocity / np.where(finite, x_vel, 1.0), 1.0)
-        # the rows' curve is the velocity limit times a back-off factor that varies in s
-        exact = dx_vel * scale + np.where(finite, x_vel, 0.0) * np.gradient(scale, s)
-        slope[on_velocity] = exact[on_velocity]
-    return slope
-
-
-def _losing_rows(A: np.ndarray, eps: np.ndarray) -> np.ndarray:
-    """Nodes (N,) where some row's ``A`` vanishes but not at a neighbour: there the row's
-    bound on ``s''`` is a one-sided limit.  (A row that is zero all along, e.g. a joint
-    the path does not move, bounds ``s'`` alone everywhere and changes nothing.)"""
-    zero = np.abs(A) <= eps
-    near = np.zeros_like(zero)
-    near[1:] |= ~zero[:-1]
-    near[:-1] |= ~zero[1:]
-    return (zero & near).any(axis=1)
-
-
-def _split_crossings(s, first, second, idx):
-    """Where, in the cells ``idx``, the profile passes from one arc to the next.
-
-    ``first`` and ``second``: the two cubics over each cell, as ``(value at start,
-    value at end, slope at start, slope at end)`` arrays (first below second at the
-    cell's start, above at its end): a forward arc, a backward arc, or the MVC.
-    Their difference changes sign once; Illinois finds the root.  Returns, per cell,
-    ``tau`` of the crossing, ``x`` there and the slopes of both arcs there.
-    """
-    h = np.diff(s)[idx]
-
-    def gap(m):  # first minus second: <= 0 at tau = 0, > 0 at tau = 1
-        return hermite(*first, h, m)[0] - hermite(*second, h, m)[0]
-
-    zeros, ones = np.zeros(idx.size), np.ones(idx.size)
-    g0, g1 = gap(zeros), gap(ones)
-    tau = illinois(gap, zeros, ones, np.minimum(g0, 0.0), g1, CROSSING_STEPS)
-    tau = np.where(g0 >= 0, 0.0, tau)
-    xc, slope_second = hermite(*second, h, tau)
-    _, slope_first = hermite(*first, h, tau)
-    return tau, xc, slope_first, slope_second
-
-
-def _switch_points(s, x, x_mvc, touch, rows, eps, breaks) -> list[SwitchPoint]:
-    """Groups of consecutive nodes on the MVC, each reported at its middle node."""
-    idx = np.flatnonzero(touch)
-    groups = np.split(idx, np.flatnonzero(np.diff(idx) > 1) + 1) if idx.size else []
-    points = []
-    for g in groups:
-        k = int(g[len(g) // 2])
-        if x[k] <= 0 and (k == 0 or k == s.size - 1):
-            continue  # starting or stopping at rest is not a switch
-        lo_k, hi_k = max(k - 1, 0), min(k + 1, s.size - 1)
-        crosses = (np.abs(rows.A[k]) <= eps) | (np.sign(rows.A[lo_k]) * np.sign(rows.A[hi_k]) < 0)
-        if x_mvc[k] >= rows.x_velocity[k] * (1 - ON_CURVE_RELATIVE):
-            kind = "velocity"
-        elif breaks.size and np.min(np.abs(breaks - s[k])) <= ROUND_OFF_RELATIVE * (1 + abs(s[k])):
-            kind = "discontinuity"
-        elif crosses.any():
-            kind = "singular"
-        else:
-            kind = "tangent"
-        points.append(SwitchPoint(float(s[k]), float(np.sqrt(max(x[k], 0.0))), kind))
-    return points
-
-
-def binding_labels(rows: ConstraintRows, x: np.ndarray, u: np.ndarray) -> list[str]:
-    """Per node of ``rows.s``, the limit nearest to active at ``s'^2 = x``, ``s'' = u``."""
-    value = rows.A * u[:, None] + rows.B * x[:, None] + rows.C * np.sqrt(x)[:, None] + rows.D
-    level = 2 * (value - rows.lo) / (rows.hi - rows.lo) - 1  # -1 at lo, +1 at hi
-    r = np.argmax(np.abs(level), axis=1)
-    k = np.arange(rows.s.size)
-    vel = np.sqrt(x / rows.x_velocity)
-    use_vel = vel >= np.abs(level[k, r])
-    labels = np.asarray(rows.labels, dtype=object)[r] + np.where(level[k, r] > 0, " upper",
-                                                                 " lower")
-    vlabels = np.asarray(rows.velocity_labels, dtype=object)[rows.velocity_binding] + " upper"
-    return np.where(use_vel, vlabels, labels).tolist()
