@@ -136,11 +136,26 @@ def test_cli_exports_the_estimator(tmp_path):
     assert res.returncode == 0, res.stderr
     header = (tmp_path / "a" / "timescale_online.h").read_text()
     assert "int ts_estimator_feed(" in header and "payload_m" in header
-    assert "friction_" not in header
+    assert "] friction_" not in header and "] scale_" in header
     assert "#define TS_ESTIMATES 11" in header                  # one scale, a payload of 10
     res = subprocess.run(base + ["--out", str(tmp_path / "b")], capture_output=True, text=True)
     assert res.returncode == 0, res.stderr
     assert "ts_estimator_feed" not in (tmp_path / "b" / "timescale_online.h").read_text()
-    res = subprocess.run(base + ["--out", str(tmp_path / "c"), "--payload-max", "2"],
-                         capture_output=True, text=True)
-    assert res.returncode == 2 and "--algorithm alg3" in res.stderr
+    for flags, says in ((["--payload-max", "2"], "--algorithm alg3"),
+                        (["--algorithm", "alg3", "--payload-radius", "0.1"], "--payload-max"),
+                        (["--algorithm", "alg3", "--payload-max", "-1"], "--payload-max -1"),
+                        (["--algorithm", "alg3", "--noise-std", "0"], "--noise-std 0")):
+        res = subprocess.run(base + ["--out", str(tmp_path / "c"), *flags],
+                             capture_output=True, text=True)
+        assert res.returncode == 2 and says in res.stderr, (flags, res.stderr)
+        assert res.stderr.startswith("error:") and len(res.stderr.strip().splitlines()) == 1
+    if shutil.which("g++"):  # the header links from C++ (extern "C")
+        obj = tmp_path / "online.o"
+        subprocess.run(["gcc", "-std=c99", "-O1", "-c", "-o", str(obj),
+                        str(tmp_path / "a" / "timescale_online.c")], check=True)
+        main = tmp_path / "main.cpp"
+        main.write_text('#include "timescale_online.h"\nint main() { double phi[TS_ESTIMATES];'
+                        ' ts_estimator_init(); ts_estimate(phi); return phi[0] != 0.0; }\n')
+        subprocess.run(["g++", "-I", str(tmp_path / "a"), "-o", str(tmp_path / "cpp"),
+                        str(main), str(obj), "-lm"], check=True, capture_output=True)
+        assert subprocess.run([str(tmp_path / "cpp")]).returncode == 0

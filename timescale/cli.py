@@ -453,6 +453,9 @@ def _cmd_export_c(args: argparse.Namespace) -> int:
     if given and not adaptive:
         flags = ", ".join("--" + k.replace("_", "-") for k in given)
         raise TimescaleError(f"{flags}: the estimator's settings need --algorithm alg3")
+    if args.payload_radius is not None and not (args.payload_max or 0) > 0:
+        raise TimescaleError(f"--payload-radius {args.payload_radius!r}: bounds a payload, "
+                             "expected with --payload-max KG > 0")
     if adaptive:
         import dataclasses
 
@@ -464,7 +467,14 @@ def _cmd_export_c(args: argparse.Namespace) -> int:
                                  f"not {args.controller!r}")
         cfg = dataclasses.replace(cfg, model_parameters=model_parameters(cfg.model))
         # the exported step is a digital controller: its torque is held over each sample
-        estimator = Adaptation(**given).estimator(cfg.model, cfg.dt, held_torque=True)
+        try:
+            adaptation = Adaptation(**given)
+        except TimescaleError as exc:  # name the flag, not the [adaptation] key
+            text = str(exc)
+            for k in given:
+                text = text.replace(f"adaptation {k} =", f"--{k.replace('_', '-')}")
+            raise TimescaleError(text) from None
+        estimator = adaptation.estimator(cfg.model, cfg.dt, held_torque=True)
     written = export_c(cfg, args.out, estimator)
     return _report(args, written, [f"wrote {written['source']} and {written['header']} "
                                    f"({written['parameters']} doubles of plan data, "

@@ -99,12 +99,13 @@ def export_parameters(cfg: LoopConfig) -> np.ndarray:
 
 
 _HEADER = """\
-/* The on-line time scaling of one timescale plan ({what}), exported by
- * `timescale export-c`: robot {robot!r}, path {path!r}, controller {controller},
- * {algorithm}.  C99, no allocation, no library but libm.  See export_c.py.
+{title}
  */
 #ifndef TIMESCALE_ONLINE_H
 #define TIMESCALE_ONLINE_H
+#ifdef __cplusplus
+extern "C" {{
+#endif
 
 #define TS_N {n}              /* joints */
 #define TS_S0 {s0!r}
@@ -140,6 +141,9 @@ int ts_step(ts_state *state, const double *q, const double *qd, double dt, ts_ou
 int ts_set_profile(const ts_state *state, int cells, const double *s, const double *xa,
                    const double *xb, const double *da, const double *db);
 {model_api}
+#ifdef __cplusplus
+}}
+#endif
 #endif
 """
 
@@ -286,8 +290,16 @@ def export_c(cfg: LoopConfig, out_dir: str | FilePath,
     model = cfg.model_parameters is not None
     m = 0 if not model else int(np.asarray(cfg.model_parameters).size)
     est_header, est_source = ("", "") if rows is None else estimator_c(estimator, rows)
-    header = _HEADER.format(what=cfg.name, robot=cfg.model.name, path=cfg.path.name,
-                            controller=cfg.controller, algorithm=_describe(cfg), n=cfg.n,
+    title = textwrap.fill(
+        f"The on-line time scaling of one timescale plan ({cfg.name}), exported by "
+        f"`timescale export-c`: robot {cfg.model.name!r}, path {cfg.path.name!r}, "
+        f"controller {cfg.controller}, {_describe(cfg, rows is not None)}.  C99, no "
+        "allocation, no library but libm (timescale/export_c.py).  Compile without "
+        "-ffast-math: the checks on the inputs for NaN need IEEE comparisons.  One export "
+        "per program: its names are not prefixed.", 88, initial_indent="/* ",
+        subsequent_indent=" * ")
+    header = _HEADER.format(title=title,
+                            n=cfg.n,
                             s0=cfg.path.s0, sf=cfg.path.sf, sd0=sd0,
                             model_api=(_MODEL_API.format(m=m) if model else "") + est_header,
                             capacity=_layout(cfg)[1])
@@ -352,8 +364,11 @@ def config_from_file(file: str | FilePath, controller: str, gains: Any, loop: An
                       gains_obj, loop, mode="sampled", dt=dt, name=FilePath(file).stem)
 
 
-def _describe(cfg: LoopConfig) -> str:
+def _describe(cfg: LoopConfig, estimating: bool = False) -> str:
     lp = cfg.loop
     model = "" if cfg.model_parameters is None else ", the model as data (ts_set_model)"
-    return (f"{lp.kind} (alpha {lp.alpha:g}, beta {lp.beta:g}, k {lp.k:g}, a {lp.a:g}, "
-            f"conflict {lp.conflict}){model}")
+    if estimating:
+        model += " and Algorithm 3's estimator"
+    over = "alg3: Algorithm 3 over " if estimating else ""
+    return (f"{over}{lp.kind} (alpha {lp.alpha:g}, beta {lp.beta:g}, k {lp.k:g}, "
+            f"a {lp.a:g}, conflict {lp.conflict}){model}")

@@ -33,9 +33,18 @@ from .regressor import dynamic_parameters, regressor_sx
 _NO_MASS = 1e-9
 
 ESTIMATOR_API = """
-/* Algorithm 3's estimator (exported with --algorithm alg3): the model error phi
- * (TS_ESTIMATES entries: {names}) from the measured motion and the torque applied,
- * by recursive least squares.  Sampled every {dt!r} s (the filters are sized for it). */
+/* Algorithm 3's estimator (exported with --algorithm alg3): the model error phi from the
+ * measured motion and the torque applied, by recursive least squares.  It assumes one
+ * sample every {dt!r} s (its filters and hold-off are sized for it: export again with
+ * --dt for another rate; ts_step's own dt may vary).  phi = 0 is the nominal model; its
+ * entries, with their box (ts_estimate_model clips to it):
+{table}
+ * scale_<joint>: the link's mass, first moment and inertia times (1 + phi) (the last
+ * link has none when a payload is estimated: the payload stands in for it);
+ * payload_*: a body added to the last link, as dynamic parameters about that joint's
+ * frame origin (Pinocchio's order: m, m c, then ixx, ixy, iyy, ixz, iyz, izz - not the
+ * model's xx, xy, xz, yy, yz, zz about the centre of mass);
+ * friction_<joint>: viscous friction added to the model's. */
 #define TS_ESTIMATES {m}
 /* Start again: phi = 0 (the nominal model), its prior covariance, the filters empty. */
 void ts_estimator_init(void);
@@ -223,6 +232,26 @@ def rows_function(est: RecursiveEstimator) -> ca.Function:
                        ["q", "v", "a", "tau"], ["Ht", "z"])
 
 
+#: units of the estimate's entries, by name prefix
+_UNITS = {"scale_": "1", "payload_m": "kg", "payload_mc": "kg m", "payload_i": "kg m^2",
+          "friction_": "N m s/rad"}
+
+
+def _table(pm) -> str:
+    """One header comment line per entry of phi: index, name, unit, box."""
+    joints = pm.robot.tree.joints
+    lines = []
+    for i, (name, lo, hi) in enumerate(zip(pm.names, pm.lower, pm.upper)):
+        unit = next(u for p, u in sorted(_UNITS.items(), key=lambda kv: -len(kv[0]))
+                    if name.startswith(p))
+        joint = name.removeprefix("friction_")
+        if name.startswith("friction_") and joints[pm.robot.joint_names.index(joint)].kind \
+                == "prismatic":
+            unit = "N s/m"
+        lines.append(f" *   [{i:2d}] {name:<34} {unit:<10} [{lo:.6g}, {hi:.6g}]")
+    return "\n".join(lines)
+
+
 def _numbers(values) -> str:
     return ", ".join(repr(float(v)) for v in np.ravel(values))
 
@@ -234,7 +263,7 @@ def estimator_c(est: RecursiveEstimator, rows: ca.Function) -> tuple[str, str]:
     pm = est.params
     c = est.kernel_constants()
     payload = pm.names.index("payload_m") if "payload_m" in pm.names else -1
-    header = ESTIMATOR_API.format(names=", ".join(pm.names), dt=float(est.dt), m=pm.size,
+    header = ESTIMATOR_API.format(table=_table(pm), dt=float(est.dt), m=pm.size,
                                   radius=float(pm.payload_radius))
     source = _ESTIMATOR_C.format(
         n=pm.robot.n, m=pm.size, filter=_numbers(c["filter"]), Q=_numbers(c["Q"]),
