@@ -26,10 +26,10 @@ from pathlib import Path
 
 import numpy as np
 
-from timescale.adaptive import Adaptation, run_adaptive
-from timescale.planning import plan
-from timescale.scenario import adaptation_of, build, limits_of, load_scenario
-from timescale.simulation import run_config
+from timescale.planning.planner import plan
+from timescale.simulation.adaptive import Adaptation, run_adaptive
+from timescale.simulation.run import run_config
+from timescale.simulation.scenario import adaptation_of, build, limits_of, load_scenario
 
 CASES = [
     ("paper (lab2, +5 % mass)", "paper-fig5", lambda m: m.with_scaled_inertia(1.05)),
@@ -82,8 +82,8 @@ def targets() -> None:
 def sweeps() -> None:
     import pyarrow.parquet as pq
 
-    from timescale.sweep import run_sweep
-    from timescale.sweep_spec import load_sweep_spec
+    from timescale.sweeps.run import run_sweep
+    from timescale.sweeps.spec import load_sweep_spec
 
     print("\n| sweep | plants | alg3 reaches the end | alg3 more path error than alg2 | "
           "alg3 path error max (rad) | alg2 path error max (rad) | "

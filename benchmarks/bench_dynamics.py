@@ -19,7 +19,7 @@ import numpy as np
 import pinocchio as pin
 
 from timescale import load_path, load_robot, project
-from timescale.batch import BatchFunction
+from timescale.codegen.batch import BatchFunction
 
 GRID = 1000
 

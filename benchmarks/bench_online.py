@@ -33,14 +33,14 @@ import numpy as np
 import pinocchio as pin
 
 from timescale import load_path, load_robot
-from timescale.adaptive import Adaptation, run_adaptive
-from timescale.closed_loop import LoopConfig, compiled_step, initial_state, rollout
-from timescale.compile import compile_functions, native_batch
-from timescale.controllers import Gains, controller_terms
-from timescale.export_c import export_c
-from timescale.online import SecondaryLoop, bounds_reference, bounds_sx
-from timescale.planning import plan
-from timescale.reference_profile import ReferenceProfile
+from timescale.codegen.compile import compile_functions, native_batch
+from timescale.export.step import export_c
+from timescale.online.controllers import Gains, controller_terms
+from timescale.online.reference_profile import ReferenceProfile
+from timescale.online.scaling import SecondaryLoop, bounds_reference, bounds_sx
+from timescale.planning.planner import plan
+from timescale.simulation.adaptive import Adaptation, run_adaptive
+from timescale.simulation.closed_loop import LoopConfig, compiled_step, initial_state, rollout
 
 CASES = [("lab2", "paper-ellipse", 81.0, 18.0), ("ur5", "ur5-demo", 2500.0, 100.0),
          ("panda", "panda-demo", 2500.0, 100.0)]

@@ -34,13 +34,13 @@ import sys
 import time
 
 import numpy as np
+from toppra_reference import solve_toppra
 
 from timescale import load_robot, spline_path
-from timescale.constraints import Limits
-from timescale.planning import plan
-from timescale.profile import PathProfile
-from timescale.recheck import dense_check
-from timescale.toppra_reference import solve_toppra
+from timescale.planning.constraints import Limits
+from timescale.planning.planner import plan
+from timescale.planning.profile import PathProfile
+from timescale.planning.recheck import dense_check
 
 ROBOTS = {"ur5": [12.0] * 6, "panda": [10.0] * 7}
 
@@ -63,8 +63,8 @@ def first_call_seconds(robot_name: str, waypoints: int) -> float:
         "import time; t0 = time.perf_counter()\n"
         "import numpy as np\n"
         "from timescale import load_robot\n"
-        "from timescale.constraints import Limits\n"
-        "from timescale.planning import plan\n"
+        "from timescale.planning.constraints import Limits\n"
+        "from timescale.planning.planner import plan\n"
         "import sys; sys.path.insert(0, 'benchmarks')\n"
         "from bench_planner import random_path, ROBOTS\n"
         f"robot = load_robot({robot_name!r}, damping=0.0)\n"

@@ -42,9 +42,9 @@ algorithm = ["nominal", "alg1", "alg2"]
 
 SERIAL = r"""
 import sys, pathlib
-from timescale.scenario import load_scenario
-from timescale.simulation import simulate
-from timescale.sweep_spec import load_sweep_spec
+from timescale.simulation.scenario import load_scenario
+from timescale.simulation.run import simulate
+from timescale.sweeps.spec import load_sweep_spec
 spec = load_sweep_spec(sys.argv[1])
 base = pathlib.Path(load_scenario("paper-fig5").source).read_text()
 work = pathlib.Path(sys.argv[2])

@@ -24,9 +24,9 @@ import argparse
 import dataclasses
 
 from timescale import execute, load_path, load_robot, plan
-from timescale.constraints import Limits
-from timescale.scenario import build, load_scenario
-from timescale.simulation import run_config
+from timescale.planning.constraints import Limits
+from timescale.simulation.run import run_config
+from timescale.simulation.scenario import build, load_scenario
 
 ALGORITHMS = ("nominal", "alg1", "alg2")
 

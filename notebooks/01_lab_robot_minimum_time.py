@@ -12,8 +12,8 @@
 import matplotlib.pyplot as plt
 
 from timescale import load_path, load_robot, plan, project
-from timescale.collocation import cross_check, plan_collocation
-from timescale.plotting import plot_plan
+from timescale.app.plotting import plot_plan
+from timescale.planning.collocation import cross_check, plan_collocation
 
 ROBOT, PATH = "lab2", "paper-ellipse"
 robot, path = load_robot(ROBOT), load_path(PATH)

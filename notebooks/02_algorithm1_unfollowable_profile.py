@@ -13,10 +13,10 @@ import dataclasses
 import matplotlib.pyplot as plt
 import numpy as np
 
-from timescale.online import SecondaryLoop
-from timescale.plotting import plot_run
-from timescale.scenario import build, load_scenario
-from timescale.simulation import run_config, simulate
+from timescale.app.plotting import plot_run
+from timescale.online.scaling import SecondaryLoop
+from timescale.simulation.run import run_config, simulate
+from timescale.simulation.scenario import build, load_scenario
 
 result = simulate("paper-fig2")
 print({k: round(v, 6) if isinstance(v, float) else v for k, v in result.summary().items()})

@@ -18,9 +18,9 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pyarrow.parquet as pq
 
-from timescale.sweep import run_sweep
-from timescale.sweep_report import SUMMARY_HEAD, format_table, summary_rows
-from timescale.sweep_spec import load_sweep_spec
+from timescale.sweeps.report import SUMMARY_HEAD, format_table, summary_rows
+from timescale.sweeps.run import run_sweep
+from timescale.sweeps.spec import load_sweep_spec
 
 spec = load_sweep_spec("paper-mass")
 out = Path(tempfile.mkdtemp()) / "paper-mass"

@@ -11,7 +11,7 @@
 import numpy as np
 
 from timescale import Limits, execute, load_path, load_robot, plan
-from timescale.plotting import plot_plan, plot_run
+from timescale.app.plotting import plot_plan, plot_run
 
 robot = load_robot("ur5", damping=0.0)
 path = load_path("ur5-demo")
@@ -23,7 +23,10 @@ plot_plan(ours)
 
 # %%
 try:
-    from timescale.toppra_reference import solve_toppra
+    import sys
+
+    sys.path.insert(0, "../benchmarks")  # the toppra comparison lives with the benchmarks
+    from toppra_reference import solve_toppra
 
     for N in (100, 1000):
         theirs = solve_toppra(robot, path, limits, grid=N)

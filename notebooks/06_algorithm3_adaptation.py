@@ -2,7 +2,7 @@
 # # 6. Beyond the paper: Algorithm 3 learns the robot it drives
 #
 # Algorithm 2 keeps a wrong model on the path by slowing down; it never learns.
-# Algorithm 3 (`timescale.adaptive`) does, every 50 ms: it estimates the model error
+# Algorithm 3 (`timescale.simulation.adaptive`) does, every 50 ms: it estimates the model error
 # from the measured motion and the commanded torque (recursive least squares), adopts
 # the estimate in the computed-torque controller, and re-plans the rest of the path
 # from where the reference is, with the estimated model; Algorithm 2 stays under it.
@@ -13,8 +13,8 @@
 import numpy as np
 
 from timescale import load_path, plan, simulate
-from timescale.plotting import plot_adaptation
-from timescale.scenario import build, load_scenario
+from timescale.app.plotting import plot_adaptation
+from timescale.simulation.scenario import build, load_scenario
 
 alg2 = simulate("paper-fig5")                 # Algorithm 2 (the paper's Figure 5)
 alg3 = simulate("paper-alg3")                 # the same plant, Algorithm 3

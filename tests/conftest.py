@@ -4,9 +4,14 @@ so every run exercises code generation and compilation from scratch."""
 from __future__ import annotations
 
 import os
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
+
+# the toppra comparison lives with the benchmarks (not part of the package)
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 
 
 @pytest.fixture(scope="session", autouse=True)

@@ -1,4 +1,4 @@
-"""Algorithm 3 (timescale.adaptive): its parts against independent computations, the
+"""Algorithm 3 (timescale.simulation.adaptive): its parts against independent computations, the
 generated-C loop against its plain-Python twin, and the issue's targets read from the
 executed motion itself (the robot's q(t), not the loop's own metrics)."""
 
@@ -18,7 +18,7 @@ PAPER_MIN_TIME = 3.130
 
 def _brute_path_error(path, q: np.ndarray, points: int = 5001) -> np.ndarray:
     """Euclidean distance from each q to the path, by brute force: to every segment of
-    the polyline through ``points`` samples of f (independent of timescale.metrics; the
+    the polyline through ``points`` samples of f (independent of timescale.simulation.metrics; the
     chord's sag, h^2 |f''| / 8 with h the sample spacing, bounds its error: < 1e-6 here)."""
     s = np.linspace(path.s0, path.sf, points)
     f = path(s)[0]
@@ -41,14 +41,14 @@ def _arrival(path, rec, tol: float = 1e-3) -> float | None:
 
 
 def _case(scenario: str, plant):
-    from timescale.scenario import build, load_scenario
+    from timescale.simulation.scenario import build, load_scenario
 
     cfg, plan = build(load_scenario(scenario), "alg2")
     return dataclasses.replace(cfg, plant=plant(cfg.model)), plan
 
 
 def test_inertial_parameters_invert_dynamic_parameters():
-    from timescale.regressor import dynamic_parameters, inertial_parameters
+    from timescale.robot.regressor import dynamic_parameters, inertial_parameters
 
     for name in ("lab2", "ur5", "panda"):
         tree = load_robot(name).with_payload(2.0, [0.01, 0.05, -0.02]).tree
@@ -60,10 +60,10 @@ def test_feed_in_pieces_equals_run_on_the_record():
     """The on-line estimator, fed a record in uneven pieces, gives exactly the off-line
     estimates (central differences, same filters and hold-offs) but for the last sample,
     which it has not processed yet."""
-    from timescale.estimation import ParameterMap, RecursiveEstimator
+    from timescale.online.estimation import ParameterMap, RecursiveEstimator
 
     cfg, _ = _case("ur5-payload", lambda m: m.with_payload(3.0, [0, 0.05, 0]))
-    from timescale.closed_loop import rollout
+    from timescale.simulation.closed_loop import rollout
 
     rec = rollout(cfg, 600)
     n = cfg.n
@@ -82,7 +82,7 @@ def test_feed_in_pieces_equals_run_on_the_record():
 def test_model_as_data_equals_the_compiled_in_model():
     """The step reading its controller model as data, at the model's own values, runs the
     same loop as the step with the model compiled in (1e-10)."""
-    from timescale.closed_loop import model_parameters, rollout
+    from timescale.simulation.closed_loop import model_parameters, rollout
 
     cfg, _ = _case("paper-fig5", lambda m: m.with_scaled_inertia(1.05))
     data = dataclasses.replace(cfg, model_parameters=model_parameters(cfg.model))
@@ -95,8 +95,8 @@ def test_replan_from_a_state_on_the_plan_keeps_its_remaining_time():
     """Re-planned from (s, s'_n(s)) with the model's own parameters and no headroom, the
     rest of the path takes what the plan's profile takes from s (within 2e-4 relative:
     the sweeps on the plan's grid, without its certification between the nodes)."""
-    from timescale.adaptive import Replanner
-    from timescale.closed_loop import model_parameters
+    from timescale.simulation.adaptive import Replanner
+    from timescale.simulation.closed_loop import model_parameters
 
     cfg, plan = _case("paper-fig5", lambda m: m)
     rp = Replanner(plan.constraints, plan.grid, 1.0)
@@ -114,7 +114,7 @@ def test_replan_from_a_state_on_the_plan_keeps_its_remaining_time():
 def test_alg3_generated_c_equals_its_python_twin():
     """The same Algorithm 3 run (estimates, re-plans and all) with the generated-C step and
     with the plain-Python step: equal to 1e-10 over 0.6 s (six re-plans)."""
-    from timescale.adaptive import Adaptation, run_adaptive
+    from timescale.simulation.adaptive import Adaptation, run_adaptive
 
     cfg, plan = _case("paper-fig5", lambda m: m.with_scaled_inertia(1.2))
     ad = Adaptation(period=0.1)
@@ -127,8 +127,8 @@ def test_alg3_generated_c_equals_its_python_twin():
 
 
 def _alg2_and_alg3(scenario, plant, adaptation, duration):
-    from timescale.adaptive import run_adaptive
-    from timescale.simulation import run_config
+    from timescale.simulation.adaptive import run_adaptive
+    from timescale.simulation.run import run_config
 
     cfg, plan = _case(scenario, plant)
     rec2, m2 = run_config(cfg, duration)
@@ -140,7 +140,7 @@ def test_paper_case_alg3_at_the_minimum_time_on_the_path():
     """Paper case (lab2, +5 % mass, paper gains): the robot within 1e-3 of f(sf) at <= 1.02 x
     3.130 s and max path error <= 2e-3 (issue 13; measured 1.0022x and 2.5e-5, against
     Algorithm 2's 1.086x and 9.2e-3), read from the executed q(t)."""
-    from timescale.adaptive import Adaptation
+    from timescale.simulation.adaptive import Adaptation
 
     cfg, (rec2, m2), (rec3, m3, log) = _alg2_and_alg3(
         "paper-fig5", lambda m: m.with_scaled_inertia(1.05), Adaptation(), 8.0)
@@ -161,7 +161,7 @@ def test_paper_case_alg3_at_the_minimum_time_on_the_path():
 def test_ur5_payload_alg3(kg, bound):
     """ur5 + 5 kg payload (README gains): max path error <= 0.02 rad (measured 0.017; Algorithm
     2: 0.13 and it comes to rest 15 mrad off the end); + 8 kg: it arrives (issue 13)."""
-    from timescale.adaptive import Adaptation
+    from timescale.simulation.adaptive import Adaptation
 
     cfg, (rec2, m2), (rec3, m3, log) = _alg2_and_alg3(
         "ur5-payload", lambda m: m.with_payload(kg, [0, 0.05, 0]),
@@ -177,7 +177,7 @@ def test_ur5_payload_alg3(kg, bound):
 def test_lab2_half_again_heavier_alg3_follows_and_does_not_stall():
     """lab2 x1.5 mass: path error <= 5e-3 and no stall (issue 13; measured 1.3e-3 and
     1.003x the plant's minimum time; Algorithm 2: 0.126 and 1.20x)."""
-    from timescale.adaptive import Adaptation
+    from timescale.simulation.adaptive import Adaptation
 
     cfg, (rec2, m2), (rec3, m3, log) = _alg2_and_alg3(
         "paper-fig5", lambda m: m.with_scaled_inertia(1.5), Adaptation(), 10.0)
@@ -190,14 +190,14 @@ def test_lab2_half_again_heavier_alg3_follows_and_does_not_stall():
     ({"period": 0.0}, "period"), ({"headroom": 1.2}, "headroom"),
     ({"payload_max": -1.0}, "payload_max"), ({"noise_std": float("nan")}, "noise_std")])
 def test_bad_adaptation_settings_are_named(bad, match):
-    from timescale.adaptive import Adaptation
+    from timescale.simulation.adaptive import Adaptation
 
     with pytest.raises(TimescaleError, match=match):
         Adaptation(**bad)
 
 
 def test_alg3_needs_algorithm_2_and_computed_torque():
-    from timescale.adaptive import Adaptation, run_adaptive
+    from timescale.simulation.adaptive import Adaptation, run_adaptive
 
     cfg, plan = _case("paper-fig5", lambda m: m)
     for change, match in (({"controller": "feedforward-pd"}, "computed-torque"),
@@ -214,8 +214,8 @@ def test_over_the_example_sweeps_alg3_beats_alg2_at_the_plants_minimum_time():
     the same plant, and within 1.05x of the plant's own minimum time.  Measured over the
     whole specs (timescale sweep paper-mass / ur5-payload): 36 and 60 plants, none worse,
     at most 1.006x and 1.006x."""
-    from timescale.sweep_run import run_batch
-    from timescale.sweep_spec import load_sweep_spec
+    from timescale.sweeps.case import run_batch
+    from timescale.sweeps.spec import load_sweep_spec
 
     for name, pick in (("paper-mass", lambda c: round(c["inertia_scale"], 6) in
                         (0.8, 1.2, 1.5)),

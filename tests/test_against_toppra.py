@@ -8,11 +8,11 @@ not above it: both enforce the same limits, ours exactly).
 from __future__ import annotations
 
 import pytest
+from toppra_reference import solve_toppra
 
 from timescale import load_path, load_robot
-from timescale.constraints import Limits
-from timescale.planning import plan
-from timescale.toppra_reference import solve_toppra
+from timescale.planning.constraints import Limits
+from timescale.planning.planner import plan
 
 pytest.importorskip("toppra")
 

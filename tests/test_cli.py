@@ -102,7 +102,7 @@ def test_plan_infeasible_exits_3(args, message):
 def test_failures_that_are_not_bad_input(monkeypatch, capsys):
     """A solver that fails on valid input exits 1, as does a bug (any other exception),
     each on one line with a hint; neither is reported as bad input."""
-    from timescale import cli
+    from timescale.app import cli
     from timescale.errors import SolverError
 
     def solver_fails(args):
@@ -195,7 +195,7 @@ def test_paper_unwritable_output(tmp_path):
 def test_help_imports_no_heavy_library():
     """``timescale --help`` stays fast: the CLI imports CasADi, Pinocchio and matplotlib
     only inside the subcommands."""
-    code = ("import sys, timescale.cli as c\n"
+    code = ("import sys, timescale.app.cli as c\n"
             "try:\n    c.main(['--help'])\nexcept SystemExit:\n    pass\n"
             "heavy = [m for m in ('casadi', 'pinocchio', 'matplotlib') if m in sys.modules]\n"
             "print('HEAVY:' + ','.join(heavy))")
@@ -267,9 +267,10 @@ def test_help_examples_name_what_exists():
     scenarios and sweep specs it names are built in (no waypoints.csv that is not there)."""
     import shlex
 
-    from timescale import cli, path_names, robot_names
-    from timescale.scenario import scenario_names
-    from timescale.sweep_spec import sweep_names
+    from timescale import path_names, robot_names
+    from timescale.app import cli
+    from timescale.simulation.scenario import scenario_names
+    from timescale.sweeps.spec import sweep_names
 
     parser = cli._parser()
     texts = [parser.epilog] + [p.epilog or "" for p in

@@ -11,8 +11,8 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from timescale import compile as tc
-from timescale.batch import BatchFunction
+from timescale.codegen import compile as tc
+from timescale.codegen.batch import BatchFunction
 
 
 def _test_function(tag: str) -> ca.Function:
@@ -40,7 +40,7 @@ def test_compiled_matches_vm(tmp_path, rng):
 
 SCRIPT = textwrap.dedent("""
     import casadi as ca, json, sys
-    from timescale import compile as tc
+    from timescale.codegen import compile as tc
     x = ca.SX.sym("x", 3); y = ca.SX.sym("y")
     fn = ca.Function("f_cache", [x, y], [ca.sin(x) * y + x[0] ** 3], ["x", "y"], ["a"])
     out = tc.compile_function(fn, directory=sys.argv[1])
@@ -157,8 +157,8 @@ def test_plan_and_simulate_without_a_c_compiler(tmp_path):
     the compiled code (to round-off: the VM and the C code round differently)."""
     import json
 
-    from timescale.scenario import load_scenario
-    from timescale.simulation import simulate
+    from timescale.simulation.run import simulate
+    from timescale.simulation.scenario import load_scenario
 
     env = dict(os.environ, CC=str(tmp_path / "no-such-cc"),
                TIMESCALE_CACHE_DIR=str(tmp_path / "cache"))

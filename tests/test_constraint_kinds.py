@@ -14,9 +14,9 @@ import pinocchio as pin
 import pytest
 
 from timescale import TimescaleError, load_path, load_robot
-from timescale.cli import main
-from timescale.constraint_kinds import Constraint, Motion, RowBlock, ToolSpeed
-from timescale.planning import plan
+from timescale.app.cli import main
+from timescale.planning.constraint_kinds import Constraint, Motion, RowBlock, ToolSpeed
+from timescale.planning.planner import plan
 
 DT = 1e-4
 

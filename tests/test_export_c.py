@@ -13,10 +13,10 @@ import numpy as np
 import pytest
 
 from timescale import load_path, load_robot, plan
-from timescale.closed_loop import reference_run
-from timescale.controllers import Gains
-from timescale.export_c import config_from_file, export_c
-from timescale.online import SecondaryLoop
+from timescale.export.step import config_from_file, export_c
+from timescale.online.controllers import Gains
+from timescale.online.scaling import SecondaryLoop
+from timescale.simulation.closed_loop import reference_run
 
 DRIVER = Path(__file__).parent / "c" / "export_driver.c"
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="no C compiler")
@@ -89,7 +89,7 @@ def test_exported_model_as_data_takes_an_estimate(tmp_path):
     """``export-c --algorithm alg3``: the exported step reads its controller model as data;
     ``ts_set_model`` with a 5 %-heavier model's parameters gives the Python loop run with
     that model (1e-10), and refuses a massless link or a NaN (returns -1)."""
-    from timescale.closed_loop import model_parameters
+    from timescale.simulation.closed_loop import model_parameters
 
     robot = load_robot("lab2")
     p = plan(robot, load_path("paper-ellipse"))
@@ -135,8 +135,8 @@ def test_set_profile_hands_a_new_plan_to_the_running_step(exported, tmp_path):
     """ts_set_profile at a sample: from there the C step follows the new profile exactly as
     the Python loop does when its profile is swapped at that sample (1e-10); a profile
     that does not end at sf, or has a negative s'^2, is refused (-1) and changes nothing."""
-    from timescale.constraints import Limits
-    from timescale.reference_profile import ReferenceProfile
+    from timescale.online.reference_profile import ReferenceProfile
+    from timescale.planning.constraints import Limits
 
     cfg, p, exe = exported
     folder = Path(exe).parent

@@ -13,12 +13,12 @@ import numpy as np
 import pytest
 
 from timescale import execute, load_path, load_robot, plan
-from timescale.adaptive import Adaptation
-from timescale.closed_loop import model_parameters
-from timescale.controllers import Gains
-from timescale.export_c import config_from_file, export_c
-from timescale.online import SecondaryLoop
-from timescale.regressor import inertial_parameters
+from timescale.export.step import config_from_file, export_c
+from timescale.online.controllers import Gains
+from timescale.online.scaling import SecondaryLoop
+from timescale.robot.regressor import inertial_parameters
+from timescale.simulation.adaptive import Adaptation
+from timescale.simulation.closed_loop import model_parameters
 
 DRIVER = Path(__file__).parent / "c" / "estimator_driver.c"
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="no C compiler")

@@ -31,7 +31,7 @@ import pinocchio as pin
 import pytest
 
 from timescale import load_robot
-from timescale.cli import main
+from timescale.app.cli import main
 
 DT = 1e-4
 

@@ -14,11 +14,11 @@ import numpy as np
 import pytest
 
 from timescale import load_path, load_robot, plan
-from timescale.closed_loop import LoopConfig, disturbance_inputs, reference_run, rollout
-from timescale.controllers import Gains
-from timescale.online import SecondaryLoop
-from timescale.scenario import build, load_scenario
-from timescale.simulation import run_config
+from timescale.online.controllers import Gains
+from timescale.online.scaling import SecondaryLoop
+from timescale.simulation.closed_loop import LoopConfig, disturbance_inputs, reference_run, rollout
+from timescale.simulation.run import run_config
+from timescale.simulation.scenario import build, load_scenario
 
 
 @cache
@@ -142,7 +142,7 @@ def test_delay_scenario_gains_stable_under_delay():
 def test_payload_switch_happens_where_asked():
     """Exact model up to s = 0.5, a 2 kg payload after: the path error is the exact
     model's (4e-8 measured) before, and the payload's (0.085) after."""
-    from timescale.metrics import path_error
+    from timescale.simulation.metrics import path_error
 
     cfg = FAULTS["a 2 kg payload picked up at s = 0.5 (ur5)"][0]()
     rec, _ = run_config(cfg, 10.0)

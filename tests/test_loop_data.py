@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from timescale import execute, load_path, load_robot, plan, spline_path
-from timescale.compile import stats
-from timescale.loop_data import ProfileData, SplineData, capacity, spline_of
+from timescale.codegen.compile import stats
+from timescale.simulation.loop_data import ProfileData, SplineData, capacity, spline_of
 
 
 @pytest.fixture(scope="module")
@@ -84,11 +84,11 @@ def test_a_cached_step_loads_without_its_graph_and_is_keyed_by_content():
     import subprocess
     import sys
 
-    from timescale.closed_loop import _recipe
-    from timescale.scenario import build, load_scenario
+    from timescale.simulation.closed_loop import _recipe
+    from timescale.simulation.scenario import build, load_scenario
 
-    script = ("import sys\nfrom timescale import closed_loop\n"
-              "from timescale.simulation import simulate\n"
+    script = ("import sys\nfrom timescale.simulation import closed_loop\n"
+              "from timescale.simulation.run import simulate\n"
               "if sys.argv[1] == 'load':\n"
               "    def refuse(cfg):\n        raise AssertionError('built the step graph')\n"
               "    closed_loop.build_step = refuse\n"

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from timescale import load_path
-from timescale.metrics import path_error
+from timescale.simulation.metrics import path_error
 
 
 def _brute_force(path, q: np.ndarray, samples: int = 100_001) -> np.ndarray:

@@ -9,13 +9,13 @@ import numpy as np
 import pytest
 
 from timescale import load_path, load_robot
-from timescale.closed_loop import LoopConfig, reference_run, rollout
-from timescale.controllers import Gains
-from timescale.online import SecondaryLoop, bounds_reference
-from timescale.planning import plan
-from timescale.reference_profile import ReferenceProfile
-from timescale.scenario import ScenarioError, build, load_scenario
-from timescale.simulation import run_config, simulate
+from timescale.online.controllers import Gains
+from timescale.online.reference_profile import ReferenceProfile
+from timescale.online.scaling import SecondaryLoop, bounds_reference
+from timescale.planning.planner import plan
+from timescale.simulation.closed_loop import LoopConfig, reference_run, rollout
+from timescale.simulation.run import run_config, simulate
+from timescale.simulation.scenario import ScenarioError, build, load_scenario
 from timescale.tolerances import END_REST_SPEED, END_TOLERANCE_Q
 
 
@@ -94,7 +94,7 @@ def test_run_invariants(name):
 def test_perfect_model_reproduces_the_nominal_trajectory():
     """No model error and 10 % torque headroom: gamma stays 1, the plan's time holds."""
     robot, path = load_robot("lab2"), load_path("paper-ellipse")
-    from timescale.constraints import Limits
+    from timescale.planning.constraints import Limits
 
     p = plan(robot, path, Limits(torque_scale=0.9))
     cfg = LoopConfig(robot, robot, path, ReferenceProfile.from_trajectory(p.trajectory),

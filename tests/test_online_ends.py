@@ -17,11 +17,11 @@ import numpy as np
 import pytest
 
 from timescale import load_path, load_robot, plan, spline_path
-from timescale.closed_loop import LoopConfig, rollout
-from timescale.controllers import Gains
-from timescale.metrics import path_error
-from timescale.online import SecondaryLoop
-from timescale.simulation import execute
+from timescale.online.controllers import Gains
+from timescale.online.scaling import SecondaryLoop
+from timescale.simulation.closed_loop import LoopConfig, rollout
+from timescale.simulation.metrics import path_error
+from timescale.simulation.run import execute
 
 CASES = {
     # robot, path, computed-torque gains (kp 1/s^2, kv 1/s)
@@ -101,7 +101,7 @@ def test_plan_with_headroom_executes_at_the_minimum_time(name):
     arrives within 1 % of the full-limit plan's time (measured +0.28 % lab2, +0.24 % ur5,
     +0.10 % panda, against +0.61 / +0.003 / +1.03 % for the full-limit plan itself) and
     the robot stays on the path (measured <= 4e-7, against 2.9e-3 / 3e-7 / 1.4e-2)."""
-    from timescale.constraints import Limits
+    from timescale.planning.constraints import Limits
 
     robot, path, full, (kp, kv) = _planned(name)
     p = plan(robot, path, Limits(torque_scale=0.995))
@@ -149,8 +149,8 @@ def test_reference_at_rest_next_to_the_end_arrives():
     END_SNAP_Q of f(sf) is put on sf: the run reaches the end."""
     import dataclasses
 
-    from timescale.scenario import build, load_scenario
-    from timescale.simulation import run_config
+    from timescale.simulation.run import run_config
+    from timescale.simulation.scenario import build, load_scenario
     from timescale.tolerances import END_SNAP_Q
 
     cfg, _ = build(load_scenario("paper-fig5"))

@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 
 from timescale import load_path, load_robot, plan
-from timescale.closed_loop import LoopConfig, reference_run, rollout
-from timescale.compile import stats
-from timescale.controllers import Gains
-from timescale.online import SecondaryLoop
-from timescale.simulation import run_config
+from timescale.codegen.compile import stats
+from timescale.online.controllers import Gains
+from timescale.online.scaling import SecondaryLoop
+from timescale.simulation.closed_loop import LoopConfig, reference_run, rollout
+from timescale.simulation.run import run_config
 
 
 def _variation(robot, rng):

@@ -11,13 +11,13 @@ import numpy as np
 import pytest
 
 from timescale import load_path, load_robot, project
-from timescale.collocation import cross_check, plan_collocation
-from timescale.constraints import Limits, PathConstraints
 from timescale.errors import TimescaleError
-from timescale.paths import Path
-from timescale.phase_plane import InfeasiblePathError, plan_phase_plane
-from timescale.planning import plan
-from timescale.recheck import dense_check
+from timescale.path.paths import Path
+from timescale.planning.collocation import cross_check, plan_collocation
+from timescale.planning.constraints import Limits, PathConstraints
+from timescale.planning.phase_plane import InfeasiblePathError, plan_phase_plane
+from timescale.planning.planner import plan
+from timescale.planning.recheck import dense_check
 
 DENSE = 1 + 1e-6  # the phase-plane result must hold every limit to this, between nodes too
 
@@ -197,7 +197,7 @@ def test_cross_check_report():
 @pytest.mark.parametrize("case", ["lab2", "planar2", "panda"])
 def test_mvc_generated_c_equals_numpy(case):
     """The maximum velocity curve in generated C against its numpy twin (same formulas)."""
-    from timescale.phase_plane import max_velocity_curve, max_velocity_curve_c
+    from timescale.planning.phase_plane import max_velocity_curve, max_velocity_curve_c
 
     name, options, path_name, limits = CASES[case]
     c = PathConstraints(project(load_robot(name, **options), load_path(path_name)), limits)
@@ -267,7 +267,7 @@ def test_end_speed_exactly_on_the_limit_curve(which):
     velocity limit curve: both planners solve it (collocation used to report
     Infeasible_Problem_Detected), and agree on the time."""
     from timescale.data import models_dir
-    from timescale.paths import read_waypoints_csv, spline_path
+    from timescale.path.paths import read_waypoints_csv, spline_path
 
     robot = load_robot("ur5")
     path = spline_path(read_waypoints_csv(models_dir() / "paths" / "ur5-demo.csv"),
@@ -292,7 +292,7 @@ def test_parabola_peak_bound_used_to_skip_groups(equal):
     """Certification skips the parabola through a group of points whose highest value plus
     ``_PEAK_BOUND`` times their spread stays under 1: hold the bound to the parabolas
     themselves, evaluated densely on each interval (independent of ``_parabola_peaks``)."""
-    from timescale.admissibility import _PEAK_BOUND, EXTRA_TAU
+    from timescale.planning.admissibility import _PEAK_BOUND, EXTRA_TAU
 
     tau = np.linspace(0.0, 1.0, 9) if equal else EXTRA_TAU
     rng = np.random.default_rng(7)
@@ -332,7 +332,8 @@ def test_certification_kernel_equals_its_numpy_twin(monkeypatch):
     """The certification's C kernel (certify_kernel.c) and the numpy code it stands in for
     (run where there is no C compiler) give the same plan, bit for bit: a ur5 spline with
     torque, velocity and acceleration limits, whose rounds refine and back off."""
-    from timescale import admissibility, spline_path
+    from timescale import spline_path
+    from timescale.planning import admissibility
 
     robot = load_robot("ur5", damping=0.0)
     rng = np.random.default_rng(3)
@@ -380,7 +381,8 @@ def test_sweep_kernel_equals_the_generated_step(monkeypatch):
     give the same sweeps - every step of every round of two plans (a ur5 with friction, so
     that the viscous term and the stiff steps near zero-inertia points are exercised) to
     1e-13 relative, the same stiff flags - and the same plan."""
-    from timescale import phase_plane, spline_path
+    from timescale import spline_path
+    from timescale.planning import phase_plane
 
     robot = load_robot("ur5", damping=2.0)
     rng = np.random.default_rng(4)
@@ -416,7 +418,8 @@ def test_assembly_kernel_equals_its_numpy_twin(monkeypatch):
     (slides on the velocity curve), a panda with acceleration limits - with every kind of
     cell exercised (crossings into and out of the MVC, stiff and degenerate cells), and
     the same plans."""
-    from timescale import assembly, spline_path
+    from timescale import spline_path
+    from timescale.planning import assembly
 
     assert assembly._kernel() is not None
     rng = np.random.default_rng(8)

@@ -6,7 +6,7 @@ URDF velocity limits; + random acceleration limits), a torque scale in [0.3, 2],
 free or given end speeds (a natural spline, where ``f' != 0`` at the ends) and a grid
 (100 or 1000 cells), and checks what holds for every plan:
 
-* no exception but :class:`~timescale.phase_plane.InfeasiblePathError` (a correct "no
+* no exception but :class:`~timescale.planning.phase_plane.InfeasiblePathError` (a correct "no
   plan exists") and :class:`~timescale.errors.PathError` for a spline that leaves the
   joint limits between its waypoints - a refusal of a feasible path
   (``NotAdmissibleError``) fails the test; no NaN anywhere;
@@ -44,10 +44,10 @@ from hypothesis import HealthCheck, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
 from timescale import TimescaleError, load_robot, spline_path
-from timescale.constraints import Limits
 from timescale.errors import PathError
-from timescale.phase_plane import InfeasiblePathError
-from timescale.planning import plan
+from timescale.planning.constraints import Limits
+from timescale.planning.phase_plane import InfeasiblePathError
+from timescale.planning.planner import plan
 from timescale.projection import project
 
 settings.register_profile("ci", max_examples=18, deadline=None, derandomize=True,
@@ -142,7 +142,7 @@ def _toppra_optimum(case: Case, dynamics) -> float:
     1/N regime, e.g. a spline with two close waypoints, the first pair alone lands above
     the optimum: planar2, 0.71456 s, while toppra itself still reads 0.71420 s at
     N = 16000 and the optimum is about 0.71400 s.)"""
-    from timescale.toppra_reference import solve_toppra
+    from toppra_reference import solve_toppra
 
     robot, path = dynamics.robot, dynamics.path
     limits = case.plan_limits()

@@ -17,11 +17,11 @@ import pytest
 
 from timescale import load_path, plan
 from timescale.progress import Progress
-from timescale.scenario import load_scenario
-from timescale.simulation import simulate
-from timescale.sweep import SweepError, read_results, run_sweep
-from timescale.sweep_report import plot_axes, summary_rows
-from timescale.sweep_spec import load_sweep_spec
+from timescale.simulation.run import simulate
+from timescale.simulation.scenario import load_scenario
+from timescale.sweeps.report import plot_axes, summary_rows
+from timescale.sweeps.run import SweepError, read_results, run_sweep
+from timescale.sweeps.spec import load_sweep_spec
 
 SPEC = """
 name = "small"
@@ -76,7 +76,7 @@ def test_results_equal_independent_runs(tmp_path, client):
                                                             abs=1e-12)
         assert r["end_reason"] == m["end_reason"]
         plant = load_scenario(file)
-        from timescale.scenario import build
+        from timescale.simulation.scenario import build
 
         true_plant = build(plant)[0].plant
         own = plan(true_plant, load_path("paper-ellipse")).traversal_time
@@ -254,7 +254,7 @@ def test_unknown_base_scenario_and_spec(tmp_path):
 
 
 def test_shipped_specs_are_valid():
-    from timescale.sweep_spec import sweep_names
+    from timescale.sweeps.spec import sweep_names
 
     assert sweep_names() == ["paper-mass", "ur5-payload"]
     paper = load_sweep_spec("paper-mass")
@@ -317,8 +317,8 @@ def test_sweep_time_is_the_certified_plans_within_1e4(mass):
     nodes) against plan() on ur5 with a payload: never slower, within 1e-4 relative
     (measured 2.6e-5 / 5.4e-5)."""
     from timescale import load_robot
-    from timescale.constraints import Limits, PathConstraints
-    from timescale.phase_plane import sweep_time
+    from timescale.planning.constraints import Limits, PathConstraints
+    from timescale.planning.phase_plane import sweep_time
     from timescale.projection import project
 
     robot = load_robot("ur5", damping=0.5)

@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from timescale import TimescaleError, load_path, load_robot
-from timescale.planning import plan
-from timescale.trajectory import NominalTrajectory
+from timescale.planning.planner import plan
+from timescale.planning.trajectory import NominalTrajectory
 
 
 @pytest.fixture(scope="module")

@@ -23,19 +23,19 @@ after it: planners, the on-line scaler and the generated C read it.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path as FilePath
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
 from .errors import TimescaleError
-from .paths import Path
-from .robot import Robot
+from .path.paths import JointPath
+from .robot.model import Robot
 
 
 @dataclass(frozen=True)
 class PathSample:
-    """Path and projected dynamics on a grid of N values of ``s``.
+    """JointPath and projected dynamics on a grid of N values of ``s``.
 
     ``q, dq, ddq``: ``f, f', f''`` (N, n).  ``a1..a4``: coefficients of eq. (2)
     (N, n), in torque units per (1/s^2, 1/s^2, 1/s, 1) of ``s''``, ``s'^2``, ``s'``, 1.
@@ -79,8 +79,8 @@ class ProjectedDynamics:
             (Algorithm 3's re-plans).
     """
 
-    def __init__(self, robot: Robot, path: Path, *, compiled: bool = True,
-                 cache_dir: str | FilePath | None = None, parametric: bool = False,
+    def __init__(self, robot: Robot, path: JointPath, *, compiled: bool = True,
+                 cache_dir: str | Path | None = None, parametric: bool = False,
                  parameters: tuple[np.ndarray, np.ndarray] | None = None) -> None:
         if parameters is not None and not parametric:
             raise TimescaleError("ProjectedDynamics: parameters need parametric=True")
@@ -116,7 +116,7 @@ class ProjectedDynamics:
         return tuple(self.robot.projection_function()(f, fd, fdd))
 
     def sample(self, s: np.ndarray | float) -> PathSample:
-        """Path and coefficients at the values ``s`` (N,), in one batched call."""
+        """JointPath and coefficients at the values ``s`` (N,), in one batched call."""
         s = np.atleast_1d(np.asarray(s, dtype=float)).reshape(-1)
         if s.size == 0:
             raise TimescaleError("sample needs at least one value of s")
@@ -130,8 +130,8 @@ class ProjectedDynamics:
                                            for a in (a1, a2, a3, a4)))
 
 
-def project(robot: Robot, path: Path, *, compiled: bool = True,
-            cache_dir: str | FilePath | None = None, parametric: bool = False
+def project(robot: Robot, path: JointPath, *, compiled: bool = True,
+            cache_dir: str | Path | None = None, parametric: bool = False
             ) -> ProjectedDynamics:
     """Project ``robot``'s dynamics onto ``path``: the :class:`ProjectedDynamics` of eq. (2)."""
     return ProjectedDynamics(robot, path, compiled=compiled, cache_dir=cache_dir,

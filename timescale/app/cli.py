@@ -1,0 +1,574 @@
+"""The ``timescale`` command line.
+
+Subcommands import CasADi and Pinocchio only when they run, so ``timescale
+--help`` stays fast.  A failure prints one line on stderr, ``error: ...; hint: ...``
+(the traceback too with ``--debug``), and exits with 2 for bad input, 3 when no
+trajectory satisfies the limits, 1 when a solver, the compiler or timescale itself
+failed (:mod:`timescale.errors`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+
+EPILOG = """examples:
+  timescale paper --out paper-results
+  timescale robots
+  timescale plan --robot lab2 --path paper-ellipse --plot figure3.png
+  timescale plan --robot ur5 --path ur5-demo --acceleration-limits 8,8,8,10,10,10 --json -
+  timescale plan --robot panda --path panda-demo --out nominal.csv --dt 0.002
+  timescale project --robot lab2 --path paper-ellipse --grid 9
+  timescale sweep paper-mass --workers 2
+"""
+
+PLAN_EPILOG = """examples:
+  timescale plan --robot lab2 --path paper-ellipse --plot figure3.png
+  timescale plan --robot ur5 --path ur5-demo --method collocation --grid 400 --json -
+  timescale plan --robot panda --path panda-demo --torque-scale 0.5 --out plan.npz
+
+ROBOT is a built-in name (timescale robots) or a URDF file; PATH is a built-in
+name (paper-ellipse, ur5-demo, panda-demo) or a CSV of joint-space waypoints
+(one row a waypoint), splined on s in [0, 1] with zero path derivative at both
+ends.  Limits: the robot's torque limits times --torque-scale; the URDF joint
+velocity limits unless --no-velocity-limits; acceleration limits only if given.
+Every plan is re-checked densely through Pinocchio (max_torque_ratio)."""
+
+
+SWEEP_EPILOG = """examples:
+  timescale sweep paper-mass --workers 2
+  timescale sweep ur5-payload --out ur5-sweep
+  timescale sweep paper-mass --out paper-sweep --resume
+  timescale sweep ur5-payload --scheduler tcp://10.0.0.5:8786
+
+SPEC is a shipped spec name (paper-mass, ur5-payload: models/sweeps/) or a TOML
+file.  A real cluster: 'dask scheduler' on one machine, 'dask worker
+tcp://HOST:8786' on each machine (timescale installed there), then
+--scheduler tcp://HOST:8786."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse, with its errors as one ``error:`` line like every other bad input."""
+
+    def error(self, message: str):  # noqa: D102 - argparse's hook
+        hint = ""
+        if "expected one argument" in message:
+            hint = " (a value that starts with '-' goes after '=', e.g. --option=-1,1)"
+        self.exit(2, f"error: {message}{hint}; hint: see 'timescale {self.prog.split()[-1]} "
+                  "--help'\n" if " " in self.prog else
+                  f"error: {message}{hint}; hint: see 'timescale --help'\n")
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = _Parser(
+        prog="timescale",
+        description="Torque-limited path following by on-line trajectory time scaling "
+                    "(Dahl & Nielsen): robot dynamics projected onto a path, compiled to C.",
+        epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--debug", action="store_true",
+                   help="on an error, print the traceback as well")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+    pa = sub.add_parser(
+        "paper", help="reproduce the paper's case end to end (figures, summary table)",
+        description="Plan the lab robot's minimum-time trajectory and run the scenarios "
+                    "paper-fig2, paper-fig4, paper-fig5 and paper-experiment; write one PNG "
+                    "per figure and summary.json, and print the summary table.",
+        epilog="example:\n  timescale paper --out paper-results",
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    pa.add_argument("--out", default="paper-results", metavar="DIR",
+                    help="output directory (default paper-results/)")
+    r = sub.add_parser("robots", help="list the built-in and example-robot-data robots",
+                       description="List robot names with their DOF and torque limits.",
+                       epilog="example:\n  timescale robots",
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    r.add_argument("--json", metavar="FILE|-", help="write the list as JSON")
+    pl = sub.add_parser(
+        "plan", help="plan the minimum-time motion along a path under torque limits",
+        description="Plan the minimum-time trajectory of a robot along a path: phase-plane "
+                    "method (default) or direct collocation, re-checked densely.",
+        epilog=PLAN_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    pl.add_argument("--robot", required=True, help="built-in name or URDF file")
+    pl.add_argument("--path", required=True, help="built-in path name or CSV of waypoints")
+    pl.add_argument("--method", choices=["phase-plane", "collocation"], default="phase-plane")
+    pl.add_argument("--grid", type=int, help="number of cells (default 1000 phase-plane, "
+                                             "400 collocation)")
+    pl.add_argument("--torque-scale", type=float, default=1.0,
+                    help="factor on the torque limits (default 1)")
+    pl.add_argument("--velocity-limits", dest="velocity", action="store_true", default=True,
+                    help="respect the joint velocity limits (default)")
+    pl.add_argument("--no-velocity-limits", dest="velocity", action="store_false",
+                    help="ignore the joint velocity limits")
+    pl.add_argument("--acceleration-limits", metavar="A1,...,An",
+                    help="joint acceleration limits, one per joint (rad/s^2 or m/s^2)")
+    pl.add_argument("--tool-speed", type=float, metavar="V",
+                    help="also limit the Cartesian speed of a tool point to V m/s "
+                         "(the last joint's frame origin, or --tool-joint/--tool-offset)")
+    pl.add_argument("--tool-joint", metavar="JOINT", help="the tool point's joint frame")
+    pl.add_argument("--tool-offset", metavar="X,Y,Z",
+                    help="the tool point in that frame, m (default 0,0,0)")
+    pl.add_argument("--out", metavar="FILE.npz|FILE.csv", help="write the trajectory")
+    pl.add_argument("--dt", type=float, default=0.001,
+                    help="time step of --out FILE.csv rows, s (default 0.001)")
+    pl.add_argument("--plot", metavar="FILE.png", help="write Figure 3 (phase plane, torques)")
+    pl.add_argument("--json", metavar="FILE|-", help="write the report as JSON ('-': stdout)")
+    sm = sub.add_parser(
+        "simulate", help="run a scenario: plan, then the closed loop with on-line time scaling",
+        description="Run a scenario (TOML, see models/): plan the nominal trajectory with the "
+                    "nominal model, execute it on the true plant in closed loop (generated C), "
+                    "report path error, traversal time and saturation.",
+        epilog="examples:\n  timescale simulate paper-fig5 --json -\n"
+               "  timescale simulate paper-fig4 --plot fig4.png\n"
+               "  timescale simulate ur5-payload --algorithm nominal --out run.npz",
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    sm.add_argument("scenario", help="scenario name in models/ or a TOML file")
+    sm.add_argument("--algorithm", choices=["nominal", "alg1", "alg2", "alg3"],
+                    help="override the scenario's secondary loop")
+    sm.add_argument("--json", metavar="FILE|-", help="write the metrics as JSON ('-': stdout)")
+    sm.add_argument("--plot", metavar="FILE.png", help="write the paper's panels")
+    sm.add_argument("--out", metavar="FILE.npz", help="write the traces")
+    pr = sub.add_parser(
+        "project", help="project a robot's dynamics onto a path: a1..a4(s) of eq. (2)",
+        description="Evaluate a1..a4(s) of a1 s'' + a2 s'^2 + a3 s' + a4 = tau on a grid of s.",
+        epilog="example:\n  timescale project --robot ur5 --path ur5-demo --grid 5 --json -",
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    pr.add_argument("--robot", required=True, help="built-in name (lab2, ur5, ...) or URDF file")
+    pr.add_argument("--path", required=True,
+                    help="built-in path name (paper-ellipse, ur5-demo, ...) or CSV of waypoints")
+    pr.add_argument("--grid", type=int, default=11, help="number of grid points (default 11)")
+    pr.add_argument("--out", metavar="FILE.csv",
+                    help="write s, q, dq, ddq, a1..a4 per grid point as CSV")
+    pr.add_argument("--json", metavar="FILE|-", help="write a summary as JSON ('-': stdout)")
+    sw = sub.add_parser(
+        "sweep", help="run a robustness sweep on Dask: thousands of closed-loop runs, Parquet",
+        description="Run every case of a sweep spec (a base scenario and the axes it varies "
+                    "along: mass, payload, friction, limits, noise, delay, algorithm, gains, "
+                    "loop constants) on Dask distributed - a local cluster of processes by "
+                    "default, or a running scheduler - one compiled closed loop for every "
+                    "plant.  Results: OUT/results/ (Parquet, one row per case, written as "
+                    "batches finish), summary.md and one PNG per axis.",
+        epilog=SWEEP_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    sw.add_argument("spec", metavar="SPEC", help="sweep spec name or TOML file")
+    sw.add_argument("--out", metavar="DIR", help="output folder (default sweep-<name>/)")
+    sw.add_argument("--scheduler", metavar="ADDRESS",
+                    help="a running Dask scheduler (default: a local cluster)")
+    sw.add_argument("--workers", type=int, metavar="N",
+                    help="local worker processes (default: the number of cores)")
+    sw.add_argument("--resume", action="store_true",
+                    help="finish the sweep in --out: skip the cases already written")
+    sw.add_argument("--no-plots", action="store_true",
+                    help="write no PNG plots (summary.md is still written)")
+    sw.add_argument("--json", metavar="FILE|-", help="write the outcome as JSON ('-': stdout)")
+    ex = sub.add_parser(
+        "export-c", help="write a plan's on-line time scaling as self-contained C99",
+        description="Write timescale_online.c/.h for a saved plan: the primary controller, the "
+                    "on-line bounds (eqs. 10-13) and the secondary loop (Algorithm 2 by "
+                    "default) with the plan's path and profile as data; no CasADi, no "
+                    "allocation (interface: ts_init, ts_step; see the header).",
+        epilog="example:\n  timescale plan --robot lab2 --path paper-ellipse --out plan.npz\n"
+               "  timescale export-c plan.npz --out online/ --kp 81 --kv 18 --dt 0.01",
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    ex.add_argument("plan", metavar="PLAN.npz", help="a plan written by timescale plan --out")
+    ex.add_argument("--out", required=True, metavar="DIR", help="folder for the two files")
+    ex.add_argument("--controller", choices=["computed-torque", "feedforward-pd"],
+                    default="computed-torque")
+    ex.add_argument("--kp", default="2500", metavar="KP[,..]",
+                    help="proportional gain(s), one or one per joint (default 2500)")
+    ex.add_argument("--kv", default="100", metavar="KV[,..]",
+                    help="derivative gain(s) (default 100)")
+    ex.add_argument("--algorithm", choices=["nominal", "alg1", "alg2", "alg3"], default="alg2",
+                    help="alg3: Algorithm 2 with the controller's model as data, which "
+                         "ts_set_model replaces, and Algorithm 3's estimator beside it "
+                         "(ts_estimator_feed, ts_estimate_model; the re-planner is not "
+                         "exported: ts_set_profile takes its profiles)")
+    est = ex.add_argument_group("Algorithm 3's estimator (with --algorithm alg3; the "
+                                "[adaptation] keys of a scenario)")
+    est.add_argument("--payload-max", type=float, metavar="KG",
+                     help="estimate a payload on the last link up to this mass (default 0: "
+                          "none)")
+    est.add_argument("--payload-radius", type=float, metavar="M",
+                     help="its centre of mass within this distance of the last joint's "
+                          "frame (default 0.2 m)")
+    est.add_argument("--scales", action=argparse.BooleanOptionalAction, default=None,
+                     help="an inertia scale per link (default on)")
+    est.add_argument("--friction", action=argparse.BooleanOptionalAction, default=None,
+                     help="an added viscous friction per joint (default on)")
+    est.add_argument("--noise-std", type=float, metavar="NM",
+                     help="the torque noise the estimator expects (default 0.05 N m)")
+    ex.add_argument("--alpha", type=float, default=20.0)
+    ex.add_argument("--beta", type=float, default=1.0)
+    ex.add_argument("--k", type=float, default=4.0)
+    ex.add_argument("--a", type=float, default=0.05)
+    ex.add_argument("--conflict", choices=["pareto", "paper"], default="pareto")
+    ex.add_argument("--dt", type=float, default=0.001,
+                    help="the sample period the end snap is sized for, s (the step takes dt "
+                         "at run time)")
+    ex.add_argument("--json", metavar="FILE|-", help="write what was written as JSON")
+    return p
+
+
+def _write_json(obj, target: str) -> None:
+    from ..errors import TimescaleError
+
+    text = json.dumps(obj, indent=2)
+    if target == "-":
+        print(text)
+        return
+    try:
+        with open(target, "w") as fh:
+            fh.write(text + "\n")
+    except OSError as exc:
+        raise TimescaleError(f"--json {target!r}: cannot write: {exc.strerror}") from exc
+
+
+def _report(args: argparse.Namespace, summary: dict, lines: list[str]) -> int:
+    """Write ``--json`` if asked; print the human-readable lines unless JSON goes to stdout."""
+    if args.json:
+        _write_json(summary, args.json)
+    if args.json != "-":
+        print("\n".join(lines))
+    return 0
+
+
+def _cmd_robots(args: argparse.Namespace) -> int:
+    from ..robot.builtin import BUILTIN_ROBOTS, load_builtin_robot
+    from ..robot.urdf import describe_example_robots
+
+    rows = [{"name": n, "dof": (r := load_builtin_robot(n)).n,
+             "torque_limits": r.torque_limits.tolist()} for n in BUILTIN_ROBOTS]
+    rows += describe_example_robots()
+    if args.json:
+        _write_json(rows, args.json)
+        return 0
+    print(f"{'robot':<10} {'dof':>3}  torque limits")
+    for row in rows:
+        limits = ", ".join(f"{t:g}" for t in row["torque_limits"] or [])
+        print(f"{row['name']:<10} {row['dof'] or '-':>3}  {limits or row.get('error', '')}")
+    return 0
+
+
+def _cmd_project(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from ..errors import TimescaleError
+    from ..path.paths import load_path
+    from ..projection import project
+    from ..robot.load import load_robot
+
+    if args.grid < 2:
+        raise TimescaleError(f"--grid {args.grid}: expected an integer >= 2")
+    _check_outputs(args, (".csv",))
+    robot, path = load_robot(args.robot), load_path(args.path)
+    proj = project(robot, path)
+    sample = proj.sample(path.grid(args.grid))
+    n = robot.n
+    if args.out:
+        cols = ["s"] + [f"{name}{i + 1}" for name in ("q", "dq", "ddq", "a1_", "a2_", "a3_", "a4_")
+                        for i in range(n)]
+        data = np.column_stack([sample.s, sample.q, sample.dq, sample.ddq, sample.a1,
+                                sample.a2, sample.a3, sample.a4])
+        try:
+            np.savetxt(args.out, data, delimiter=",", header=",".join(cols), comments="")
+        except OSError as exc:
+            raise TimescaleError(f"--out {args.out!r}: cannot write: {exc.strerror}") from exc
+    summary = {
+        "robot": robot.name, "path": path.name, "dof": n, "grid": args.grid,
+        "s0": path.s0, "sf": path.sf, "joints": list(robot.joint_names),
+        "torque_limits": robot.torque_limits.tolist(),
+        "max_abs_a1": np.abs(sample.a1).max(axis=0).tolist(),
+        "max_abs_a4": np.abs(sample.a4).max(axis=0).tolist(),
+        "static_torque_ratio": float(np.max(np.abs(sample.a4) / robot.torque_limits)),
+    }
+    if args.json:
+        _write_json(summary, args.json)
+    else:
+        print(f"{robot.name} along {path.name}: {n} joints, s in [{path.s0:g}, {path.sf:g}]")
+        print(f"{'s':>9} " + " ".join(f"{'a1_' + str(i + 1):>10}" for i in range(n)))
+        for k in range(sample.s.size):
+            print(f"{sample.s[k]:9.4f} " + " ".join(f"{x:10.4g}" for x in sample.a1[k]))
+        print(f"largest gravity torque / limit along the path: "
+              f"{summary['static_torque_ratio']:.3f}")
+    return 0
+
+
+def _check_outputs(args: argparse.Namespace, out_suffixes: tuple[str, ...]) -> None:
+    """--out and --plot must name files of the kinds we write, and --json (a file) a
+    place that can be written: checked before any work."""
+    from ..errors import TimescaleError
+
+    for option, target, suffixes in (("--out", args.out, out_suffixes),
+                                     ("--plot", getattr(args, "plot", None),
+                                      (".png", ".pdf", ".svg"))):
+        if target is not None and not target.lower().endswith(suffixes):
+            raise TimescaleError(f"{option} {target!r}: expected a file name ending in "
+                                 f"{' or '.join(suffixes)}")
+    _check_json(args)
+
+
+def _check_json(args: argparse.Namespace) -> None:
+    """--json naming a file: a place that can be written, checked before any work."""
+    from pathlib import Path
+
+    if getattr(args, "json", None) not in (None, "-"):
+        _check_writable("--json", Path(args.json), folder=False)
+
+
+def _check_writable(option: str, target, folder: bool) -> None:
+    """Refuse, before any work, an output that cannot be written: a folder option naming
+    a file, or a place under no writable existing folder."""
+    import os
+
+    from ..errors import TimescaleError
+
+    if folder and target.exists() and not target.is_dir():
+        raise TimescaleError(f"{option} {str(target)!r} is a file: expected a folder")
+    if not folder and target.is_dir():
+        raise TimescaleError(f"{option} {str(target)!r} is a folder: expected a file name")
+    base = target if folder else target.parent
+    while not base.exists():
+        if not folder:
+            raise TimescaleError(f"{option} {str(target)!r}: the folder {str(base)!r} does "
+                                 "not exist")
+        base = base.parent
+    if not (base.is_dir() and os.access(base, os.W_OK)):
+        raise TimescaleError(f"{option} {str(target)!r}: {str(base)!r} is not a writable "
+                             "folder")
+
+
+def _ratio(value: float | None) -> str:
+    return "(no limit)" if value is None else f"{value:.9f}"
+
+
+def _parse_floats(text: str, what: str) -> list[float]:
+    from ..errors import TimescaleError
+
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError as exc:
+        raise TimescaleError(f"{what} {text!r}: expected comma-separated numbers") from exc
+    return values
+
+
+def _cmd_plan(args: argparse.Namespace) -> int:
+    from ..errors import TimescaleError
+    from ..path.paths import load_path
+    from ..planning.constraints import Limits
+    from ..planning.planner import plan
+    from ..robot.load import load_robot
+
+    acc = None
+    if args.acceleration_limits is not None:
+        acc = _parse_floats(args.acceleration_limits, "--acceleration-limits")
+    if args.grid is not None and args.grid < 4:
+        raise TimescaleError(f"--grid {args.grid}: expected an integer >= 4")
+    if not (args.dt > 0):
+        raise TimescaleError(f"--dt {args.dt}: expected a time step > 0 (s)")
+    _check_outputs(args, (".npz", ".csv"))
+    robot, path = load_robot(args.robot), load_path(args.path)
+    limits = Limits(torque_scale=args.torque_scale, velocity=args.velocity, acceleration=acc)
+    extra = []
+    if args.tool_speed is None and (args.tool_joint or args.tool_offset):
+        raise TimescaleError("--tool-joint and --tool-offset place the point whose speed "
+                             "--tool-speed limits: give --tool-speed V too")
+    if args.tool_speed is not None:
+        from ..planning.constraint_kinds import ToolSpeed
+
+        offset = _parse_floats(args.tool_offset or "0,0,0", "--tool-offset")
+        extra.append(ToolSpeed(robot, args.tool_speed, joint=args.tool_joint, offset=offset))
+    result = plan(robot, path, limits, method=args.method, grid=args.grid,
+                  extra_constraints=extra)
+    if args.out:
+        result.trajectory.save(args.out, dt=args.dt)
+    if args.plot:
+        from .plotting import plot_plan
+
+        plot_plan(result, args.plot)
+    lines = [f"{robot.name} along {path.name} ({result.method}, {result.grid} cells): "
+             f"traversal time {result.traversal_time:.6f} s, planned in "
+             f"{result.solve_time * 1e3:.1f} ms ({result.total_time * 1e3:.1f} ms with "
+             f"projection and re-check)",
+             f"dense re-check on {result.check.points} points: max |tau|/tau_max = "
+             f"{result.check.max_torque_ratio:.9f} (joint {result.check.worst_torque_joint} "
+             f"at s = {result.check.worst_torque_s:.4g}), joint velocity "
+             f"{_ratio(result.check.max_velocity_ratio)}, acceleration "
+             f"{_ratio(result.check.max_acceleration_ratio)}"]
+    lines += [f"  {label}: max ratio {value:.9f}" for label, value in result.check.others.items()]
+    backoff = result.profile.info.get("backoff")
+    if backoff and backoff["rounds"]:
+        lines.append(f"admissible between grid points: {backoff['cells']} cells backed off in "
+                     f"{backoff['rounds']} rounds (largest margin {backoff['max_margin']:.2g}), "
+                     f"costing {backoff['time_cost'] * 1e3:.3g} ms "
+                     f"({backoff['relative_time_cost'] * 100:.2g} %)")
+    lines += [f"  switch point s = {p.s:.6g}, sdot = {p.sdot:.6g} ({p.kind})"
+              for p in result.profile.switch_points]
+    lines += [f"warning: {w}" for w in result.warnings]
+    return _report(args, result.summary(), lines)
+
+
+def _cmd_simulate(args: argparse.Namespace) -> int:
+    from ..simulation.run import simulate
+    from ..simulation.scenario import load_scenario
+
+    _check_outputs(args, (".npz",))
+    result = simulate(load_scenario(args.scenario), args.algorithm)
+    if args.out:
+        result.save(args.out)
+    if args.plot:
+        from .plotting import plot_run
+
+        plot_run(result, args.plot)
+    summary, m = result.summary(), result.metrics
+    for warning in m.get("adaptation", {}).get("warnings", []):
+        print(f"warning: {warning}", file=sys.stderr)
+    lines = [f"{result.scenario} ({m.get('algorithm', result.config.loop.kind)}): "
+             f"{m['end_reason']}"]
+    lines += [f"  {key:<20} {summary[key]}" for key in summary]
+    return _report(args, summary, lines)
+
+
+def _cmd_export_c(args: argparse.Namespace) -> int:
+    from ..errors import TimescaleError
+    from ..export.step import config_from_file, export_c
+    from ..online.controllers import Gains
+    from ..online.scaling import SecondaryLoop
+
+    def numbers(text: str, what: str) -> list[float]:
+        try:
+            return [float(v) for v in text.split(",")]
+        except ValueError:
+            raise TimescaleError(f"--{what} {text!r}: expected numbers separated by "
+                                 "commas") from None
+    kp, kv = numbers(args.kp, "kp"), numbers(args.kv, "kv")
+    adaptive = args.algorithm == "alg3"
+    loop = SecondaryLoop("alg2" if adaptive else args.algorithm, args.alpha, args.beta, args.k,
+                         args.a, args.conflict)
+    cfg = config_from_file(args.plan, args.controller, lambda n: Gains.of(kp, kv, n), loop,
+                           args.dt)
+    keys = {"payload_max": args.payload_max, "payload_radius": args.payload_radius,
+            "scales": args.scales, "friction": args.friction, "noise_std": args.noise_std}
+    given = {k: v for k, v in keys.items() if v is not None}
+    estimator = None
+    if given and not adaptive:
+        flags = ", ".join("--" + k.replace("_", "-") for k in given)
+        raise TimescaleError(f"{flags}: the estimator's settings need --algorithm alg3")
+    if args.payload_radius is not None and not (args.payload_max or 0) > 0:
+        raise TimescaleError(f"--payload-radius {args.payload_radius!r}: bounds a payload, "
+                             "expected with --payload-max KG > 0")
+    if adaptive:
+        import dataclasses
+
+        from ..simulation.adaptive import Adaptation
+        from ..simulation.closed_loop import model_parameters
+
+        if args.controller != "computed-torque":
+            raise TimescaleError("--algorithm alg3 adapts the computed-torque controller, "
+                                 f"not {args.controller!r}")
+        cfg = dataclasses.replace(cfg, model_parameters=model_parameters(cfg.model))
+        # the exported step is a digital controller: its torque is held over each sample
+        try:
+            adaptation = Adaptation(**given)
+        except TimescaleError as exc:  # name the flag, not the [adaptation] key
+            text = str(exc)
+            for k in given:
+                text = text.replace(f"adaptation {k} =", f"--{k.replace('_', '-')}")
+            raise TimescaleError(text) from None
+        estimator = adaptation.estimator(cfg.model, cfg.dt, held_torque=True)
+    written = export_c(cfg, args.out, estimator)
+    return _report(args, written, [f"wrote {written['source']} and {written['header']} "
+                                   f"({written['parameters']} doubles of plan data, "
+                                   f"{written['work_doubles']} of work)"])
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from ..errors import TimescaleError
+    from ..sweeps.report import write_report
+    from ..sweeps.run import run_sweep
+    from ..sweeps.spec import load_sweep_spec
+
+    if args.workers is not None and args.workers < 1:
+        raise TimescaleError(f"--workers {args.workers}: expected an integer >= 1")
+    if args.workers is not None and args.scheduler:
+        raise TimescaleError("--workers sizes the local cluster: with --scheduler the "
+                             "cluster's own workers run the sweep")
+    spec = load_sweep_spec(args.spec)          # every key checked before any work starts
+    out = Path(args.out or f"sweep-{spec.name}")
+    _check_writable("--out", out, folder=True)
+    _check_json(args)
+    try:
+        outcome = run_sweep(spec, out, scheduler=args.scheduler, workers=args.workers,
+                            resume=args.resume, progress=args.json != "-")
+    except KeyboardInterrupt:
+        print(f"error: interrupted; the batches finished so far are in {out}/results/: "
+              "run the same command with --resume to finish", file=sys.stderr)
+        return 130
+    text, files = write_report(spec, out, plots=not args.no_plots)
+    summary = {"spec": spec.name, "out": str(outcome.out), "cases": outcome.total,
+               "ran": outcome.ran, "skipped": outcome.skipped,
+               "unfinished": outcome.unfinished, "workers": outcome.workers,
+               "wall_time": outcome.wall_time, "files": [str(f) for f in files]}
+    lines = [f"sweep {spec.name}: {outcome.ran} cases run, {outcome.skipped} already done, "
+             f"{outcome.workers} workers, {outcome.wall_time:.1f} s -> {outcome.out}/results/",
+             text, *(f"wrote {f}" for f in files)]
+    return _report(args, summary, lines)
+
+
+def _cmd_paper(args: argparse.Namespace) -> int:
+    from .paper import format_table, run_paper
+
+    summary = run_paper(args.out)
+    print(format_table(summary))
+    print(f"figures and summary.json written to {args.out}/ in {summary['wall_time']:.1f} s")
+    return 0
+
+
+COMMANDS = {"paper": _cmd_paper, "robots": _cmd_robots, "plan": _cmd_plan,
+            "simulate": _cmd_simulate, "project": _cmd_project, "export-c": _cmd_export_c,
+            "sweep": _cmd_sweep}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``timescale`` console script; returns the exit status."""
+    parser = _parser()
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help()
+        return 0
+    import warnings
+
+    def one_line(message, category, filename, lineno, line=None):
+        return f"warning: {message}\n"
+    warnings.formatwarning = one_line   # a warning is one line too, as an error is
+    try:
+        return COMMANDS[args.command](args)
+    except BrokenPipeError:  # the reader went away (``| head``): stop quietly
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
+    except Exception as exc:  # one line (and the traceback only with --debug)
+        return _failed(exc, args.command, args.debug)
+
+
+def _failed(exc: Exception, command: str, debug: bool) -> int:
+    """Report ``exc`` on one ``error:`` line with a hint; its exit status (module doc)."""
+    from ..errors import TimescaleError
+
+    if debug:
+        import traceback
+
+        traceback.print_exception(exc, file=sys.stderr)
+    if isinstance(exc, TimescaleError):
+        hint = exc.hint or f"see 'timescale {command} --help'"
+        print(f"error: {exc}; hint: {hint}", file=sys.stderr)
+        return exc.exit_code
+    print(f"error: internal error ({type(exc).__name__}: {exc}); hint: this is a bug in "
+          "timescale: rerun with --debug for the traceback, and report it", file=sys.stderr)
+    return 1
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,5 @@
+"""The on-line step, and Algorithm 3's estimator, as self-contained C99 for a real
+controller (``timescale export-c``: :mod:`.step`, :mod:`.estimator`).
+
+May import: :mod:`timescale.simulation` (the step's graph) and everything below it.
+"""

@@ -1,0 +1,484 @@
+"""Admissibility of a profile between its nodes, and the local back-off that secures it.
+
+A planner's sweeps make the limits hold at their nodes; the profile the user
+gets is the cubic ``x(s)`` between them, with ``s'' = (1/2) dx/ds``.  This module
+evaluates every constraint row on that representation at
+:data:`~timescale.tolerances.CERTIFY_POINTS_PER_CELL` points of every cell of the
+planner's grid (both one-sided ends included, and every node the planner inserted),
+with the coefficients of the *original* limits:
+
+    ratio_r = (A_r s'' + B_r x + C_r sqrt(x) + D_r) / hi_r   (or / lo_r when negative)
+    velocity ratio = sqrt(x / x_velocity)
+
+Where a cell exceeds 1, :class:`Margins` tightens the limits the sweeps see in that
+cell and its neighbours (by scaling the row's coefficients by ``1 / (1 - mu)``, which
+is the box ``(1 - mu) [lo, hi]``), and the planner sweeps again: the profile backs off
+only where its cubic cells overshoot, and the time this costs is reported.
+"""
+
+from __future__ import annotations
+
+import ctypes
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from ..codegen.compile import compile_c
+from ..tolerances import (
+    BACKOFF_CUSHION,
+    BACKOFF_FACTOR,
+    BACKOFF_MAX,
+    BACKOFF_RAMP,
+    BACKOFF_WINDOW,
+    CERTIFY_POINTS_PER_CELL,
+)
+from .constraints import ConstraintRows, PathConstraints
+from .profile import PathProfile
+
+
+@dataclass(frozen=True)
+class SubGrid:
+    """The planner's grid ``s`` (N+1,) with ``m`` points per cell: ``points`` (m N + 1,)."""
+
+    s: np.ndarray
+    m: int
+    points: np.ndarray
+
+    @classmethod
+    def build(cls, s: np.ndarray, m: int = CERTIFY_POINTS_PER_CELL) -> SubGrid:
+        h = np.diff(s)
+        j = np.arange(m) / m
+        inner = (s[:-1, None] + j[None, :] * h[:, None]).reshape(-1)
+        return cls(s, m, np.concatenate([inner, s[-1:]]))
+
+    @property
+    def nodes(self) -> np.ndarray:
+        """Indices of the grid nodes in :attr:`points`."""
+        return np.arange(0, self.points.size, self.m)
+
+    @property
+    def mids(self) -> np.ndarray:
+        """Indices of the cell middles in :attr:`points`."""
+        return np.arange(self.m // 2, self.points.size - 1, self.m)
+
+    def halves(self) -> tuple[SubGrid, np.ndarray]:
+        """The grid with its nodes and cell middles only (``m = 2``: the points the
+        sweeps read, the same values), and their indices in :attr:`points`."""
+        if self.m % 2:
+            raise ValueError(f"a sub-grid of {self.m} points per cell has no middles")
+        idx = np.arange(0, self.points.size, self.m // 2)
+        return SubGrid(self.s, 2, self.points[idx]), idx
+
+
+@dataclass(frozen=True)
+class Certificate:
+    """How far a profile exceeds its limits between nodes.
+
+    ``excess`` (M, R): per profile cell and row, ``max(ratio) - 1`` where positive;
+    ``velocity_excess`` (M,): the same for the joint-velocity limit;
+    ``max_ratio``: the largest ratio found (any row), at ``worst_s``, row ``worst_row``
+    (``-1``: the velocity limit).  ``cells``: what a next round's :func:`certify`
+    re-uses (per profile cell: its data and its results).
+    """
+
+    excess: np.ndarray
+    velocity_excess: np.ndarray
+    max_ratio: float
+    worst_s: float
+    worst_row: int
+    cells: _CellResults | None = None
+
+    def holds(self, tol: float) -> bool:
+        return self.max_ratio <= 1 + tol
+
+
+@dataclass(frozen=True)
+class _CellResults:
+    """Per profile cell (M,): its key (grid cell ends, own ends, cubic, slide or not),
+    and its largest row ratio (where, which row) and velocity ratio (where); and the rows
+    last evaluated at extra points, for the next round to re-use (keeping every round's
+    was measured slower: the merges cost more than the projections they save)."""
+
+    key: np.ndarray
+    excess: np.ndarray
+    velocity_excess: np.ndarray
+    top: np.ndarray
+    top_s: np.ndarray
+    top_row: np.ndarray
+    vtop: np.ndarray
+    vtop_s: np.ndarray
+    extra_rows: list
+
+
+def row_ratios(rows: ConstraintRows, x: np.ndarray, sddot: np.ndarray) -> np.ndarray:
+    """``(A s'' + B x + C sqrt(x) + D)`` over its bound on the side it lies (P, R)."""
+    x = np.maximum(x, 0.0)[:, None]
+    val = rows.A * sddot[:, None] + rows.B * x + rows.C * np.sqrt(x) + rows.D
+    return np.where(val >= 0, val / rows.hi, val / rows.lo)
+
+
+#: Points (as ``tau``) at which a cell the planner inserted is checked on its own.
+#: Closer at the ends, where a cubic that meets a curve at a node can overshoot it
+#: just before.
+EXTRA_TAU = np.array([0.0, 0.02, 0.06, 0.125, 0.25, 0.375, 0.5, 0.625, 0.75, 0.875, 0.94,
+                      0.98, 1.0])
+
+
+def _slides(profile: PathProfile) -> np.ndarray:
+    kinds = profile.info.get("cell_kind")
+    return (np.zeros(profile.cells, bool) if kinds is None
+            else np.char.startswith(np.asarray(kinds, dtype=str), "S"))
+
+
+def extra_points(profile: PathProfile, grid: SubGrid) -> tuple[np.ndarray, np.ndarray]:
+    """The profile cells that are not whole grid cells (the two parts of a cell split at a
+    crossing), and the slides along the MVC, with ``s`` at :data:`EXTRA_TAU` of each
+    (cells, (cells * 13,)): a part can be far shorter than the spacing of the grid's
+    points, and is sampled on its own; a slide meets its curve at both nodes, and can
+    cross it just before (seen: 1 + 2.6e-6 at tau = 0.975 of a coarse cell, between the
+    grid's last two points, whose parabola stayed under the limit)."""
+    inserted = ~np.isin(profile.s, grid.s)
+    cells = np.flatnonzero(inserted[1:] | inserted[:-1] | _slides(profile))
+    s = (profile.s[cells, None] + EXTRA_TAU[None, :] * profile.h[cells, None]).reshape(-1)
+    return cells, s
+
+
+def certify(profile: PathProfile, grid: SubGrid, rows: ConstraintRows,
+            constraints: PathConstraints, previous: Certificate | None = None) -> Certificate:
+    """Evaluate ``profile`` against ``rows`` (at ``grid.points``) at every sub-point, and
+    the cells of :func:`extra_points` at their own points (rows from ``constraints``:
+    the original limits; those ``previous`` evaluated at the same ``s`` are re-used).
+
+    ``previous``: the certificate of an earlier profile on a grid with the same rows at
+    the same points; the grid cells whose profile cells are all unchanged (same ends,
+    same cubic, bitwise) keep its results, and only the others are evaluated: a cell's
+    result depends on nothing outside it, so this is the same certificate, for a
+    fraction of the cost, when a round changes the profile in a few places.
+    """
+    N = grid.s.size - 1
+    base = np.clip(np.searchsorted(grid.s, profile.s[:-1], side="right") - 1, 0, N - 1)
+    key = np.column_stack([grid.s[base], grid.s[base + 1], profile.s[:-1], profile.s[1:],
+                           profile.xa, profile.xb, profile.da, profile.db, _slides(profile)])
+    M, R = profile.cells, rows.n_rows
+    dirty = np.ones(N, bool)
+    old = None
+    if previous is not None and previous.cells is not None:
+        prev = previous.cells
+        old = np.clip(np.searchsorted(prev.key[:, 2], key[:, 2]), 0, prev.key.shape[0] - 1)
+        same = (prev.key[old] == key).all(axis=1)
+        dirty = np.bincount(base, weights=~same, minlength=N) > 0
+    todo = np.flatnonzero(dirty[base])        # profile cells to evaluate
+    res = _CellResults(key, np.zeros((M, R)), np.zeros(M), np.full(M, -np.inf),
+                       np.zeros(M), np.zeros(M, int), np.full(M, -np.inf), np.zeros(M), [])
+    known = None if old is None or not prev.extra_rows else prev.extra_rows[0]
+    if old is not None:
+        keep = np.flatnonzero(~dirty[base])
+        for f in ("excess", "velocity_excess", "top", "top_s", "top_row", "vtop", "vtop_s"):
+            getattr(res, f)[keep] = getattr(prev, f)[old[keep]]
+    if todo.size:
+        _evaluate(profile, grid, rows, constraints, known, np.flatnonzero(dirty), todo, res)
+    if not res.extra_rows and known is not None:
+        res.extra_rows.append(known)               # (kept for the rounds after)
+    r, v = int(np.argmax(res.top)), int(np.argmax(res.vtop))
+    if res.vtop[v] > res.top[r]:
+        return Certificate(res.excess, res.velocity_excess, float(res.vtop[v]),
+                           float(res.vtop_s[v]), -1, res)
+    return Certificate(res.excess, res.velocity_excess, float(res.top[r]),
+                       float(res.top_s[r]), int(res.top_row[r]), res)
+
+
+def _evaluate(profile, grid, rows, constraints, known, groups, todo, res: _CellResults
+              ) -> None:
+    """Fill ``res`` for the profile cells ``todo``: the sub-points of the grid cells
+    ``groups`` (which hold them) and the extra points of those of them that have any
+    (their rows from ``constraints``, re-using ``known`` rows at the same ``s``)."""
+    m = grid.m
+    b = np.repeat(groups, m + 1)
+    j = np.tile(np.arange(m + 1), groups.size)
+    idx = b * m + j                                  # into grid.points / rows
+    s = grid.points[idx]
+    k = np.searchsorted(profile.s, s, side="right") - 1
+    ends = np.searchsorted(profile.s, grid.s)        # profile node index of each grid node
+    k = np.where(j == 0, ends[b], np.where(j == m, ends[b + 1] - 1, k))
+    k = np.clip(k, 0, profile.cells - 1)
+    tau = np.clip((s - profile.s[k]) / profile.h[k], 0.0, 1.0)
+    tau = np.where(j == m, 1.0, np.where(j == 0, 0.0, tau))
+    res.excess[todo] = 0.0
+    res.velocity_excess[todo] = 0.0
+    res.top[todo] = res.vtop[todo] = -np.inf
+    parts = [(rows, idx, k, tau, s, groups.size, m + 1)]
+    cells, se = extra_points(profile, grid)
+    n = EXTRA_TAU.size
+    wanted = np.isin(cells, todo)
+    cells, se = cells[wanted], se.reshape(-1, n)[wanted].reshape(-1)
+    if cells.size:
+        ke = np.repeat(cells, n)
+        te = np.tile(EXTRA_TAU, cells.size)
+        extra = constraints.rows(se) if known is None else constraints.rows_extended(known, se)
+        res.extra_rows.append(extra)
+        parts.append((extra, np.arange(se.size), ke, te, se, cells.size, n))
+    kernel = _kernel()
+    if kernel is not None:
+        for part in parts:
+            _accumulate_c(kernel, profile, *part, res)
+        return
+    sampled = [_sampled(profile, r.take(i), *rest) for r, i, *rest in parts]
+    k = np.concatenate([p[0] for p in sampled])
+    ratio = np.concatenate([p[1] for p in sampled])
+    vel = np.concatenate([p[2] for p in sampled])
+    where = np.concatenate([p[3] for p in sampled])
+    np.maximum.at(res.excess, k, np.maximum(ratio - 1.0, 0.0))
+    np.maximum.at(res.velocity_excess, k, np.maximum(vel - 1.0, 0.0))
+    row = np.argmax(ratio, axis=1)
+    top = ratio[np.arange(k.size), row]
+    for value, at, out, out_s, out_row in ((top, row, res.top, res.top_s, res.top_row),
+                                           (vel, None, res.vtop, res.vtop_s, None)):
+        np.maximum.at(out, k, value)
+        first = np.flatnonzero(value == out[k])
+        cell, pick = np.unique(k[first], return_index=True)
+        out_s[cell] = where[first[pick]]
+        if out_row is not None:
+            out_row[cell] = at[first[pick]]
+
+
+_KERNEL: list = []
+
+
+def _kernel():
+    """The C twin of :func:`_sampled` and the accumulation (``certify_kernel.c``: the same
+    operations in the same order, without fused multiply-adds, so the same bits), or
+    None without a C compiler."""
+    if not _KERNEL:
+        lib = compile_c(Path(__file__).with_name("certify_kernel.c"),
+                        ["-ffp-contract=off"])
+        if lib is not None:
+            lib.ts_certify.restype = ctypes.c_int
+            lib.ts_certify.argtypes = ([ctypes.c_longlong] * 4 + [ctypes.c_double]
+                                       + [ctypes.c_void_p] * 23)
+        _KERNEL.append(lib)
+    return _KERNEL[0]
+
+
+def _accumulate_c(lib, profile, rows, row_of, k, tau, s, groups, per_group, res) -> None:
+    xv = rows.x_velocity[:, None] if rows.x_velocity_joints is None else rows.x_velocity_joints
+    arrays = [np.ascontiguousarray(k, dtype=np.int64)] + [
+        np.ascontiguousarray(a, dtype=float) for a in (tau, s)] + [
+        np.ascontiguousarray(row_of, dtype=np.int64)] + [
+        np.ascontiguousarray(a, dtype=float) for a in (
+            profile.xa, profile.xb, profile.da, profile.db, profile.h, rows.A, rows.B, rows.C,
+            rows.D, rows.lo, rows.hi, xv)]
+    outs = (res.excess, res.velocity_excess, res.top, res.top_s, res.top_row, res.vtop,
+            res.vtop_s)
+    for o in outs:
+        if not (o.flags.c_contiguous and o.dtype in (np.float64, np.int64)):
+            raise TypeError("certify: result arrays must be contiguous float64/int64")
+    flag = lib.ts_certify(groups, per_group, rows.n_rows, xv.shape[1], _PEAK_BOUND,
+                          *(a.ctypes.data for a in arrays), *(o.ctypes.data for o in outs))
+    if flag:
+        raise MemoryError("certify: the C kernel could not allocate its buffers")
+
+
+def _sampled(profile, rows, k, tau, s, groups, per_group):
+    """Ratios at ``(k, tau)``, in ``groups`` runs of ``per_group`` equally spaced points,
+    each raised to the peak of the parabola through its neighbours (the ratios are
+    smooth inside a cell; a narrow bump next to a node, where the active row changes,
+    can fall between two points)."""
+    x, dx = profile.evaluate(k, tau)
+    ratio = row_ratios(rows, x, 0.5 * dx)
+    # the velocity limit joint by joint: each ratio is smooth, their minimum over the
+    # joints (the curve x_velocity) has corners a parabola would round off
+    xv = rows.x_velocity[:, None] if rows.x_velocity_joints is None else rows.x_velocity_joints
+    joints = np.sqrt(np.maximum(x, 0.0)[:, None] / xv)
+    n_rows = ratio.shape[1]
+    values = np.column_stack([ratio, joints]).reshape(groups, per_group, -1)
+    # a parabola through three of a group's points rises above the group's highest value by
+    # at most a fraction of the group's spread (1/8 for equal spacing, 1/3 for EXTRA_TAU's
+    # clustered points): only groups that this bound brings to 1 need the peaks
+    top, low = values.max(axis=1), values.min(axis=1)
+    near = np.nonzero(top + _PEAK_BOUND * (top - low) > 1.0)
+    if near[0].size:
+        cells = k.reshape(groups, per_group)[near[0]]
+        taus = tau.reshape(groups, per_group)[near[0]]
+        picked = values[near[0], :, near[1]][..., None]
+        values[near[0], :, near[1]] = _parabola_peaks(picked, cells, taus)[..., 0]
+    values = values.reshape(-1, n_rows + xv.shape[1])
+    ratio = np.maximum(ratio, values[:, :n_rows])
+    vel = np.maximum(joints, values[:, n_rows:]).max(axis=1)
+    return k, ratio, vel, s
+
+
+#: Bound on (parabola peak - highest point) / (highest - lowest point) over a group, with
+#: room: 0.125 for equally spaced points, 0.333 for :data:`EXTRA_TAU` (measured on 4e5
+#: random groups each; ``tests/test_planner.py`` checks it).
+_PEAK_BOUND = 0.5
+
+
+def _parabola_peaks(values: np.ndarray, cell: np.ndarray, tau: np.ndarray) -> np.ndarray:
+    """Per sample (N, P, R): the largest value of the parabola through it and its two
+    neighbours (at positions ``tau`` (N, P)), on their interval (the sample itself at the
+    ends, and where the three lie in different profile cells: across a node the values
+    may have a kink)."""
+    a, b, c = values[:, :-2], values[:, 1:-1], values[:, 2:]
+    d1 = (tau[:, 1:-1] - tau[:, :-2])[..., None]
+    d2 = (tau[:, 2:] - tau[:, 1:-1])[..., None]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s1, s2 = (b - a) / d1, (c - b) / d2
+        curv = (s2 - s1) / (d1 + d2)           # f = b + slope (t - t1) + curv (t - t1)^2
+        slope = s2 - curv * d2
+        at = np.clip(-slope / (2 * curv), -d1, d2)
+        top = b + slope * at + curv * at * at
+    same = (cell[:, :-2] == cell[:, 1:-1]) & (cell[:, 1:-1] == cell[:, 2:])
+    inner = np.where(same[..., None] & (curv < 0) & np.isfinite(top), top, b)
+    out = values.copy()
+    out[:, 1:-1] = np.maximum(b, inner)
+    return out
+
+
+def _tightened(rows: ConstraintRows, mu: np.ndarray, mu_velocity: np.ndarray) -> ConstraintRows:
+    """``rows`` with each box shrunk to ``(1 - mu) [lo, hi]`` (the coefficients scaled by
+    ``1 / (1 - mu)``), but never so far that the row's value at rest (gravity, ``D``)
+    falls outside: ``mu`` stops at 90 % of the room ``D`` leaves."""
+    at_rest = np.maximum(rows.D / rows.hi, rows.D / rows.lo)      # |D| over its bound
+    mu = np.minimum(mu, 0.9 * np.maximum(1.0 - at_rest, 0.0))
+    scale = 1.0 / (1.0 - mu)
+    return replace(rows, A=rows.A * scale, B=rows.B * scale, C=rows.C * scale,
+                   D=rows.D * scale, x_velocity=rows.x_velocity * (1.0 - mu_velocity) ** 2)
+
+
+class Margins:
+    """Relative tightening ``mu`` per row (and of the velocity limit), at the grid nodes,
+    linear in between (at the sub-grid points the sweeps read).
+
+    ``mu = 0`` everywhere to start; :meth:`widen` raises it to
+    :data:`~timescale.tolerances.BACKOFF_FACTOR` times a cell's excess over the cell and
+    :data:`~timescale.tolerances.BACKOFF_WINDOW` cells either side.
+    """
+
+    def __init__(self, grid: SubGrid, n_rows: int, spacing: float | None = None) -> None:
+        self.grid = grid
+        self.spacing = float(np.diff(grid.s).max()) if spacing is None else spacing
+        self.mu = np.zeros((grid.s.size, n_rows))
+        self.mu_velocity = np.zeros(grid.s.size)
+        self.rounds = 0
+        self._last = np.full(grid.s.size - 1, np.inf)  # last round's torque excess per cell
+
+    @property
+    def active(self) -> bool:
+        return bool(self.mu.any() or self.mu_velocity.any())
+
+    def _at_points(self, mu: np.ndarray, m: int) -> np.ndarray:
+        frac = (np.arange(m) / m)[:, None]
+        inner = ((1 - frac)[None] * mu[:-1, None] + frac[None] * mu[1:, None])
+        return np.concatenate([inner.reshape(-1, mu.shape[1]), mu[-1:]])
+
+    def apply(self, rows: ConstraintRows, m: int | None = None) -> ConstraintRows:
+        """``rows`` at the sub-grid points (or at ``m`` points per cell of the same grid,
+        e.g. :meth:`SubGrid.halves`) with the margins applied."""
+        if not self.active:
+            return rows
+        m = self.grid.m if m is None else m
+        return _tightened(rows, self._at_points(self.mu, m),
+                          self._at_points(self.mu_velocity[:, None], m)[:, 0])
+
+    def _per_grid_cell(self, profile: PathProfile, values: np.ndarray) -> np.ndarray:
+        N = self.grid.s.size - 1
+        base = np.clip(np.searchsorted(self.grid.s, profile.s[:-1], side="right") - 1, 0, N - 1)
+        out = np.zeros((N,) + values.shape[1:])
+        np.maximum.at(out, base, values)
+        return out
+
+    @property
+    def last_excess(self) -> np.ndarray:
+        """Per grid cell (N,), the largest row excess the last back-off round saw (inf
+        before any)."""
+        return self._last
+
+    def worst_excess(self, profile: PathProfile, cert: Certificate) -> np.ndarray:
+        """Per grid cell (N,), the largest excess of any profile cell in it, any limit."""
+        worst = np.maximum(cert.excess.max(axis=1, initial=0.0), cert.velocity_excess)
+        return self._per_grid_cell(profile, worst)
+
+    def remapped(self, grid: SubGrid) -> Margins:
+        """The margins on a refined grid (linear in ``s`` between the old nodes)."""
+        out = Margins(grid, self.mu.shape[1], self.spacing)
+        out.mu = np.column_stack([np.interp(grid.s, self.grid.s, m) for m in self.mu.T])
+        out.mu_velocity = np.interp(grid.s, self.grid.s, self.mu_velocity)
+        old = np.clip(np.searchsorted(self.grid.s, grid.s[:-1], side="right") - 1, 0,
+                      self.grid.s.size - 2)
+        out._last = self._last[old]
+        out.rounds = self.rounds
+        return out
+
+    def apply_at(self, rows: ConstraintRows) -> ConstraintRows:
+        """``rows`` at any ``s`` (``rows.s``) with the margins there (linear in ``s``
+        between the grid nodes, as at the sub-grid points)."""
+        if not self.active:
+            return rows
+        mu = np.column_stack([np.interp(rows.s, self.grid.s, m) for m in self.mu.T])
+        return _tightened(rows, mu, np.interp(rows.s, self.grid.s, self.mu_velocity))
+
+    def widen(self, profile: PathProfile, cert: Certificate, tol: float,
+              skip: np.ndarray | None = None) -> None:
+        """Tighten around every profile cell whose excess is above ``tol`` (except in the
+        grid cells ``skip``).
+
+        A grid cell's margin rises to ``BACKOFF_FACTOR`` times its excess (on top of what
+        it has), flat over the cell and :data:`~timescale.tolerances.BACKOFF_WINDOW` first
+        cell widths either side, then falls to 0 along half a cosine over
+        :data:`~timescale.tolerances.BACKOFF_RAMP` more: a margin that stopped abruptly
+        (or bent sharply) would put a kink into the bound the sweeps follow, which the
+        next cell's cubic could not follow either.
+        """
+        N = self.grid.s.size - 1
+        base = np.searchsorted(self.grid.s, profile.s[:-1], side="right") - 1
+        base = np.clip(base, 0, N - 1)
+        # On a slide along the velocity limit the profile is that curve, whatever the
+        # torque rows' margins: a torque excess there that the torque margin of the
+        # last round did not shrink (by half) lowers the curve itself.
+        on_curve = np.asarray(profile.info.get("on_velocity_limit", np.zeros(profile.cells, bool)))
+        torque = cert.excess.max(axis=1, initial=0.0)
+        stuck = on_curve & (torque > tol) & (torque > 0.5 * self._last[base])
+        self._last = np.zeros(N)
+        np.maximum.at(self._last, base, torque)
+        velocity = np.maximum(cert.velocity_excess, np.where(stuck, torque, 0.0))
+        excess = np.column_stack([cert.excess, velocity])
+        # (plus a cushion on the rows: the margin's own slope makes new errors of about a
+        # hundredth of it, which would otherwise take another round each; none on the
+        # velocity limit, whose slides follow the curve exactly)
+        cushion = np.r_[np.full(cert.excess.shape[1], BACKOFF_CUSHION), 0.0]
+        excess = np.where(excess > tol, excess + cushion, 0.0)
+        per_cell = np.zeros((N, excess.shape[1]))
+        np.maximum.at(per_cell, base, excess)
+        if skip is not None:
+            per_cell[skip] = 0.0  # these cells are refined instead
+        # spread to the nodes within reach, measured in the planner's first cell width
+        # (``spacing``): over refined cells a reach counted in cells would be so short
+        # that the margin's own slope would dominate the bound
+        s = self.grid.s
+        add = np.zeros((N + 1, excess.shape[1]))
+        flat, ramp = BACKOFF_WINDOW * self.spacing, (BACKOFF_RAMP + 1) * self.spacing
+        cells = np.flatnonzero(per_cell.max(axis=1) > 0)
+        if cells.size:  # every (cell, node within its reach) pair at once
+            lo = np.searchsorted(s, s[cells] - flat - ramp)
+            hi = np.searchsorted(s, s[cells + 1] + flat + ramp, side="right")
+            counts = hi - lo
+            b = np.repeat(cells, counts)
+            node = np.repeat(lo, counts) + (np.arange(counts.sum())
+                                            - np.repeat(np.cumsum(counts) - counts, counts))
+            out = np.maximum(np.maximum((s[b] - flat) - s[node], s[node] - (s[b + 1] + flat)),
+                             0)
+            weight = 0.5 * (1.0 + np.cos(np.pi * np.minimum(out / ramp, 1.0)))
+            np.maximum.at(add, node, weight[:, None] * per_cell[b])
+        self.mu = np.minimum(self.mu + BACKOFF_FACTOR * add[:, :-1], BACKOFF_MAX)
+        self.mu_velocity = np.minimum(self.mu_velocity + BACKOFF_FACTOR * add[:, -1],
+                                      BACKOFF_MAX)
+        self.rounds += 1
+
+    def report(self) -> dict:
+        """JSON-safe summary: rounds, grid cells backed off, largest margin."""
+        touched = (self.mu.max(axis=1) > 0) | (self.mu_velocity > 0)
+        cells = touched[:-1] | touched[1:]
+        return {"rounds": self.rounds, "cells": int(cells.sum()),
+                "max_margin": float(max(self.mu.max(initial=0.0),
+                                        self.mu_velocity.max(initial=0.0)))}

@@ -1,0 +1,252 @@
+"""Limits along a path in one coefficient form, for every planner.
+
+The kinds of limit are objects (:mod:`timescale.constraint_kinds`); this module
+stacks them.  Each constraint row ``r`` reads
+
+    lo_r <= A_r(s) s'' + B_r(s) s'^2 + C_r(s) s' + D_r(s) <= hi_r
+
+* joint torques (always): ``(A, B, C, D) = (a1, a2, a3, a4)``, ``[-tau_max, tau_max]``;
+* joint accelerations (optional): ``q'' = f' s'' + f'' s'^2``, so
+  ``(f', f'', 0, 0)``, ``[-qdd_max, qdd_max]``;
+
+and joint velocities (optional) bound ``s'`` alone: ``|f'_i(s)| s' <= qd_max_i``, as
+does a tool speed ``|J(f) f'| s' <= v_max`` (an extra constraint).
+This is toppra's single coefficient form, with the viscous term ``C s'`` kept
+explicit (toppra has no room for it).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import numpy as np
+
+from ..errors import TimescaleError
+from ..projection import PathSample, ProjectedDynamics
+from ..tolerances import PATH_LIMIT_CHECK_POINTS, ROUND_OFF_RELATIVE, ZERO_INERTIA_RELATIVE
+from .constraint_kinds import Constraint, JointAcceleration, JointTorque, JointVelocity
+
+
+@dataclass(frozen=True)
+class Limits:
+    """What a plan must respect.
+
+    Attributes:
+        torque_scale: factor on the robot's torque limits (1 = as loaded).
+        velocity: use the robot's joint velocity limits (where finite).
+        acceleration: joint acceleration limits (n,), rad/s^2 or m/s^2; None for none.
+        start_speed, end_speed: path speed ``s'`` at ``s0`` and ``sf`` (1/s), >= 0.  Where
+            the path has ``f'(s) = 0`` at that end (a clamped spline: the joints start and
+            stop at rest whatever ``s'`` is) it does not constrain the motion, and the
+            planner leaves or arrives as fast as the limits allow there (``plan()`` says so
+            in its warnings when a speed other than 0 was asked for).
+    """
+
+    torque_scale: float = 1.0
+    velocity: bool = True
+    acceleration: Sequence[float] | None = None
+    start_speed: float = 0.0
+    end_speed: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.torque_scale) and self.torque_scale > 0):
+            raise TimescaleError(f"torque scale {self.torque_scale!r}: expected a number > 0")
+        for what in ("start_speed", "end_speed"):
+            value = getattr(self, what)
+            if not (np.isfinite(value) and value >= 0):
+                raise TimescaleError(f"{what} {value!r}: expected a finite path speed >= 0")
+
+    def as_dict(self) -> dict:
+        return {"torque_scale": self.torque_scale, "velocity": self.velocity,
+                "acceleration": None if self.acceleration is None else
+                [float(a) for a in self.acceleration],
+                "start_speed": self.start_speed, "end_speed": self.end_speed}
+
+
+@dataclass(frozen=True)
+class ConstraintRows:
+    """Constraint coefficients on a grid of N values of ``s``.
+
+    ``A, B, C, D``: (N, R); ``lo, hi``: (R,); ``x_velocity``: (N,) the bound on
+    ``s'^2`` from joint velocity limits (inf where none); ``labels``: (R,)
+    names such as ``"torque panda_joint1"``; ``x_velocity_free``, ``x_velocity_slope``
+    (N,): that bound as the limits give it (a planner's back-off scales ``x_velocity``,
+    not these) and its slope ``d/ds`` (0 where there is none).
+    """
+
+    s: np.ndarray
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    x_velocity: np.ndarray
+    labels: tuple[str, ...] = field(default=())
+    velocity_labels: tuple[str, ...] = field(default=())
+    velocity_binding: np.ndarray | None = None
+    x_velocity_joints: np.ndarray | None = None
+    x_velocity_free: np.ndarray | None = None
+    x_velocity_slope: np.ndarray | None = None
+
+    @property
+    def n_rows(self) -> int:
+        return self.A.shape[1]
+
+    def take(self, idx: np.ndarray) -> ConstraintRows:
+        """The rows at the points ``idx`` (indices into ``s``)."""
+        return ConstraintRows(
+            self.s[idx], self.A[idx], self.B[idx], self.C[idx], self.D[idx], self.lo,
+            self.hi, self.x_velocity[idx], self.labels, self.velocity_labels,
+            *(None if a is None else a[idx] for a in (
+                self.velocity_binding, self.x_velocity_joints, self.x_velocity_free,
+                self.x_velocity_slope)))
+
+    def placed(self, have: np.ndarray, idx: np.ndarray, other: ConstraintRows
+               ) -> ConstraintRows:
+        """Rows at ``have.size`` points: where ``have``, these rows' points ``idx``; the
+        others, ``other``'s in order (the same limits)."""
+
+        def put(a, b):
+            if a is None:
+                return None
+            out = np.empty((have.size,) + a.shape[1:], a.dtype)
+            out[have], out[~have] = a[idx], b
+            return out
+
+        f = ("s", "A", "B", "C", "D")
+        return ConstraintRows(
+            *(put(getattr(self, k), getattr(other, k)) for k in f), self.lo, self.hi,
+            put(self.x_velocity, other.x_velocity), self.labels, self.velocity_labels,
+            *(put(getattr(self, k), getattr(other, k)) for k in (
+                "velocity_binding", "x_velocity_joints", "x_velocity_free",
+                "x_velocity_slope")))
+
+    def sddot_bounds(self, x: np.ndarray, eps: np.ndarray):
+        """``u_min, u_max`` (N,) on ``s''`` at ``s'^2 = x`` (N,), and whether the rows
+        that do not involve ``s''`` hold (N,) - paper eqs. (11)-(13).
+
+        ``eps`` (R,): a row with ``|A| <= eps`` bounds ``s'`` only (a zero-inertia
+        point; the paper's ``b1_i = 0`` case).
+        """
+        x = np.maximum(np.asarray(x, float), 0.0)[:, None]
+        rest = self.B * x + self.C * np.sqrt(x) + self.D
+        up, dn = self.hi - rest, self.lo - rest
+        pos, neg = self.A > eps, self.A < -eps
+        safe = np.where(pos | neg, self.A, 1.0)
+        upper = np.where(pos, up / safe, np.where(neg, dn / safe, np.inf))
+        lower = np.where(pos, dn / safe, np.where(neg, up / safe, -np.inf))
+        slack = ROUND_OFF_RELATIVE * np.abs(self.hi)
+        static = np.where(pos | neg, True, (dn <= slack) & (up >= -slack))
+        return lower.max(axis=1), upper.min(axis=1), static.all(axis=1)
+
+
+class PathConstraints:
+    """The constraint rows of a robot along a path under :class:`Limits`.
+
+    The limits are constraint objects (:mod:`timescale.constraint_kinds`): joint
+    torques always, joint velocities and accelerations as :class:`Limits` says, and any
+    ``extra`` ones (a :class:`~timescale.constraint_kinds.ToolSpeed`, or a constraint of
+    your own); their rows and speed bounds are stacked into one
+    :class:`ConstraintRows` for the planners.
+
+    Args:
+        dynamics: the projected dynamics (robot and path).
+        limits: torque scale, velocity and acceleration limits, end speeds.
+        extra: more constraints.
+    """
+
+    def __init__(self, dynamics: ProjectedDynamics, limits: Limits | None = None,
+                 extra: Sequence[Constraint] = ()) -> None:
+        self.dynamics = dynamics
+        self.limits = limits or Limits()
+        robot = dynamics.robot
+        n, names = robot.n, robot.joint_names
+        self.torque_max = robot.torque_limits * self.limits.torque_scale
+        self.kinds: list[Constraint] = [JointTorque(self.torque_max, names)]
+        vel = robot.limits.velocity if self.limits.velocity else np.full(n, np.inf)
+        self.velocity_max = np.asarray(vel, dtype=float)
+        if np.isfinite(self.velocity_max).any():
+            self.kinds.append(JointVelocity(self.velocity_max, names))
+        self.acceleration_max = None
+        if self.limits.acceleration is not None:
+            acc = JointAcceleration(self.limits.acceleration, names, robot.name)
+            self.acceleration_max = acc.limits
+            self.kinds.append(acc)
+        for c in extra:
+            if not isinstance(c, Constraint):
+                raise TimescaleError(f"constraint {c!r}: expected a timescale "
+                                     "constraint_kinds.Constraint")
+            self.kinds.append(c)
+        self.extra = tuple(extra)
+        self.labels = tuple(lab for c in self.kinds if c.form == "rows" for lab in c.labels)
+        self.velocity_labels = tuple(lab for c in self.kinds if c.form == "speeds"
+                                     for lab in c.labels)
+
+    def rows(self, s: np.ndarray) -> ConstraintRows:
+        """The coefficients at the values ``s`` (N,), in one batched evaluation."""
+        return self.rows_from_sample(self.dynamics.sample(s))
+
+    def rows_extended(self, known: ConstraintRows, s: np.ndarray) -> ConstraintRows:
+        """:meth:`rows` at ``s`` (N,, increasing), evaluating only the values ``known``
+        (rows at increasing ``s``) does not hold: the same numbers, for a grid refined
+        in a few places."""
+        s = np.asarray(s, dtype=float)
+        j = np.clip(np.searchsorted(known.s, s), 0, known.s.size - 1)
+        have = known.s[j] == s
+        if have.all():
+            return known.take(j)
+        return known.placed(have, j[have], self.rows(s[~have]))
+
+    @cached_property
+    def zero_inertia_eps(self) -> np.ndarray:
+        """Per row, the ``|A|`` below which the row does not bound ``s''`` (R,):
+        :data:`~timescale.tolerances.ZERO_INERTIA_RELATIVE` of its largest value."""
+        path = self.dynamics.path
+        A = np.abs(self.rows(path.grid(PATH_LIMIT_CHECK_POINTS)).A).max(axis=0)
+        return ZERO_INERTIA_RELATIVE * np.maximum(A, 1e-300)
+
+    def _speed_columns(self, p: PathSample) -> tuple[np.ndarray, np.ndarray]:
+        """Per speed bound: ``x <= v^2 / g`` (N, K) and its slope ``-v^2 dg / g^2``."""
+        blocks = [b for b in (c.speeds(p) for c in self.kinds if c.form == "speeds")
+                  if b is not None]
+        if not blocks:
+            return np.full((p.s.size, 1), np.inf), np.zeros((p.s.size, 1))
+        g = np.hstack([b.g for b in blocks])
+        dg = np.hstack([b.dg for b in blocks])
+        v2 = np.concatenate([b.v for b in blocks]) ** 2
+        with np.errstate(divide="ignore", invalid="ignore"):
+            x = np.where(g > 0, v2 / np.where(g > 0, g, 1.0), np.inf)
+            slope = np.where(g > 0, -v2 * dg / np.where(g > 0, g, 1.0) ** 2, 0.0)
+        return x, slope
+
+    def velocity_curve(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The speed limit on ``s'^2`` at ``s`` (N,) - the lowest of every bound on ``s'``
+        alone (joint velocities, a tool speed, ...) - and its slope ``d/ds`` (inf and 0
+        where there is none)."""
+        s = np.asarray(s, dtype=float).reshape(-1)
+        x, slope = self._speed_columns(self.dynamics.sample(s))
+        j = np.argmin(x, axis=1)
+        k = np.arange(s.size)
+        return x[k, j], np.where(np.isfinite(x[k, j]), slope[k, j], 0.0)
+
+    def sddot_limits(self, s: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``u_min, u_max`` (N,) on ``s''`` at the points ``(s, s'^2 = x)``."""
+        rows = self.rows(np.asarray(s, dtype=float).reshape(-1))
+        return rows.sddot_bounds(x, self.zero_inertia_eps)[:2]
+
+    def rows_from_sample(self, p: PathSample) -> ConstraintRows:
+        blocks = [c.rows(p) for c in self.kinds if c.form == "rows"]
+        xv, slope = self._speed_columns(p)
+        j = np.argmin(xv, axis=1)
+        k = np.arange(p.s.size)
+        return ConstraintRows(
+            s=p.s, A=np.hstack([b.A for b in blocks]), B=np.hstack([b.B for b in blocks]),
+            C=np.hstack([b.C for b in blocks]), D=np.hstack([b.D for b in blocks]),
+            lo=np.concatenate([b.lo for b in blocks]), hi=np.concatenate([b.hi for b in blocks]),
+            x_velocity=xv.min(axis=1), labels=self.labels,
+            velocity_labels=self.velocity_labels or ("speed",),
+            velocity_binding=j, x_velocity_joints=xv, x_velocity_free=xv[k, j],
+            x_velocity_slope=np.where(np.isfinite(xv[k, j]), slope[k, j], 0.0))

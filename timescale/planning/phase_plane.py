@@ -1,0 +1,544 @@
+"""Minimum-time phase-plane planner (numerical integration, Bobrow / Shin-McKay /
+Pfeiffer-Johanni), in the robust form of a backward and a forward sweep.
+
+With ``x = s'^2`` the dynamics along the path are ``dx/ds = 2 s''`` and every
+constraint row bounds ``s''`` between ``u_min(s, x)`` and ``u_max(s, x)``
+(:mod:`timescale.constraints`; viscous friction enters through ``sqrt(x)``,
+exactly).  The admissible region is ``0 <= x <= x_mvc(s)``, the maximum
+velocity curve (MVC), where ``u_min <= u_max`` and the velocity limits hold.
+
+1. **Backward sweep** (the controllable set): from ``x(sf) = s'_end^2``
+   integrate ``dx/ds = 2 u_min`` backwards, clamped to the MVC:
+   ``K(s) = min(x_mvc(s), backward step of K)``.  The clamps restart the
+   integration on the MVC: they are the backward curves from every switch point.
+2. **Forward sweep**: from ``x(s0) = s'_start^2`` integrate ``dx/ds = 2 u_max``
+   forwards, clamped to ``K``.  The result is the lower envelope of the forward
+   and backward curves: the bang-bang minimum-time profile.
+3. Where a forward curve meets a backward one inside a cell, the crossing is
+   located on the two cubic arcs and becomes a node of the profile.
+
+Both sweeps integrate with RK4 in C, one call per sweep over the whole grid
+(:func:`timescale.sweep_code.sweep_kernel`, hand-written; the generated step of
+:mod:`timescale.sweep_code` is its reference and the no-compiler path); the MVC (the
+smallest root over pairs of rows, per node) is generated C.  The result is then
+re-checked densely by :mod:`timescale.recheck` and, where the cubic cells overshoot a
+limit between nodes, the limits are tightened by the excess and the plan is made again.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import replace
+
+import numpy as np
+
+from ..errors import InfeasiblePathError, NotAdmissibleError, TimescaleError
+from ..tolerances import (
+    BACKOFF_ROUNDS,
+    CERTIFY_TOLERANCE,
+    END_GRADING_LEVELS,
+    GRID_MIN_GAP,
+    IMPLICIT_SOLVE_STEPS,
+    MVC_X_CAP,
+    MVC_ZERO_RELATIVE,
+    NOT_ADMISSIBLE_ABOVE,
+    ON_CURVE_RELATIVE,
+    REFINE_ABOVE,
+    REFINE_MAX_DEPTH,
+    REFINE_MAX_FACTOR,
+    REFINE_MAX_LEVELS,
+    REFINE_MIN_BUDGET,
+    REFINE_SLIDE_DEPTH,
+    REFINE_VELOCITY_ABOVE,
+    ROUND_OFF_RELATIVE,
+    STIFF_STEP,
+    STUCK_ABOVE,
+    ZERO_CROSSING_STEPS,
+)
+from .admissibility import Certificate, Margins, SubGrid, certify
+from .assembly import assemble, illinois
+from .constraints import ConstraintRows, PathConstraints
+from .profile import PathProfile
+from .sweep_code import mvc_function, step_functions, sweep_kernel
+
+
+def _feasible(rows, x, eps):
+    umin, umax, static = rows.sddot_bounds(x, eps)
+    tol = ROUND_OFF_RELATIVE * (1.0 + np.abs(umin) + np.abs(umax))
+    return (umin <= umax + tol) & static & (x <= rows.x_velocity)
+
+
+def _first_positive_root(a, b, c):
+    """Smallest root z > 0 of ``a z^2 + b z + c`` (inf where none), elementwise."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        disc = b * b - 4 * a * c
+        sq = np.sqrt(np.where(disc >= 0, disc, np.nan))
+        # numerically stable pair of roots
+        qq = -0.5 * (b + np.copysign(sq, b))
+        r1 = np.where(a != 0, qq / a, np.where(b != 0, -c / b, np.nan))
+        r2 = np.where(qq != 0, c / qq, np.nan)
+    r1 = np.where(np.isfinite(r1) & (r1 > 0), r1, np.inf)
+    r2 = np.where(np.isfinite(r2) & (r2 > 0), r2, np.inf)
+    return np.minimum(r1, r2)
+
+
+def max_velocity_curve(rows: ConstraintRows, eps: np.ndarray) -> np.ndarray:
+    """``x_mvc(s) = max s'^2`` with ``u_min <= u_max`` and the velocity limits (N,).
+
+    Every bound on ``s''`` is a quadratic in ``z = s'`` (friction enters as
+    ``C z``), so each pair of rows (upper bound of one, lower bound of the
+    other) meets where a quadratic in ``z`` vanishes: the MVC is the smallest
+    such root over all pairs, rows that do not involve ``s''``, and the velocity
+    limit.  Points where even ``s' = 0`` is infeasible get ``-1``.
+    """
+    N = rows.s.size
+    ok0 = _feasible(rows, np.zeros(N), eps)
+    pos, neg = rows.A > eps, rows.A < -eps
+    safe = np.where(pos | neg, rows.A, 1.0)
+    # upper and lower bounds as p + q z + w z^2 (inf / -inf where A ~ 0)
+    top = np.where(pos, rows.hi, rows.lo)
+    bot = np.where(pos, rows.lo, rows.hi)
+    q, w = -rows.C / safe, -rows.B / safe
+    p_up, p_lo = (top - rows.D) / safe, (bot - rows.D) / safe
+    active = pos | neg
+    a = w[:, :, None] - w[:, None, :]
+    b = q[:, :, None] - q[:, None, :]
+    c = p_up[:, :, None] - p_lo[:, None, :]
+    roots = _first_positive_root(a, b, c)
+    both = active[:, :, None] & active[:, None, :]
+    z = np.where(both, roots, np.inf).min(axis=(1, 2))
+    # rows that bound s' only: lo <= B z^2 + C z + D <= hi
+    for lim, sign in ((rows.hi, 1.0), (rows.lo, -1.0)):
+        r = _first_positive_root(-sign * rows.B, -sign * rows.C, sign * (lim - rows.D))
+        z = np.minimum(z, np.where(active, np.inf, r).min(axis=1))
+    x = np.minimum(np.minimum(z, np.sqrt(MVC_X_CAP)) ** 2, rows.x_velocity)
+    return np.where(ok0, x, -1.0)
+
+
+def max_velocity_curve_c(rows: ConstraintRows, eps: np.ndarray) -> np.ndarray:
+    """:func:`max_velocity_curve` in generated C (one call for the whole grid)."""
+    fn = mvc_function(rows.n_rows)
+    inputs = [np.ascontiguousarray(v) for v in (rows.A, rows.B, rows.C, rows.D, rows.lo,
+                                                rows.hi, eps, rows.x_velocity[:, None])]
+    return fn.batch(inputs, rows.s.size)[0][:, 0]
+
+
+def _coef_stack(rows: ConstraintRows, idx_a, idx_m, idx_b) -> np.ndarray:
+    """(cells, 12 R): A, B, C, D at each cell's start, middle and end, as the step reads them."""
+    per_point = np.hstack([rows.A, rows.B, rows.C, rows.D])
+    return np.hstack([per_point[idx_a], per_point[idx_m], per_point[idx_b]])
+
+
+class SweepMemo:
+    """What the rounds of one plan share: the last maximum velocity curve and the last
+    sweep each way, with their inputs.  A round evaluates the MVC only at the nodes
+    whose rows changed, and a sweep only from its first step whose inputs changed (a
+    step's result depends on its inputs and the state before it, nothing else): the
+    same numbers, bitwise, for less work when a round changes the limits in a few
+    places.  The limits' boxes (``lo, hi``) and ``eps`` are the same for every round."""
+
+    def __init__(self) -> None:
+        self.mvc: tuple[np.ndarray, np.ndarray] | None = None
+        self.scans: dict[str, tuple] = {}
+
+    def max_velocity_curve(self, rows: ConstraintRows, eps: np.ndarray) -> np.ndarray:
+        key = np.column_stack([rows.s, rows.A, rows.B, rows.C, rows.D, rows.x_velocity])
+        if self.mvc is None:
+            x = max_velocity_curve_c(rows, eps)
+        else:
+            old_key, old_x = self.mvc
+            j = np.clip(np.searchsorted(old_key[:, 0], rows.s), 0, old_key.shape[0] - 1)
+            same = (old_key[j] == key).all(axis=1)
+            x = np.where(same, old_x[j], 0.0)
+            new = np.flatnonzero(~same)
+            if new.size:
+                x[new] = max_velocity_curve_c(rows.take(new), eps)
+        self.mvc = (key, x)
+        return x
+
+    def scan(self, step: str, x0, coef, rows, eps, h, cap):
+        """:func:`_scan`, resumed after the steps that are as last time."""
+        old = self.scans.get(step)
+        start = 0
+        if old is not None and old[0] == x0:
+            n = min(coef.shape[0], old[1].shape[0])
+            same = (old[1][:n] == coef[:n]).all(axis=1) & (old[2][:n] == h[:n]) & (
+                old[3][:n] == cap[:n])
+            start = int(np.argmin(same)) if not same.all() else n
+        if start == 0:
+            out = _scan(step, x0, coef, rows, eps, h, cap)
+        else:
+            done = tuple(a[:start] for a in old[4])
+            if start == coef.shape[0]:
+                out = done
+            else:
+                rest = _scan(step, float(done[0][-1]), coef[start:], rows, eps, h[start:],
+                             cap[start:])
+                out = tuple(np.concatenate([a, b]) for a, b in zip(done, rest))
+        self.scans[step] = (x0, coef, h, cap, out)
+        return out
+
+
+#: run the sweeps through sweep_kernel.c where it builds (False: the generated step,
+#: its reference)
+USE_SWEEP_KERNEL = True
+
+
+def _scan(direction: str, x0, coef, rows, eps, h, cap):
+    """One sweep (``direction`` "forward" or "backward") over the cells of ``coef``:
+    ``x_next, x_free, stiff`` per step, by :func:`~timescale.sweep_code.sweep_kernel`, or
+    by the generated step (its reference, and where no C compiler builds the kernel -
+    which then need not be compiled at all)."""
+    lo, hi = np.ascontiguousarray(rows.lo), np.ascontiguousarray(rows.hi)
+    kernel = sweep_kernel() if USE_SWEEP_KERNEL else None
+    if kernel is not None:
+        N, R = coef.shape[0], rows.n_rows
+        out = [np.empty(N) for _ in range(3)]
+        data = [np.ascontiguousarray(a, float) for a in (coef, lo, hi, eps, h, cap)]
+        kernel.ts_sweep(N, R, int(direction == "forward"), float(x0),
+                        *(a.ctypes.data for a in data), float(STIFF_STEP),
+                        IMPLICIT_SOLVE_STEPS, *(o.ctypes.data for o in out))
+        return out[0], out[1], out[2] > 0.5
+    step = step_functions(rows.n_rows)[0 if direction == "forward" else 1]
+    inputs = [coef, lo, hi, np.ascontiguousarray(eps), np.ascontiguousarray(h[:, None]),
+              np.ascontiguousarray(cap[:, None])]
+    out, free, stiff = step.scan(np.array([x0]), inputs, coef.shape[0])
+    return out[:, 0], free[:, 0], stiff[:, 0] > 0.5
+
+
+# -- the planner ------------------------------------------------------------------
+def zero_inertia_points(constraints: PathConstraints, cells: int) -> np.ndarray:
+    """Values of ``s`` inside the path where some row's ``A_r(s)`` changes sign (the
+    paper's zero-inertia points: some ``a1_i(s) = 0``), located by bisection."""
+    path = constraints.dynamics.path
+    s = path.grid(cells + 1)
+    A = constraints.rows(s).A
+    k, r = np.nonzero(np.sign(A[:-1]) * np.sign(A[1:]) < 0)
+    if k.size == 0:
+        return np.empty(0)
+    idx = np.arange(k.size)
+    roots = illinois(lambda m: constraints.rows(m).A[idx, r], s[k], s[k + 1], A[k, r],
+                     A[k + 1, r], ZERO_CROSSING_STEPS)
+    return np.unique(roots)
+
+
+def _grid(path, cells: int, extra: np.ndarray | None = None) -> np.ndarray:
+    """Cell boundaries: uniform between the path's breakpoints and ``extra`` points,
+    which are all nodes.  An extra point closer than GRID_MIN_GAP of a cell to another
+    node is dropped (it would make a degenerate cell)."""
+    inner = np.asarray(path.breakpoints, float)
+    if extra is not None and extra.size:
+        gap = GRID_MIN_GAP * (path.sf - path.s0) / cells
+        fixed = np.concatenate([[path.s0], inner, [path.sf]])
+        keep = np.min(np.abs(extra[:, None] - fixed[None, :]), axis=1) > gap
+        extra = extra[keep]
+        if extra.size > 1:
+            extra = extra[np.concatenate([[True], np.diff(extra) > gap])]
+        inner = np.unique(np.concatenate([inner, extra]))
+    inner = inner[(inner > path.s0) & (inner < path.sf)]
+    edges = np.concatenate([[path.s0], inner, [path.sf]])
+    lengths = np.diff(edges)
+    counts = np.maximum(1, np.round(cells * lengths / lengths.sum()).astype(int))
+    parts = [np.linspace(a, b, c + 1)[:-1] for a, b, c in zip(edges[:-1], edges[1:], counts)]
+    s = np.concatenate(parts + [[path.sf]])
+    # Graded cells at both ends: starting or stopping at rest, s' ~ sqrt(s - s0) and
+    # the viscous term C sqrt(x) is not smooth in x; a first step of h 2^-G keeps the
+    # traversal-time error of that singularity at O(h 2^-G) instead of O(h).
+    first, last = s[1] - s[0], s[-1] - s[-2]
+    grade = 0.5 ** np.arange(1, END_GRADING_LEVELS + 1)
+    return np.unique(np.concatenate([s, s[0] + first * grade, s[-1] - last * grade]))
+
+
+def _describe_static_violation(rows: ConstraintRows, k: np.ndarray) -> str:
+    """Which row fails at ``s' = 0`` at the nodes ``k``: the label and the bound."""
+    D = rows.D[k]
+    over = np.maximum(D - rows.hi, rows.lo - D) / (rows.hi - rows.lo) * 2
+    worst = np.unravel_index(np.argmax(over), over.shape)
+    r = worst[1]
+    need = D[worst]
+    return (f"{rows.labels[r]} needs {need:.6g} at rest, outside its limits "
+            f"[{rows.lo[r]:.6g}, {rows.hi[r]:.6g}]")
+
+
+def _intervals(s: np.ndarray, mask: np.ndarray) -> str:
+    idx = np.flatnonzero(mask)
+    return f"s in [{s[idx[0]]:.6g}, {s[idx[-1]]:.6g}]"
+
+
+def _mvc_label(rows: ConstraintRows, x_mvc: np.ndarray, k: int) -> str:
+    """The limit that sets the MVC at node k."""
+    if x_mvc[k] >= rows.x_velocity[k] * (1 - ON_CURVE_RELATIVE):
+        return rows.velocity_labels[rows.velocity_binding[k]]
+    x = np.array([x_mvc[k]])
+    sub = replace(rows, s=rows.s[k:k + 1], A=rows.A[k:k + 1], B=rows.B[k:k + 1],
+                  C=rows.C[k:k + 1], D=rows.D[k:k + 1], x_velocity=rows.x_velocity[k:k + 1])
+    rest = sub.B * x[:, None] + sub.C * np.sqrt(x)[:, None] + sub.D
+    slack = np.minimum(sub.hi - rest, rest - sub.lo)[0] / (sub.hi - sub.lo)
+    return rows.labels[int(np.argmin(slack))]
+
+
+def plan_phase_plane(constraints: PathConstraints, grid: int = 1000) -> PathProfile:
+    """The minimum-time profile by the phase-plane method (see the module docstring).
+
+    The sweeps run on the grid; the profile's cubic cells are then checked against
+    every limit between the nodes (:func:`timescale.admissibility.certify`).  Where a
+    cell overshoots by more than :data:`~timescale.tolerances.REFINE_ABOVE` it is split
+    in two (each cell at most :data:`~timescale.tolerances.REFINE_MAX_DEPTH` times, and up
+    to :data:`~timescale.tolerances.REFINE_MAX_FACTOR` times the grid's cells in all);
+    where it overshoots by less, its limits are tightened there only; and the
+    sweeps run again.  ``info["backoff"]`` says how many rounds, cells refined and backed
+    off, and how the time changed from the first sweep; ``info["certified_ratio"]`` is
+    the largest limit ratio left on the profile.
+
+    Args:
+        constraints: robot, path and limits.
+        grid: number of cells along ``s`` (breakpoints of the path are nodes).
+
+    Raises:
+        InfeasiblePathError: some ``s`` admits no motion at all (e.g. gravity needs
+            more torque than the limit), the admissible speed falls to zero inside the
+            path, or the start or end speed lies above what the limits allow.
+    """
+    if not (isinstance(grid, (int, np.integer)) and grid >= 4):
+        raise TimescaleError(f"grid {grid!r}: expected an integer >= 4")
+    t_start = time.perf_counter()
+    path = constraints.dynamics.path
+    singular = zero_inertia_points(constraints, int(grid))
+    sub = SubGrid.build(_grid(path, int(grid), singular))
+    rows_all = constraints.rows(sub.points)
+    halves, rows_half = _halves(sub, rows_all)
+    eps = constraints.zero_inertia_eps
+    margins = Margins(sub, rows_all.n_rows, (path.sf - path.s0) / grid)
+    max_cells = REFINE_MAX_FACTOR * max(sub.s.size - 1, REFINE_MIN_BUDGET)
+    depth = np.zeros(sub.s.size - 1, dtype=int)  # how often each cell has been halved
+    first_time = cert = None
+    memo = SweepMemo()
+    warnings: list[str] = []
+    refined = 0
+    for _ in range(BACKOFF_ROUNDS + 1):
+        try:
+            profile = _solve(halves, margins.apply(rows_half, 2), eps, constraints,
+                             lambda q, m=margins: m.apply_at(constraints.rows(q)), memo=memo)
+        except InfeasiblePathError:
+            if not margins.active:
+                raise
+            # backing off made a requested end speed infeasible: keep the last profile
+            warnings.append("backing off further would put a requested end speed above "
+                            "the limits; the profile keeps its last back-off")
+            break
+        cert = certify(profile, sub, rows_all, constraints, cert)
+        if first_time is None:
+            first_time = profile.traversal_time
+        if cert.holds(CERTIFY_TOLERANCE) or margins.rounds == BACKOFF_ROUNDS:
+            break
+        # A torque (or acceleration) excess on a slide along the joint-velocity limit is
+        # mostly the slide being inadmissible between two nodes: a few halvings let the
+        # sweeps see where it must end; past that, refining does not help and backing
+        # off does.  Everything else is refined first.
+        grid_cell = np.clip(np.searchsorted(sub.s, profile.s[:-1], side="right") - 1, 0,
+                            depth.size - 1)
+        settled = np.asarray(profile.info["on_velocity_limit"]) & (
+            depth[grid_cell] >= REFINE_SLIDE_DEPTH)
+        cut = Certificate(np.where(settled[:, None], 0.0, cert.excess), cert.velocity_excess,
+                          cert.max_ratio, cert.worst_s, cert.worst_row)
+        excess = margins.worst_excess(profile, cut)
+        # levels of halving: the overshoot of a smooth cell falls as h^3, so a cell that
+        # overshoots by e is split into 2^k, k = log_8(e / REFINE_ABOVE) (1 to 3)
+        levels = np.where(excess > REFINE_ABOVE, np.clip(np.ceil(
+            np.log(np.maximum(excess, REFINE_ABOVE) / REFINE_ABOVE) / np.log(8.0)), 1,
+            REFINE_MAX_LEVELS), 0)
+        # over the joint-velocity limit curve (a cubic across a smooth curve: the error
+        # falls as h^4) one halving per round, from far smaller overshoots: backing the
+        # curve off instead would dip the profile under it, which a requested end speed
+        # on the curve may not allow
+        vel_excess = np.zeros(depth.size)
+        np.maximum.at(vel_excess, grid_cell, cert.velocity_excess)
+        # (as many halvings at once as an error falling at least as h^2 needs to get
+        # under REFINE_VELOCITY_ABOVE: next to a corner of the MVC it falls no faster)
+        vel_levels = np.clip(np.ceil(np.log(np.maximum(vel_excess, REFINE_VELOCITY_ABOVE)
+                                            / REFINE_VELOCITY_ABOVE) / np.log(4.0)), 1,
+                             REFINE_MAX_LEVELS)
+        levels = np.where((levels == 0) & (vel_excess > REFINE_VELOCITY_ABOVE), vel_levels,
+                          levels)
+        # a cell whose overshoot the last round's back-off did not halve is refined too:
+        # backing off more would only move the profile further from what its cubic can
+        # follow there (seen: an overshoot growing by a quarter each round)
+        stuck = (excess > STUCK_ABOVE * CERTIFY_TOLERANCE) & (excess > 0.5 * margins.last_excess)
+        levels = np.where((levels == 0) & stuck, 1, levels)
+        levels = np.minimum(levels, REFINE_MAX_DEPTH - depth).astype(int)
+        pieces = 2 ** levels
+        if (pieces - 1).sum() > max_cells - (sub.s.size - 1):
+            levels[:], pieces[:] = 0, 1  # the grid has grown as far as it may: back off
+        split = levels > 0
+        # cells refined this round are not backed off; the others are, at once
+        margins.widen(profile, cert, CERTIFY_TOLERANCE, skip=split)
+        if split.any():
+            frac = [np.arange(1, p) / p for p in pieces[split]]
+            h = np.diff(sub.s)[split]
+            inserted = np.concatenate([sub.s[:-1][split][i] + f * h[i] for i, f in
+                                       enumerate(frac)])
+            s_new = np.sort(np.concatenate([sub.s, inserted]))
+            depth = np.repeat(depth + levels, pieces)
+            sub = SubGrid.build(s_new)
+            rows_all = constraints.rows_extended(rows_all, sub.points)
+            halves, rows_half = _halves(sub, rows_all)
+            margins = margins.remapped(sub)
+            refined += int(split.sum())
+    if not cert.holds(CERTIFY_TOLERANCE):
+        label = "velocity" if cert.worst_row < 0 else rows_all.labels[cert.worst_row]
+        if cert.max_ratio > 1 + NOT_ADMISSIBLE_ABOVE:
+            bend = float(np.abs(path(sub.points)[2]).max())
+            raise NotAdmissibleError(
+                f"the plan cannot be made to hold {label} between grid points: it exceeds "
+                f"it by {(cert.max_ratio - 1) * 100:.3g} % at s = {cert.worst_s:.6g} after "
+                f"{margins.rounds} rounds of refining and backing off {sub.s.size - 1} cells; "
+                f"the path bends too sharply for the grid (|f''| up to {bend:.3g}): smooth "
+                f"the waypoints or plan with a finer grid")
+        warnings.append(f"the profile exceeds {label} by {cert.max_ratio - 1:.3g} (relative) "
+                        f"at s = {cert.worst_s:.6g} after {margins.rounds} back-off rounds; "
+                        "a finer grid will do better")
+    profile.info["solve_time"] = time.perf_counter() - t_start
+    profile.info["certified_ratio"] = cert.max_ratio
+    profile.info["backoff"] = {**margins.report(), "refined_cells": refined,
+                               "time_cost": profile.traversal_time - first_time,
+                               "relative_time_cost": profile.traversal_time / first_time - 1}
+    profile.info["warnings"] = warnings
+    profile.info["zero_inertia_points"] = sorted(
+        [*[e for e, k in zip((path.s0, path.sf), (0, -1))
+           if (np.abs(rows_all.A[sub.nodes[k]]) <= eps).any()], *singular.tolist()])
+    return profile
+
+
+def _halves(sub: SubGrid, rows: ConstraintRows) -> tuple[SubGrid, ConstraintRows]:
+    """The grid of the sweeps (nodes and cell middles) and ``rows`` there."""
+    halves, idx = sub.halves()
+    return halves, rows.take(idx)
+
+
+def sweep_time(constraints: PathConstraints, grid: int = 1000) -> float:
+    """The minimum traversal time (s) of the sweeps on :func:`plan_phase_plane`'s grid,
+    before its cells are certified between the nodes (no refining, no backing off): a
+    quarter of the planner's cost or less, for a number - a plant's own minimum time in
+    a sweep - rather than a trajectory.  It differs from the certified plan's time by
+    that plan's ``info["backoff"]["relative_time_cost"]`` and refining: it was the faster,
+    by 2e-6 (lab2, masses 0.85-1.5x) to 5e-5 (ur5, payloads 0-8 kg) relative
+    (``tests/test_sweep.py`` holds it under the certified plan's time, within 1e-4).
+
+    Raises:
+        InfeasiblePathError: as :func:`plan_phase_plane`.
+    """
+    if not (isinstance(grid, (int, np.integer)) and grid >= 4):
+        raise TimescaleError(f"grid {grid!r}: expected an integer >= 4")
+    singular = zero_inertia_points(constraints, int(grid))
+    sub = SubGrid.build(_grid(constraints.dynamics.path, int(grid), singular), 2)
+    profile = _solve(sub, constraints.rows(sub.points), constraints.zero_inertia_eps,
+                     constraints, constraints.rows)
+    return float(profile.traversal_time)
+
+
+def _solve(sub: SubGrid, rows_all: ConstraintRows, eps: np.ndarray,
+           constraints: PathConstraints, rows_at=None, clamp_start: bool = False,
+           memo: SweepMemo | None = None) -> PathProfile:
+    """Sweeps and assembly on ``sub``'s grid with the (possibly tightened) rows;
+    ``clamp_start``: a start speed above what the limits allow to still reach the end
+    becomes the highest one allowed (a re-plan from a state the new model cannot brake
+    from in time: the best it can do) instead of an error; ``memo``: the last round's
+    results, to re-use where its inputs were the same (rounds of one plan)."""
+    s = sub.s
+    rows = rows_all.take(sub.nodes)
+    memo = memo or SweepMemo()
+    x_mvc = memo.max_velocity_curve(rows, eps)
+    bad = x_mvc < 0
+    if bad.any():
+        raise InfeasiblePathError(
+            f"no motion is possible at {_intervals(s, bad)}: "
+            f"{_describe_static_violation(rows, np.flatnonzero(bad))}")
+    interior = np.zeros(s.size, bool)
+    interior[1:-1] = True
+    zero = interior & (x_mvc <= MVC_ZERO_RELATIVE * max(1.0, x_mvc.max()))
+    if zero.any():
+        k = int(np.flatnonzero(zero)[0])
+        raise InfeasiblePathError(
+            f"the maximum velocity curve reaches zero at {_intervals(s, zero)}: the path "
+            f"cannot be traversed there ({_mvc_label(rows, x_mvc, k)} at its limit)")
+    lim = constraints.limits
+    x_start, x_end = lim.start_speed**2, lim.end_speed**2
+    # Where f'(s) = 0 at an end (a clamped spline), q' = f' s' = 0 whatever s' is:
+    # the end speed does not constrain the path speed there, and the fastest
+    # profile leaves (or arrives) at the limit given by the rows at that end.
+    free_ends = [bool(np.all(np.abs(rows.A[k]) <= eps)) for k in (0, -1)]
+    if free_ends[1]:
+        x_end = x_mvc[-1]
+    if clamp_start:
+        x_start = min(x_start, x_mvc[0])
+    for what, x0, k in (("start", x_start, 0), ("end", x_end, -1)):
+        if x0 > x_mvc[k] * (1 + ROUND_OFF_RELATIVE):
+            raise InfeasiblePathError(
+                f"{what} speed {np.sqrt(x0):.6g} 1/s lies above the maximum velocity curve "
+                f"at s = {s[k]:.6g} ({np.sqrt(x_mvc[k]):.6g} 1/s, "
+                f"{_mvc_label(rows, x_mvc, k if k >= 0 else s.size - 1)})")
+    h = np.diff(s)
+    cells = np.arange(s.size - 1)
+    node, mid = sub.nodes, sub.mids
+    coef_f = _coef_stack(rows_all, node[cells], mid, node[cells + 1])
+    coef_b = _coef_stack(rows_all, node[cells + 1][::-1], mid[::-1], node[cells][::-1])
+    K_rev, Kfree_rev, stiff_rev = memo.scan("backward", x_end, coef_b, rows, eps, -h[::-1],
+                                        np.ascontiguousarray(x_mvc[:-1][::-1]))
+    K = np.concatenate([K_rev[::-1], [x_end]])
+    K_free = np.concatenate([Kfree_rev[::-1], [x_end]])  # backward step before the MVC clamp
+    if clamp_start:
+        x_start = min(x_start, K[0])
+    if x_start > K[0] * (1 + ON_CURVE_RELATIVE) + 1e-300:
+        raise InfeasiblePathError(
+            f"start speed {np.sqrt(x_start):.6g} 1/s is too high: from s = {s[0]:.6g} the "
+            f"limits allow at most {np.sqrt(K[0]):.6g} 1/s and still reach the end at "
+            f"{lim.end_speed:.6g} 1/s")
+    if free_ends[0] and not clamp_start:
+        x_start = K[0]
+    x_next, x_free, stiff_f = memo.scan("forward", x_start, coef_f, rows, eps, h,
+                                    np.ascontiguousarray(K[1:]))
+    x = np.concatenate([[x_start], x_next])
+    if not free_ends[1] and x[-1] < x_end * (1 - ON_CURVE_RELATIVE):
+        raise InfeasiblePathError(
+            f"end speed {lim.end_speed:.6g} 1/s cannot be reached: from s = {s[0]:.6g} at "
+            f"{np.sqrt(x_start):.6g} 1/s the limits allow at most {np.sqrt(x[-1]):.6g} 1/s at "
+            f"s = {s[-1]:.6g}")
+    _check_no_standstill(s, x, rows, constraints)
+    stiff = stiff_f | stiff_rev[::-1]
+    profile = assemble(s, x, x_free, K, K_free, x_mvc, rows, eps,
+                        np.asarray(constraints.dynamics.path.breakpoints), stiff, constraints,
+                        rows_at or constraints.rows)
+    profile.info["free_ends"] = free_ends
+    return profile
+
+
+def _check_no_standstill(s, x, rows: ConstraintRows, constraints: PathConstraints) -> None:
+    """Raise where the profile comes to rest inside the path: that is no plan."""
+    still = np.zeros(s.size, bool)
+    still[1:-1] = x[1:-1] <= ROUND_OFF_RELATIVE * max(float(x.max()), 1e-300)
+    if not still.any():
+        return
+    k = int(np.flatnonzero(still)[0])
+    n = constraints.dynamics.robot.n
+    names = constraints.dynamics.robot.joint_names
+    D, hi, lo = rows.D[:, :n], rows.hi[:n], rows.lo[:n]
+    over = np.maximum(D - hi, lo - D) / hi        # gravity (and the rest at s' = 0) vs limit
+    j = int(np.argmax(over[k])) if over[k].max() > 0 else int(np.argmax(over.max(axis=0)))
+    bad = over[:, j] > 0
+    if bad.any():
+        # the stretch of s where joint j's torque at rest lies outside its limits,
+        # the one containing (or nearest to) the node where the profile stops
+        runs = np.split(np.flatnonzero(bad), np.flatnonzero(np.diff(np.flatnonzero(bad)) > 1) + 1)
+        run = min(runs, key=lambda r: 0 if r[0] <= k <= r[-1] else min(abs(r[0] - k),
+                                                                        abs(r[-1] - k)))
+        worst = run[np.argmax(over[run, j])]
+        joint = constraints.dynamics.robot.tree.joints[j]
+        unit = "N" if joint.kind == "prismatic" else "N m"
+        raise InfeasiblePathError(
+            f"the path cannot be traversed: joint {names[j]!r} needs {abs(D[worst, j]):.6g} "
+            f"{unit} at rest (gravity) for s in [{s[run[0]]:.6g}, {s[run[-1]]:.6g}], more "
+            f"than its limit {hi[j]:.6g} {unit}, and no admissible speed carries the robot "
+            f"through (the speed falls to zero at s = {s[k]:.6g})")
+    raise InfeasiblePathError(
+        f"the path cannot be traversed: the admissible speed falls to zero at s = {s[k]:.6g} "
+        f"({_mvc_label(rows, np.maximum(x, 1e-300), k)})")

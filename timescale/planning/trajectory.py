@@ -1,0 +1,233 @@
+"""The nominal trajectory: a planned profile read as functions of time and of ``s``.
+
+:class:`NominalTrajectory` reads one thing, the profile ``x(s) = s'^2``
+(:class:`~timescale.profile.PathProfile`), and derives everything from it:
+
+    s(t)   the inverse of t(s) = integral ds / sqrt(x), solved to round-off
+    s'     = sqrt(x(s)),   s'' = (1/2) dx/ds (the cubic's own derivative)
+    q      = f(s),   q' = f'(s) s',   q'' = f'(s) s'' + f''(s) s'^2
+    tau    = a1 s'' + a2 s'^2 + a3 s' + a4                          (eq. 2)
+
+so ``q'`` and ``q''`` are the time derivatives of ``q(t)``.  It saves to ``.npz``
+(the profile bit for bit, a joint table for use without the robot, JSON
+metadata) and to ``.csv`` (one row every ``dt``, 17 significant digits, so the
+rows can be differentiated), and loads from both.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..errors import TimescaleError
+from ..projection import ProjectedDynamics
+from .profile import PathProfile
+
+#: Rows of the joint table stored in ``.npz`` files, per profile cell.
+JOINT_TABLE_PER_CELL = 4
+
+#: CSV number format: enough digits to round-trip a double.
+CSV_FORMAT = "%.17g"
+
+
+@dataclass(frozen=True)
+class TrajectorySample:
+    """The trajectory at N points: ``t, s, sdot, sddot`` (N,); ``q, qd, qdd, tau`` (N, n)."""
+
+    t: np.ndarray
+    s: np.ndarray
+    sdot: np.ndarray
+    sddot: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
+    tau: np.ndarray
+
+
+def versions() -> dict[str, str]:
+    """Versions of timescale and the libraries that shaped a result."""
+    import casadi
+    import pinocchio
+
+    from .. import __version__
+
+    return {"timescale": __version__, "casadi": casadi.__version__,
+            "pinocchio": pinocchio.__version__, "numpy": np.__version__}
+
+
+class NominalTrajectory:
+    """A profile along a path, as functions of time and of ``s``.
+
+    Args:
+        dynamics: the projected dynamics the profile was planned on (gives ``q`` and
+            ``tau``); None for a trajectory loaded without its robot.
+        profile: the profile; None only for a trajectory loaded from a CSV table.
+        metadata: JSON-serialisable facts (robot, path, limits, method, versions).
+        joint_table: without ``dynamics``, rows ``s, q, qd, qdd, tau`` to interpolate.
+        time_table: without ``profile``, rows ``t, s, sdot, sddot`` (a loaded CSV).
+    """
+
+    def __init__(self, dynamics: ProjectedDynamics | None, profile: PathProfile | None = None,
+                 metadata: dict[str, Any] | None = None, joint_table: np.ndarray | None = None,
+                 time_table: np.ndarray | None = None) -> None:
+        if profile is None and time_table is None:
+            raise TimescaleError("a trajectory needs a profile (or a loaded time table)")
+        self.dynamics, self.profile = dynamics, profile
+        self.metadata = dict(metadata or {})
+        self.joint_table = None if joint_table is None else np.asarray(joint_table, float)
+        self.time_table = None if time_table is None else np.asarray(time_table, float)
+
+    @property
+    def duration(self) -> float:
+        """Traversal time (s)."""
+        if self.profile is not None:
+            return self.profile.traversal_time
+        return float(self.time_table[-1, 0])
+
+    # -- in s ----------------------------------------------------------------
+    def velocity_profile(self, s: np.ndarray, side: str = "right"
+                         ) -> tuple[np.ndarray, np.ndarray]:
+        """``s'_n(s)`` (1/s) and ``s''_n(s)`` (1/s^2) at any ``s``."""
+        s = np.asarray(s, dtype=float)
+        if self.profile is not None:
+            x, dx = self.profile.x(s, side)
+            return np.sqrt(x), 0.5 * dx
+        _, ts, tsd, tsdd = self.time_table.T
+        return np.interp(s, ts, tsd), np.interp(s, ts, tsdd)
+
+    def at_s(self, s: np.ndarray, side: str = "right", with_time: bool = True,
+             with_torque: bool = True) -> TrajectorySample:
+        """Everything at path parameters ``s`` (N,) (``t`` from the time law; NaN with
+        ``with_time=False``, which saves its quadrature; ``tau`` NaN with
+        ``with_torque=False``, which saves the projection - for a check that computes the
+        torques its own way).
+
+        ``side`` picks the one-sided ``s''`` at a node where it jumps.
+        """
+        s = np.atleast_1d(np.asarray(s, dtype=float))
+        sd, sdd = self.velocity_profile(s, side)
+        if not with_time:
+            t = np.full(s.size, np.nan)
+        elif self.profile is not None:
+            t = self.profile.time_at(s)
+        else:
+            t = np.interp(s, self.time_table[:, 1], self.time_table[:, 0])
+        return self._joints(t, s, sd, sdd, with_torque)
+
+    # -- in t ----------------------------------------------------------------
+    def path_state(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``s(t), s'(t), s''(t)`` at times ``t`` (clipped to ``[0, duration]``)."""
+        t = np.asarray(t, dtype=float)
+        if self.profile is not None:
+            return self.profile.state_at_time(t)
+        T, S, SD, SDD = self.time_table.T
+        t = np.clip(t, 0.0, self.duration)
+        return np.interp(t, T, S), np.interp(t, T, SD), np.interp(t, T, SDD)
+
+    def sample(self, t: np.ndarray) -> TrajectorySample:
+        """Everything at times ``t`` (N,), in one batched evaluation."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        s, sd, sdd = self.path_state(t)
+        return self._joints(t, s, sd, sdd)
+
+    def _joints(self, t, s, sd, sdd, with_torque: bool = True) -> TrajectorySample:
+        if self.dynamics is not None:
+            if with_torque:
+                p = self.dynamics.sample(s)
+                q, dq, ddq = p.q, p.dq, p.ddq
+            else:  # the path alone: no projection
+                q, dq, ddq = (np.reshape(v, (s.size, -1)) for v in self.dynamics.path(s))
+            qd = dq * sd[:, None]
+            qdd = dq * sdd[:, None] + ddq * (sd**2)[:, None]
+            tau = p.torque(sd, sdd) if with_torque else np.full(q.shape, np.nan)
+            return TrajectorySample(t, s, sd, sdd, q, qd, qdd, tau)
+        if self.joint_table is None:
+            raise TimescaleError("this trajectory was loaded without its robot: only s(t), "
+                                 "s'(t), s''(t) are available")
+        cols = self.joint_table
+        n = (cols.shape[1] - 1) // 4
+        vals = [np.column_stack([np.interp(s, cols[:, 0], cols[:, 1 + i * n + j])
+                                 for j in range(n)]) for i in range(4)]
+        return TrajectorySample(t, s, sd, sdd, *vals)
+
+    # -- files ---------------------------------------------------------------------
+    def save(self, file: str | Path, dt: float = 0.001) -> None:
+        """Write ``.npz`` (profile + joint table + metadata) or ``.csv`` (one row every
+        ``dt`` seconds, header ``t,s,sdot,sddot,q1..qn,qd1..qdn,qdd1..qddn,tau1..taun``,
+        and the metadata beside it in ``FILE.csv.json``)."""
+        file = Path(file)
+        if file.suffix not in (".npz", ".csv"):
+            raise TimescaleError(f"output file {str(file)!r}: expected a .npz or .csv name")
+        if not (np.isfinite(dt) and dt > 0):
+            raise TimescaleError(f"dt {dt!r}: expected a time step > 0 (s)")
+        if self.profile is None:
+            raise TimescaleError("a trajectory loaded from a CSV table cannot be saved again")
+        meta = dict(self.metadata)
+        try:
+            if file.suffix == ".npz":
+                arrays = self.profile.arrays()
+                if self.dynamics is not None:
+                    prof = self.profile
+                    tau = np.linspace(0.0, 1.0, JOINT_TABLE_PER_CELL + 1)[:-1]
+                    s = np.append((prof.s[:-1, None] + tau * prof.h[:, None]).ravel(), prof.sf)
+                    smp = self.at_s(s)
+                    arrays["joint_table"] = np.column_stack([s, smp.q, smp.qd, smp.qdd, smp.tau])
+                elif self.joint_table is not None:
+                    arrays["joint_table"] = self.joint_table
+                np.savez(file, metadata=json.dumps(meta), **arrays)
+            else:
+                t = np.arange(0.0, self.duration, dt)
+                t = np.append(t, self.duration) if t[-1] < self.duration else t
+                smp = self.sample(t)
+                n = smp.q.shape[1]
+                header = ["t", "s", "sdot", "sddot"] + [f"{p}{i + 1}" for p in
+                                                        ("q", "qd", "qdd", "tau")
+                                                        for i in range(n)]
+                data = np.column_stack([t, smp.s, smp.sdot, smp.sddot, smp.q, smp.qd,
+                                        smp.qdd, smp.tau])
+                np.savetxt(file, data, delimiter=",", header=",".join(header), comments="",
+                           fmt=CSV_FORMAT)
+                with open(f"{file}.json", "w") as fh:  # the metadata beside the table
+                    json.dump(meta, fh, indent=2)
+        except OSError as exc:
+            raise TimescaleError(f"cannot write {str(file)!r}: {exc.strerror}") from exc
+
+    @classmethod
+    def load(cls, file: str | Path,
+             dynamics: ProjectedDynamics | None = None) -> NominalTrajectory:
+        """Read a trajectory saved as ``.npz`` (its profile exactly) or ``.csv`` (its time
+        table; metadata from ``FILE.csv.json`` when present).  Pass ``dynamics`` to
+        evaluate ``q`` and ``tau`` from the model instead of the stored table."""
+        file = Path(file)
+        if file.suffix == ".csv":
+            return cls._load_csv(file, dynamics)
+        try:
+            with np.load(file) as data:
+                profile = PathProfile.from_arrays(data)
+                meta = json.loads(str(data["metadata"]))
+                joint = np.array(data["joint_table"]) if "joint_table" in data else None
+        except (OSError, KeyError, ValueError, TypeError, TimescaleError) as exc:
+            raise TimescaleError(f"{str(file)!r} is not a timescale trajectory file: "
+                                 f"{exc}") from exc
+        return cls(dynamics, profile, metadata=meta, joint_table=joint)
+
+    @classmethod
+    def _load_csv(cls, file: Path, dynamics) -> NominalTrajectory:
+        try:
+            header = file.read_text().splitlines()[0].split(",")
+            data = np.loadtxt(file, delimiter=",", skiprows=1, ndmin=2)
+        except (OSError, ValueError, IndexError) as exc:
+            raise TimescaleError(f"{str(file)!r} is not a timescale trajectory file: "
+                                 f"{exc}") from exc
+        if header[:4] != ["t", "s", "sdot", "sddot"] or (len(header) - 4) % 4:
+            raise TimescaleError(f"{str(file)!r}: header {header[:5]}... is not "
+                                 "t,s,sdot,sddot,q1..,qd1..,qdd1..,tau1..")
+        meta_file = Path(f"{file}.json")
+        meta = json.loads(meta_file.read_text()) if meta_file.is_file() else {}
+        return cls(dynamics, None, metadata=meta,
+                   joint_table=np.column_stack([data[:, 1], data[:, 4:]]),
+                   time_table=data[:, :4])

@@ -1,0 +1,6 @@
+"""Robustness sweeps over plants and settings on Dask: the spec (:mod:`.spec`), one case
+(:mod:`.case`), the campaign with its resumable results (:mod:`.run`) and the report
+(:mod:`.report`).
+
+May import: :mod:`timescale.simulation` and everything below it.
+"""
