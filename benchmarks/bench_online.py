@@ -33,14 +33,16 @@ import numpy as np
 import pinocchio as pin
 
 from timescale import load_path, load_robot
-from timescale.codegen.compile import compile_functions, native_batch
+from timescale.codegen.compile import compile_functions
+from timescale.codegen.native import native_batch
 from timescale.export.step import export_c
 from timescale.online.controllers import Gains, controller_terms
 from timescale.online.reference_profile import ReferenceProfile
 from timescale.online.scaling import SecondaryLoop, bounds_reference, bounds_sx
 from timescale.planning.planner import plan
 from timescale.simulation.adaptive import Adaptation, run_adaptive
-from timescale.simulation.closed_loop import LoopConfig, compiled_step, initial_state, rollout
+from timescale.simulation.closed_loop import compiled_step, rollout
+from timescale.simulation.loop_config import LoopConfig, initial_state
 
 CASES = [("lab2", "paper-ellipse", 81.0, 18.0), ("ur5", "ur5-demo", 2500.0, 100.0),
          ("panda", "panda-demo", 2500.0, 100.0)]

@@ -82,7 +82,8 @@ def test_feed_in_pieces_equals_run_on_the_record():
 def test_model_as_data_equals_the_compiled_in_model():
     """The step reading its controller model as data, at the model's own values, runs the
     same loop as the step with the model compiled in (1e-10)."""
-    from timescale.simulation.closed_loop import model_parameters, rollout
+    from timescale.simulation.closed_loop import rollout
+    from timescale.simulation.loop_config import model_parameters
 
     cfg, _ = _case("paper-fig5", lambda m: m.with_scaled_inertia(1.05))
     data = dataclasses.replace(cfg, model_parameters=model_parameters(cfg.model))
@@ -96,7 +97,7 @@ def test_replan_from_a_state_on_the_plan_keeps_its_remaining_time():
     rest of the path takes what the plan's profile takes from s (within 2e-4 relative:
     the sweeps on the plan's grid, without its certification between the nodes)."""
     from timescale.simulation.adaptive import Replanner
-    from timescale.simulation.closed_loop import model_parameters
+    from timescale.simulation.loop_config import model_parameters
 
     cfg, plan = _case("paper-fig5", lambda m: m)
     rp = Replanner(plan.constraints, plan.grid, 1.0)

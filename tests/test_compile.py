@@ -106,7 +106,7 @@ def test_c_identifier_is_a_valid_casadi_name():
 
 
 def test_source_patches_apply_to_this_casadi(tmp_path, monkeypatch):
-    """Each of compile.SOURCE_PATCHES finds its text in this CasADi's generated C (a new
+    """Each of patches.SOURCE_PATCHES finds its text in this CasADi's generated C (a new
     CasADi that writes its helpers otherwise would silently lose them: slower, not wrong),
     and the patched library gives the unpatched one's numbers, NaN and ties included."""
     x = ca.SX.sym("x")
@@ -119,9 +119,12 @@ def test_source_patches_apply_to_this_casadi(tmp_path, monkeypatch):
     gen.add(fn)
     gen.generate(str(tmp_path) + os.sep)
     text = (tmp_path / "patched.c").read_text()
-    assert [old in text for old, _ in tc.SOURCE_PATCHES] == [True] * len(tc.SOURCE_PATCHES)
+    from timescale.codegen import patches
+
+    assert [old in text for old, _ in patches.SOURCE_PATCHES] == [True] * len(
+        patches.SOURCE_PATCHES)
     patched = tc.compile_functions([fn], "patched", directory=tmp_path / "a")[0]
-    monkeypatch.setattr(tc, "SOURCE_PATCHES", ())
+    monkeypatch.setattr(patches, "SOURCE_PATCHES", ())
     plain = tc.compile_functions([fn], "patched", directory=tmp_path / "b")[0]
     g, c = np.array([0.0, 1.0, 2.0, 4.0, 8.0]), np.array([3.0, -1.0, 2.0, 5.0, 7.0])
     for xv in (-1.0, 0.0, 0.5, 1.0, 2.0, 3.0, 7.99, 8.0, 9.0, np.nan, -0.0, np.inf, -np.inf):
@@ -191,13 +194,15 @@ def test_a_library_others_can_write_is_not_loaded(tmp_path):
 
 
 def test_one_evaluator_native_or_virtual_machine(tmp_path, rng):
-    """compile.Evaluator evaluates a batch and a recurrence the same way whether its
+    """native.Evaluator evaluates a batch and a recurrence the same way whether its
     function was compiled here (the library's C loop) or not (CasADi's VM): the same
     shapes and the same numbers (1e-12), and never None."""
     x, u = ca.SX.sym("x", 2), ca.SX.sym("u", 2)
     fn = ca.Function("rec", [x, u], [ca.vertcat(x[0] + 0.1 * ca.sin(x[1]), 0.9 * x[1] + u[0]),
                                      x[0] * u[1]], ["x", "u"], ["x_next", "y"])
-    native, vm = tc.Evaluator(tc.compile_function(fn, directory=tmp_path)), tc.Evaluator(fn)
+    from timescale.codegen.native import Evaluator
+
+    native, vm = Evaluator(tc.compile_function(fn, directory=tmp_path)), Evaluator(fn)
     assert native.native is not None and vm.native is None
     states, inputs = rng.normal(size=(50, 2)), rng.normal(size=(50, 2))
     for a, b in zip(native.batch([states, inputs], 50), vm.batch([states, inputs], 50)):

@@ -100,7 +100,7 @@ def test_payload_picked_up_mid_path_is_followed():
     from timescale.online.controllers import Gains
     from timescale.online.estimation import ParameterMap, RecursiveEstimator
     from timescale.online.scaling import SecondaryLoop
-    from timescale.simulation.closed_loop import LoopConfig
+    from timescale.simulation.loop_config import LoopConfig
     from timescale.simulation.run import run_config
 
     robot = load_robot("ur5", damping=0.5)

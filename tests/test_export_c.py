@@ -16,7 +16,7 @@ from timescale import load_path, load_robot, plan
 from timescale.export.step import config_from_file, export_c
 from timescale.online.controllers import Gains
 from timescale.online.scaling import SecondaryLoop
-from timescale.simulation.closed_loop import reference_run
+from timescale.simulation.twin import reference_run
 
 DRIVER = Path(__file__).parent / "c" / "export_driver.c"
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="no C compiler")
@@ -89,7 +89,7 @@ def test_exported_model_as_data_takes_an_estimate(tmp_path):
     """``export-c --algorithm alg3``: the exported step reads its controller model as data;
     ``ts_set_model`` with a 5 %-heavier model's parameters gives the Python loop run with
     that model (1e-10), and refuses a massless link or a NaN (returns -1)."""
-    from timescale.simulation.closed_loop import model_parameters
+    from timescale.simulation.loop_config import model_parameters
 
     robot = load_robot("lab2")
     p = plan(robot, load_path("paper-ellipse"))

@@ -18,7 +18,7 @@ from timescale.online.controllers import Gains
 from timescale.online.scaling import SecondaryLoop
 from timescale.robot.regressor import inertial_parameters
 from timescale.simulation.adaptive import Adaptation
-from timescale.simulation.closed_loop import model_parameters
+from timescale.simulation.loop_config import model_parameters
 
 DRIVER = Path(__file__).parent / "c" / "estimator_driver.c"
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="no C compiler")

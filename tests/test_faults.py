@@ -16,9 +16,11 @@ import pytest
 from timescale import load_path, load_robot, plan
 from timescale.online.controllers import Gains
 from timescale.online.scaling import SecondaryLoop
-from timescale.simulation.closed_loop import LoopConfig, disturbance_inputs, reference_run, rollout
+from timescale.simulation.closed_loop import disturbance_inputs, rollout
+from timescale.simulation.loop_config import LoopConfig
 from timescale.simulation.run import run_config
 from timescale.simulation.scenario import build, load_scenario
+from timescale.simulation.twin import reference_run
 
 
 @cache

@@ -13,9 +13,11 @@ from timescale.online.controllers import Gains
 from timescale.online.reference_profile import ReferenceProfile
 from timescale.online.scaling import SecondaryLoop, bounds_reference
 from timescale.planning.planner import plan
-from timescale.simulation.closed_loop import LoopConfig, reference_run, rollout
+from timescale.simulation.closed_loop import rollout
+from timescale.simulation.loop_config import LoopConfig
 from timescale.simulation.run import run_config, simulate
 from timescale.simulation.scenario import ScenarioError, build, load_scenario
+from timescale.simulation.twin import reference_run
 from timescale.tolerances import END_REST_SPEED, END_TOLERANCE_Q
 
 

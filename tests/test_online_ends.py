@@ -19,7 +19,8 @@ import pytest
 from timescale import load_path, load_robot, plan, spline_path
 from timescale.online.controllers import Gains
 from timescale.online.scaling import SecondaryLoop
-from timescale.simulation.closed_loop import LoopConfig, rollout
+from timescale.simulation.closed_loop import rollout
+from timescale.simulation.loop_config import LoopConfig
 from timescale.simulation.metrics import path_error
 from timescale.simulation.run import execute
 

@@ -12,8 +12,10 @@ from timescale import load_path, load_robot, plan
 from timescale.codegen.compile import stats
 from timescale.online.controllers import Gains
 from timescale.online.scaling import SecondaryLoop
-from timescale.simulation.closed_loop import LoopConfig, reference_run, rollout
+from timescale.simulation.closed_loop import rollout
+from timescale.simulation.loop_config import LoopConfig
 from timescale.simulation.run import run_config
+from timescale.simulation.twin import reference_run
 
 
 def _variation(robot, rng):

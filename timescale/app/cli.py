@@ -460,7 +460,7 @@ def _cmd_export_c(args: argparse.Namespace) -> int:
         import dataclasses
 
         from ..simulation.adaptive import Adaptation
-        from ..simulation.closed_loop import model_parameters
+        from ..simulation.loop_config import model_parameters
 
         if args.controller != "computed-torque":
             raise TimescaleError("--algorithm alg3 adapts the computed-torque controller, "

@@ -19,7 +19,7 @@ import casadi as ca
 import numpy as np
 
 from ..errors import TimescaleError
-from .compile import native_batch
+from .native import native_batch
 
 _SYMBOLIC = (ca.SX, ca.MX)
 

@@ -31,9 +31,10 @@ from pathlib import Path
 from typing import Any
 
 import casadi as ca
-import numpy as np
 
 from ..errors import CompilationError, TimescaleError
+from . import patches
+from .native import _BATCH_C, _native
 
 #: Compiler flags; override with the environment variable TIMESCALE_CFLAGS.
 #: ``-march=native`` (vector units, fused multiply-add) makes the closed-loop step
@@ -163,111 +164,12 @@ def cpu_signature() -> str:
     return hashlib.sha256((platform.machine() + text).encode()).hexdigest()[:16]
 
 
-#: C helpers of CasADi's generated code replaced by equivalent ones: ``(CasADi's text,
-#: ours)``, applied where the text is found (:func:`patch_source`).  Each computes what
-#: CasADi's does, bit for bit, for every input; inlined into a caller, the compiler may
-#: fuse multiply-adds across them differently (``-march=native``), a rounding-level change.
-#:
-#: * ``casadi_low``'s binary search (an interpolant's ``lookup_mode`` ``binary``): the
-#:   same cell, the largest ``j <= ng - 2`` with ``grid[j] <= x`` (0 below ``grid[1]``,
-#:   ``ng - 2`` for NaN), found by a fixed number of halvings whose step is a
-#:   conditional move - no data-dependent branch to mispredict;
-#: * ``casadi_interpn`` in one dimension (every lookup of the closed-loop step): the
-#:   same two weighted rows, ``res = 0; res += (1 - alpha) v_j; res += alpha v_j+1``,
-#:   element by element, without the generic corner loop, work arrays and clearing;
-#: * ``casadi_fmin`` / ``casadi_fmax``: C99 ``fmin`` / ``fmax`` (as glibc computes them:
-#:   the second operand on a tie, the other operand where one is NaN) written out, so
-#:   the compiler inlines them instead of calling libm.
-_INTERPN = ("void casadi_interpn(casadi_real* res, casadi_int ndim, const casadi_real* grid, "
-            "const casadi_int* offset, const casadi_real* values, const casadi_real* x, "
-            "const casadi_int* lookup_mode, casadi_int m, casadi_int* iw, casadi_real* w) {\n")
-SOURCE_PATCHES = (
-    ("""    case 2:
-      {
-        casadi_int start, stop, pivot;
-        if (ng<2 || x<grid[1]) return 0;
-        if (x>grid[ng-1]) return ng-2;
-        start = 0;
-        stop  = ng-1;
-        while (1) {
-          pivot = (stop+start)/2;
-          if (x < grid[pivot]) {
-            if (pivot==stop) return pivot;
-            stop = pivot;
-          } else {
-            if (pivot==start) return pivot;
-            start = pivot;
-          }
-        }
-      }
-""", """    case 2:
-      {
-        const casadi_real* base = grid;
-        casadi_int len = ng-1, half;
-        if (x != x) return ng<2 ? 0 : ng-2;
-        while (len > 1) {
-          half = len/2;
-          base = base[half] <= x ? base + half : base;
-          len -= half;
-        }
-        return base - grid;
-      }
-"""),
-    (_INTERPN + """  casadi_real* alpha;
-  casadi_int *index, *corner;
-""", _INTERPN + """  casadi_real* alpha;
-  casadi_int *index, *corner;
-  if (ndim == 1) {
-    const casadi_real *g = grid + offset[0], *v0, *v1;
-    casadi_real xi = x ? x[0] : 0, a;
-    casadi_int j = casadi_low(xi, g, offset[1]-offset[0], lookup_mode[0]), i;
-    a = (xi-g[j])/(g[j+1]-g[j]);
-    v0 = values + j*m;
-    v1 = v0 + m;
-    for (i=0; i<m; ++i) {
-      res[i] = 0;
-      res[i] += (1-a)*v0[i];
-      res[i] += a*v1[i];
-    }
-    return;
-  }
-"""),
-    ("""casadi_real casadi_fmax(casadi_real x, casadi_real y) {
-/* Pre-c99 compatibility */
-#if __STDC_VERSION__ < 199901L
-  return x>y ? x : y;
-#else
-  return fmax(x, y);
-#endif
-}""", """casadi_real casadi_fmax(casadi_real x, casadi_real y) {
-  return (x > y || y != y) ? x : y;
-}"""),
-    ("""casadi_real casadi_fmin(casadi_real x, casadi_real y) {
-/* Pre-c99 compatibility */
-#if __STDC_VERSION__ < 199901L
-  return x<y ? x : y;
-#else
-  return fmin(x, y);
-#endif
-}""", """casadi_real casadi_fmin(casadi_real x, casadi_real y) {
-  return (x < y || y != y) ? x : y;
-}"""),
-)
-
-
-def patch_source(text: str) -> str:
-    """Generated C with :data:`SOURCE_PATCHES` applied (each where its text is found)."""
-    for old, new in SOURCE_PATCHES:
-        text = text.replace(old, new)
-    return text
-
-
 def library_key(functions: Sequence[ca.Function], compiler: str, flags: Sequence[str]) -> str:
     """SHA-256 of the functions' serialisation, CasADi's version, compiler, flags, CPU and
     the source patches."""
     h = hashlib.sha256()
     h.update(ca.__version__.encode())
-    h.update(repr(SOURCE_PATCHES).encode())
+    h.update(repr(patches.SOURCE_PATCHES).encode())
     h.update(cpu_signature().encode())
     h.update(compiler.encode())
     h.update(" ".join(flags).encode())
@@ -280,125 +182,6 @@ def library_key(functions: Sequence[ca.Function], compiler: str, flags: Sequence
 #: C source added to every library: one loop that evaluates a generated function
 #: on N points of contiguous buffers, so a batch costs one call from Python
 #: and no per-element conversion between numpy and CasADi matrices.
-_BATCH_C = r"""
-#include <stdlib.h>
-typedef long long int ts_int;
-typedef int (*ts_eval)(const double**, double**, ts_int*, double*, int);
-typedef int (*ts_work)(ts_int*, ts_int*, ts_int*, ts_int*);
-
-/* Evaluate f at n points.  With initial == NULL, a batch: input i of point p is
-   in[i] + p in_stride[i].  Otherwise a recurrence: input 0 is the state, initial
-   for p = 0 and output 0 of point p - 1 after that (out[0] holds the states). */
-static int run(ts_eval f, ts_work work, ts_int n, const double* initial,
-               ts_int n_in, const double* const* in, const ts_int* in_stride,
-               ts_int n_out, double* const* out, const ts_int* out_stride) {
-  ts_int sz_arg, sz_res, sz_iw, sz_w, p, i;
-  int flag = 0;
-  if (work(&sz_arg, &sz_res, &sz_iw, &sz_w)) return -1;
-  if (sz_arg < n_in) sz_arg = n_in;
-  if (sz_res < n_out) sz_res = n_out;
-  const double** arg = (const double**)calloc((size_t)sz_arg, sizeof(double*));
-  double** res = (double**)calloc((size_t)sz_res, sizeof(double*));
-  ts_int* iw = (ts_int*)malloc(sizeof(ts_int) * (size_t)(sz_iw > 0 ? sz_iw : 1));
-  double* w = (double*)malloc(sizeof(double) * (size_t)(sz_w > 0 ? sz_w : 1));
-  if (!arg || !res || !iw || !w) flag = -2;
-  for (p = 0; p < n && !flag; ++p) {
-    for (i = 0; i < n_in; ++i) arg[i] = in[i] + p * in_stride[i];
-    if (initial) arg[0] = p == 0 ? initial : out[0] + (p - 1) * out_stride[0];
-    for (i = 0; i < n_out; ++i) res[i] = out[i] + p * out_stride[i];
-    flag = f(arg, res, iw, w, 0);
-  }
-  free(arg); free(res); free(iw); free(w);
-  return flag;
-}
-
-int timescale_batch(ts_eval f, ts_work work, ts_int n_points,
-                    ts_int n_in, const double* const* in, const ts_int* in_stride,
-                    ts_int n_out, double* const* out, const ts_int* out_stride) {
-  return run(f, work, n_points, 0, n_in, in, in_stride, n_out, out, out_stride);
-}
-
-int timescale_scan(ts_eval f, ts_work work, ts_int n_steps, const double* initial,
-                   ts_int n_in, const double* const* in, const ts_int* in_stride,
-                   ts_int n_out, double* const* out, const ts_int* out_stride) {
-  return run(f, work, n_steps, initial, n_in, in, in_stride, n_out, out, out_stride);
-}
-"""
-
-
-class NativeBatch:
-    """Evaluates a compiled function on N points in one C call (see :data:`_BATCH_C`).
-
-    Inputs and outputs are dense; a point's values lie contiguous in CasADi's
-    column-major order.  Built by :func:`compile_functions`.
-    """
-
-    def __init__(self, lib_path: Path, fn: ca.Function) -> None:
-        self.lib = ctypes.CDLL(str(lib_path))
-        name = fn.name()
-        self._eval = ctypes.cast(getattr(self.lib, name), ctypes.c_void_p)
-        self._work = ctypes.cast(getattr(self.lib, f"{name}_work"), ctypes.c_void_p)
-        self._batch = self.lib.timescale_batch
-        self._batch.restype = ctypes.c_int
-        self.n_in, self.n_out = fn.n_in(), fn.n_out()
-        self.in_sizes = [fn.nnz_in(i) for i in range(self.n_in)]
-        self.out_sizes = [fn.nnz_out(j) for j in range(self.n_out)]
-        self.name = name
-
-    def _run(self, initial: np.ndarray | None, inputs: Sequence, n: int,
-             with_initial: bool = False) -> list:
-        Int = ctypes.c_longlong
-        outs = [np.empty((n, k)) for k in self.out_sizes]
-        ptrs = [o.ctypes.data for o in outs]
-        if with_initial:  # the states from row 1 of an (n + 1)-row array, row 0 the first
-            outs[0] = np.empty((n + 1, self.out_sizes[0]))
-            outs[0][0] = initial
-            ptrs[0] = outs[0].ctypes.data + outs[0].strides[0]
-        arrays = list(inputs) if initial is None else [initial, *inputs]
-        in_ptr = (ctypes.c_void_p * self.n_in)(*[a.ctypes.data for a in arrays])
-        in_stride = (Int * self.n_in)(*[0 if a.ndim == 1 else a.shape[1] for a in arrays])
-        out_ptr = (ctypes.c_void_p * self.n_out)(*ptrs)
-        out_stride = (Int * self.n_out)(*self.out_sizes)
-        if initial is None:
-            flag = self._batch(self._eval, self._work, Int(n), Int(self.n_in), in_ptr, in_stride,
-                               Int(self.n_out), out_ptr, out_stride)
-        else:
-            flag = self.lib.timescale_scan(self._eval, self._work, Int(n),
-                                           ctypes.c_void_p(initial.ctypes.data), Int(self.n_in),
-                                           in_ptr, in_stride, Int(self.n_out), out_ptr,
-                                           out_stride)
-        if flag:
-            raise CompilationError(f"compiled function {self.name} returned error {flag}")
-        return outs
-
-    def __call__(self, inputs: Sequence, n_points: int) -> list:
-        """Evaluate on ``n_points`` points.
-
-        Args:
-            inputs: per input, a C-contiguous float64 array of shape
-                (n_points, size) - or (size,) to use the same value at every point.
-        Returns:
-            per output, an array (n_points, size).
-        """
-        return self._run(None, inputs, n_points)
-
-    def scan(self, initial: np.ndarray, inputs: Sequence, n_steps: int,
-             with_initial: bool = False) -> list:
-        """Run the recurrence ``state, outputs = f(state, inputs_p)`` for ``n_steps`` steps.
-
-        Args:
-            initial: the first state (size of input 0).
-            inputs: per input 1..n_in-1, a C-contiguous array (n_steps, size) or (size,).
-            with_initial: output 0 gets ``initial`` as its first row (n_steps + 1 rows).
-        Returns:
-            per output, an array (n_steps, size); output 0 holds the states after each step.
-        """
-        if self.in_sizes[0] != self.out_sizes[0]:
-            raise CompilationError(f"{self.name}: state input and output differ in size")
-        return self._run(np.ascontiguousarray(initial, dtype=float), inputs, n_steps,
-                         with_initial)
-
-
 def compile_functions(
     functions: Sequence[ca.Function],
     name: str = "timescale",
@@ -535,72 +318,6 @@ def _load(build, names: list[str], name: str, key: str, compiler: str, flags: li
 
 
 #: compiled externals -> library, so that :func:`native_batch` can find the C loop.
-_native: dict[int, tuple[Path, ca.Function]] = {}
-
-
-def native_batch(fn: ca.Function) -> NativeBatch | None:
-    """The one-call C batch evaluator of a function returned by :func:`compile_functions`,
-    or None for a function that was not compiled here (or has sparse inputs/outputs)."""
-    entry = _native.get(id(fn))
-    if entry is None or entry[1] is not fn:
-        return None
-    dense = all(fn.sparsity_in(i).is_dense() for i in range(fn.n_in())) and all(
-        fn.sparsity_out(j).is_dense() for j in range(fn.n_out()))
-    return NativeBatch(entry[0], fn) if dense else None
-
-
-class Evaluator:
-    """One way to evaluate a dense CasADi function on numbers: on a batch of points
-    (:meth:`batch`) or as a recurrence (:meth:`scan`), through its library's one-call C
-    loop where :func:`compile_functions` compiled it, else on CasADi's virtual machine
-    (where there is no C compiler: :func:`compile_functions` has warned once) - the same
-    interface and shapes either way, never None.
-
-    Inputs are per input an array (n, size) or (size,) (the same at every point or step);
-    outputs per output an array (n, size).
-    """
-
-    def __init__(self, fn: ca.Function) -> None:
-        self.function = fn
-        self.native = native_batch(fn)
-
-    @property
-    def name(self) -> str:
-        return self.function.name()
-
-    def batch(self, inputs: Sequence, n_points: int) -> list[np.ndarray]:
-        """``fn`` at ``n_points`` points."""
-        arrays = [np.ascontiguousarray(a, float) for a in inputs]
-        if self.native is not None:
-            return self.native(arrays, n_points)
-        fn = self.function
-        stacked = [ca.DM(a.T) if a.ndim == 2 else ca.DM(np.tile(a[:, None], (1, n_points)))
-                   for a in arrays]
-        outs = fn.map(n_points).call(stacked)
-        return [np.array(o).T.reshape(n_points, -1) for o in outs]
-
-    def scan(self, initial: np.ndarray, inputs: Sequence, n_steps: int,
-             with_initial: bool = False) -> list[np.ndarray]:
-        """The recurrence ``state, outputs = fn(state, inputs_k)`` for ``n_steps`` steps
-        (see :meth:`NativeBatch.scan`)."""
-        arrays = [np.ascontiguousarray(a, float) for a in inputs]
-        initial = np.ascontiguousarray(initial, float).reshape(-1)
-        if self.native is not None:
-            return self.native.scan(initial, arrays, n_steps, with_initial=with_initial)
-        fn, state, rows = self.function, initial, []
-        for k in range(n_steps):
-            outs = fn.call([ca.DM(state), *(ca.DM(a[k] if a.ndim == 2 else a)
-                                            for a in arrays)])
-            outs = [np.array(o).reshape(-1) for o in outs]
-            state = outs[0]
-            rows.append(outs)
-        result = [np.array([r[j] for r in rows]).reshape(n_steps, -1)
-                  for j in range(fn.n_out())]
-        if with_initial:
-            result[0] = np.vstack([initial[None, :], result[0]])
-        return result
-
-
 def compile_function(fn: ca.Function, *, directory: str | Path | None = None) -> ca.Function:
     """Compile one function (see :func:`compile_functions`)."""
     return compile_functions([fn], fn.name(), directory=directory)[0]
@@ -615,7 +332,7 @@ def _build(functions: list[ca.Function], lib: Path, compiler: str, flags: list[s
             gen.add(fn)
         gen.generate(tmp + os.sep)
         source = Path(tmp) / cname
-        source.write_text(patch_source(source.read_text()))
+        source.write_text(patches.patch_source(source.read_text()))
         batch_c = os.path.join(tmp, "timescale_batch.c")
         with open(batch_c, "w") as fh:
             fh.write(_BATCH_C)

@@ -43,17 +43,8 @@ import numpy as np
 from ..errors import TimescaleError
 from ..online.controllers import controller_terms
 from ..online.estimation import RecursiveEstimator
-from ..simulation.closed_loop import (
-    LoopConfig,
-    _law_terms,
-    _layout,
-    _sample_update,
-    _settled,
-    _unpack,
-    controller_model,
-    initial_state,
-    loop_parameters,
-)
+from ..simulation.closed_loop import _law_terms, _sample_update, _settled, _unpack, controller_model
+from ..simulation.loop_config import LoopConfig, _layout, initial_state, loop_parameters
 from ..simulation.loop_data import ProfileData, SplineData
 from .estimator import estimator_c, rls_source, rows_function
 

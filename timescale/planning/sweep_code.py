@@ -18,7 +18,8 @@ import casadi as ca
 import numpy as np
 
 from .. import tolerances
-from ..codegen.compile import Evaluator, compile_c, compile_recipe, source_hash
+from ..codegen.compile import compile_c, compile_recipe, source_hash
+from ..codegen.native import Evaluator
 from ..tolerances import IMPLICIT_SOLVE_STEPS, MVC_X_CAP, STIFF_STEP
 
 _MVC_CACHE: dict[int, object] = {}

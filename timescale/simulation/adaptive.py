@@ -55,7 +55,8 @@ from ..planning.profile import PathProfile
 from ..projection import ProjectedDynamics
 from ..robot.regressor import inertial_parameters
 from ..tolerances import GRID_MIN_GAP
-from .closed_loop import LoopConfig, RunRecord, model_parameters
+from .closed_loop import RunRecord
+from .loop_config import LoopConfig, model_parameters
 from .loop_data import capacity
 from .run import run_config
 

@@ -27,7 +27,8 @@ from ..tolerances import (
     STALL_SPEED_FRACTION,
     STALL_WINDOW,
 )
-from .closed_loop import LoopConfig, RunRecord
+from .closed_loop import RunRecord
+from .loop_config import LoopConfig
 
 #: Samples of the curve for the coarse nearest-point search, and the iterations of the
 #: bracketed Newton search on ``s`` that refines each candidate.

@@ -17,17 +17,11 @@ import numpy as np
 
 from ..errors import TimescaleError
 from ..planning.planner import Plan
-from .closed_loop import (
-    LoopConfig,
-    RunRecord,
-    compiled_step,
-    disturbance_inputs,
-    initial_state,
-    reference_run,
-    rollout,
-)
+from .closed_loop import RunRecord, compiled_step, disturbance_inputs, rollout
+from .loop_config import LoopConfig, initial_state
 from .metrics import run_ended, run_metrics
 from .scenario import Scenario, adaptation_of, build, load_scenario
+from .twin import reference_run
 
 #: Length of one rolled-out chunk (s of simulated time).
 CHUNK_SECONDS = 1.0

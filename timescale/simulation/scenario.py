@@ -194,7 +194,7 @@ def build(scenario: Scenario, algorithm: str | None = None):
     from ..path.paths import load_path
     from ..planning.planner import plan
     from ..robot.load import load_robot
-    from .closed_loop import LoopConfig
+    from .loop_config import LoopConfig
 
     spec, file = scenario.spec, Path(scenario.source).name
     r = spec["robot"]

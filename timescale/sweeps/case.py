@@ -101,7 +101,7 @@ def plant_min_time(scenario: Scenario, cfg) -> float | None:
     from ..planning.constraints import PathConstraints
     from ..planning.phase_plane import sweep_time
     from ..projection import project
-    from ..simulation.closed_loop import plant_parameters
+    from ..simulation.loop_config import plant_parameters
 
     plant = cfg.plant
     blob = plant_parameters(plant).tobytes()  # what the parametric step reads
