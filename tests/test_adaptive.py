@@ -60,7 +60,8 @@ def test_feed_in_pieces_equals_run_on_the_record():
     """The on-line estimator, fed a record in uneven pieces, gives exactly the off-line
     estimates (central differences, same filters and hold-offs) but for the last sample,
     which it has not processed yet."""
-    from timescale.online.estimation import ParameterMap, RecursiveEstimator
+    from timescale.online.error_model import ParameterMap
+    from timescale.online.estimation import RecursiveEstimator
 
     cfg, _ = _case("ur5-payload", lambda m: m.with_payload(3.0, [0, 0.05, 0]))
     from timescale.simulation.closed_loop import rollout

@@ -23,6 +23,8 @@ LAYERS = [
     {"sweeps", "export"},
     {"app"},
 ]
+#: "none over about 400 lines" (issue 11): a module past this is doing two jobs
+MAX_LINES = 450
 LAYER = {name: i for i, names in enumerate(LAYERS) for name in names}
 
 
@@ -89,5 +91,6 @@ def test_no_module_is_left_in_a_flat_folder_or_too_long():
         rel = file.relative_to(ROOT)
         if len(rel.parts) == 1:
             assert rel.stem in {"__init__", "__main__", "projection"} | LAYERS[0], rel
-        tree = ast.parse(file.read_text())
-        assert ast.get_docstring(tree), f"{rel}: no docstring"
+        text = file.read_text()
+        assert ast.get_docstring(ast.parse(text)), f"{rel}: no docstring"
+        assert text.count("\n") <= MAX_LINES, f"{rel}: {text.count(chr(10))} lines"

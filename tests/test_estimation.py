@@ -50,7 +50,8 @@ def test_lab2_mass_error_estimated():
     """The paper's robot 28 % heavier than its model, Algorithm 2: both link scales to
     2e-3 of the truth (measured 1e-5) from q, q' and the applied torque alone."""
     from timescale import execute, load_path, plan
-    from timescale.online.estimation import ParameterMap, RecursiveEstimator
+    from timescale.online.error_model import ParameterMap
+    from timescale.online.estimation import RecursiveEstimator
 
     robot = load_robot("lab2")
     plant = robot.with_scaled_inertia(1.28)
@@ -68,7 +69,8 @@ def test_ur5_payload_estimated_and_torque_predicted():
     estimated model predicts the applied torque on the run, with q'' from Pinocchio's
     ABA of the true plant, 100x better than the nominal model (measured 1000x)."""
     from timescale import execute, load_path, plan
-    from timescale.online.estimation import ParameterMap, RecursiveEstimator
+    from timescale.online.error_model import ParameterMap
+    from timescale.online.estimation import RecursiveEstimator
     from timescale.robot.regressor import regressor
 
     robot = load_robot("ur5", damping=0.5)
@@ -98,7 +100,8 @@ def test_payload_picked_up_mid_path_is_followed():
     (measured 0.115: the noise level read from the innovations slows a sudden change)."""
     from timescale import load_path, plan
     from timescale.online.controllers import Gains
-    from timescale.online.estimation import ParameterMap, RecursiveEstimator
+    from timescale.online.error_model import ParameterMap
+    from timescale.online.estimation import RecursiveEstimator
     from timescale.online.scaling import SecondaryLoop
     from timescale.simulation.loop_config import LoopConfig
     from timescale.simulation.run import run_config
@@ -121,7 +124,8 @@ def test_no_excitation_no_change_and_bounded():
     """Bounded and safe where the data say nothing: a robot at rest without gravity
     (every regressor row zero) for 10 s leaves the estimate at its prior and the
     covariance under the prior's; absurd torques keep the estimate in its box."""
-    from timescale.online.estimation import ParameterMap, RecursiveEstimator
+    from timescale.online.error_model import ParameterMap
+    from timescale.online.estimation import RecursiveEstimator
 
     robot = load_robot("ur5", damping=0.5).with_gravity([0, 0, 0])
     params = ParameterMap.of(robot, payload_max=5.0, friction=True)
@@ -146,7 +150,8 @@ def test_payload_estimated_through_measurement_noise(noise_q, noise_qd, tol):
     from the innovations keeps it within 2 % (measured 0.23 %), and within 5 % with
     1e-3 rad + 1e-2 rad/s (measured 1.9 %), for three noise seeds."""
     from timescale import execute, load_path, plan
-    from timescale.online.estimation import ParameterMap, RecursiveEstimator
+    from timescale.online.error_model import ParameterMap
+    from timescale.online.estimation import RecursiveEstimator
 
     robot = load_robot("ur5", damping=0.5)
     plant = robot.with_payload(3.0, com=[0, 0.05, 0])
@@ -167,7 +172,7 @@ def test_physical_makes_the_payload_a_rigid_body_within_its_radius():
     within the radius and a positive semi-definite rotational inertia)."""
     import pinocchio as pin
 
-    from timescale.online.estimation import ParameterMap
+    from timescale.online.error_model import ParameterMap
 
     robot = load_robot("ur5")
     pm = ParameterMap.of(robot, scales=False, payload_max=10.0, payload_radius=0.2)
@@ -196,7 +201,8 @@ def test_held_torque_pairs_the_difference_with_the_zero_order_hold():
     two held torques estimates the first link's scale within 5e-3 of +0.10 (measured
     4.3e-3); pairing it with the sample's own torque, as a continuous record would be,
     misses by 1.1e-2."""
-    from timescale.online.estimation import ParameterMap, RecursiveEstimator
+    from timescale.online.error_model import ParameterMap
+    from timescale.online.estimation import RecursiveEstimator
     from timescale.simulation.run import run_config
     from timescale.simulation.scenario import build, load_scenario
 
@@ -215,7 +221,7 @@ def test_held_torque_pairs_the_difference_with_the_zero_order_hold():
 def test_at_bounds_names_what_the_box_holds():
     """``ParameterMap.at_bounds``: a payload mass at payload_max and a centre of mass on the
     radius are named; a payload inside both, or of no mass, is not."""
-    from timescale.online.estimation import ParameterMap
+    from timescale.online.error_model import ParameterMap
 
     pm = ParameterMap.of(load_robot("ur5"), scales=False, payload_max=10.0, payload_radius=0.2)
     k = pm.names.index("payload_m")
@@ -236,7 +242,8 @@ def test_c_estimator_equals_its_numpy_twin(case):
     torque steps, the covariance clipping and the bounds all exercised; fed in pieces of
     any length, and after as many samples the same state (filters, covariance, counts)."""
     from timescale import execute, load_path, plan
-    from timescale.online.estimation import ParameterMap, RecursiveEstimator, _kernel
+    from timescale.online.error_model import ParameterMap
+    from timescale.online.estimation import RecursiveEstimator, _kernel
 
     assert _kernel() is not None
     if case.startswith("ur5"):

@@ -197,7 +197,7 @@ def test_cross_check_report():
 @pytest.mark.parametrize("case", ["lab2", "planar2", "panda"])
 def test_mvc_generated_c_equals_numpy(case):
     """The maximum velocity curve in generated C against its numpy twin (same formulas)."""
-    from timescale.planning.phase_plane import max_velocity_curve, max_velocity_curve_c
+    from timescale.planning.sweeps import max_velocity_curve, max_velocity_curve_c
 
     name, options, path_name, limits = CASES[case]
     c = PathConstraints(project(load_robot(name, **options), load_path(path_name)), limits)
@@ -382,26 +382,26 @@ def test_sweep_kernel_equals_the_generated_step(monkeypatch):
     that the viscous term and the stiff steps near zero-inertia points are exercised) to
     1e-13 relative, the same stiff flags - and the same plan."""
     from timescale import spline_path
-    from timescale.planning import phase_plane
+    from timescale.planning import sweeps
 
     robot = load_robot("ur5", damping=2.0)
     rng = np.random.default_rng(4)
     constraints = PathConstraints(project(robot, spline_path(rng.uniform(-1.5, 1.5, (5, 6)))),
                                   Limits(acceleration=[12] * 6))
     calls = []
-    scan = phase_plane._scan
+    scan = sweeps._scan
 
     def record(*args):
         calls.append(args)
         return scan(*args)
-    monkeypatch.setattr(phase_plane, "_scan", record)
+    monkeypatch.setattr(sweeps, "_scan", record)
     fast = plan_phase_plane(constraints, 1000)
-    monkeypatch.setattr(phase_plane, "_scan", scan)
+    monkeypatch.setattr(sweeps, "_scan", scan)
     stiff = 0
     for args in calls:
-        monkeypatch.setattr(phase_plane, "USE_SWEEP_KERNEL", True)
+        monkeypatch.setattr(sweeps, "USE_SWEEP_KERNEL", True)
         a = scan(*args)
-        monkeypatch.setattr(phase_plane, "USE_SWEEP_KERNEL", False)
+        monkeypatch.setattr(sweeps, "USE_SWEEP_KERNEL", False)
         b = scan(*args)
         np.testing.assert_allclose(a[0], b[0], rtol=1e-13, atol=1e-300)
         np.testing.assert_array_equal(a[2], b[2])

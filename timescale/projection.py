@@ -61,7 +61,7 @@ class ProjectedDynamics:
     """``a1..a4(s)`` of a robot along a path, symbolic and compiled.
 
     The compiled part depends on the robot alone: ``(q, q', q'') -> a1..a4`` with
-    ``q' = f'`` and ``q'' = f''`` (:meth:`timescale.robot.Robot.projection`); the path
+    ``q' = f'`` and ``q'' = f''`` (:meth:`timescale.robot.model.Robot.projection`); the path
     enters as numbers, ``f, f', f''`` at the sampled ``s`` (a spline evaluates itself
     from its knots and coefficients).  So a new path compiles nothing.
 
@@ -70,9 +70,10 @@ class ProjectedDynamics:
         path: the path; it must fit the robot (dimension, position limits).
         compiled: evaluate numbers through generated C (cached on disk); if
             False, through CasADi's virtual machine.
-        cache_dir: compiled-library cache folder (default :func:`timescale.compile.cache_dir`).
+        cache_dir: compiled-library cache folder (default
+            :func:`timescale.codegen.compile.cache_dir`).
         parametric: evaluate through the tree's parametric projection
-            (:meth:`~timescale.robot.Robot.parametric_projection`): a variant of a robot
+            (:meth:`~timescale.robot.model.Robot.parametric_projection`): a variant of a robot
             (payload, inertia, friction) then compiles nothing.
         parameters: with ``parametric``, the links' inertial parameters and the friction
             ``(theta, D)`` to evaluate at (default: the robot's own) - an estimated model

@@ -48,7 +48,7 @@ def _path_error_axis(ax, t: np.ndarray, error: np.ndarray, unit: str, **kw) -> n
 
 
 def plot_plan(plan: Any, file: str | Path | None = None, title: str | None = None):
-    """Figure 3 for a :class:`~timescale.planning.Plan`; saved to ``file`` if given.
+    """Figure 3 for a :class:`~timescale.planning.planner.Plan`; saved to ``file`` if given.
 
     Returns the matplotlib figure.
     """
@@ -114,7 +114,7 @@ def save_figure(fig, file: str | Path) -> None:
 
 
 def plot_run(result: Any, file: str | Path | None = None, title: str | None = None):
-    """The paper's panels for a :class:`~timescale.simulation.SimulationResult`.
+    """The paper's panels for a :class:`~timescale.simulation.run.SimulationResult`.
 
     Path (``q2`` against ``q1`` for two joints, else every ``q_i`` against its
     reference), ``s'`` with ``s'_n`` and ``gamma s'_n`` against ``s``, torques
@@ -200,7 +200,7 @@ def plot_run(result: Any, file: str | Path | None = None, title: str | None = No
 def plot_adaptation(alg2: Any, alg3: Any, own_profile: Any = None,
                     file: str | Path | None = None, title: str | None = None):
     """Algorithm 2 against Algorithm 3 on one plant (two
-    :class:`~timescale.simulation.SimulationResult`, the second with its ``adaptation``
+    :class:`~timescale.simulation.run.SimulationResult`, the second with its ``adaptation``
     log): the references in the ``s``-``s'`` plane with the nominal profile, Algorithm 3's
     re-planned profiles and (if given) the plant's own minimum-time profile; Algorithm 3's
     estimate against time; both path errors against time (log scale)."""

@@ -1,16 +1,16 @@
 """Algorithm 3's estimator as C99, beside the exported step (``export-c --algorithm alg3``).
 
-:func:`estimator_c` writes the on-line estimator of :class:`~timescale.estimation.
+:func:`estimator_c` writes the on-line estimator of :class:`~timescale.online.estimation.
 RecursiveEstimator` for a controller to run sample by sample next to ``ts_step``:
 
 * the regression rows ``z = H phi`` of one sample - the inverse dynamics' regressor
-  (:func:`~timescale.regressor.regressor_sx`) times the error model's maps, with the
+  (:func:`~timescale.robot.regressor.regressor_sx`) times the error model's maps, with the
   nominal parameters and friction folded in - as CasADi's code generation;
 * the per-sample loop of ``rls_kernel.c`` itself (both low-passes, the torque-step
   hold-off, the RLS step), compiled in with ``TS_RLS_EXPORT`` (no allocation);
 * the estimate made a rigid body and a model for ``ts_set_model``
-  (:meth:`~timescale.estimation.ParameterMap.physical`, then
-  :func:`~timescale.regressor.inertial_parameters` and the friction).
+  (:meth:`~timescale.online.error_model.ParameterMap.physical`, then
+  :func:`~timescale.robot.regressor.inertial_parameters` and the friction).
 
 It keeps :meth:`RecursiveEstimator.feed`'s timing: sample ``k`` is processed when sample
 ``k + 1`` arrives (its ``q''`` is the central difference of the measured ``q'``), so the

@@ -19,7 +19,7 @@ Interface (``timescale_online.h``)::
                         const double *db);                     /* a new profile, as data */
 
 With ``--algorithm alg3`` the controller's model is data (``ts_set_model``) and
-Algorithm 3's estimator comes with it (:mod:`timescale.export_estimator`)::
+Algorithm 3's estimator comes with it (:mod:`timescale.export.estimator`)::
 
     int  ts_estimator_feed(const double *q, const double *qd, const double *tau);
     int  ts_estimate_model(const double *phi, double *model);  /* for ts_set_model */
@@ -55,7 +55,7 @@ STATUS = {"following": 0, "arrived": 1, "conflict": 2, "bad input": -1}
 def online_function(cfg: LoopConfig) -> ca.Function:
     """``(q, qd, state, dt, p) -> (state_next, tau, s'', s''_min, s''_max, gamma, status)``:
     one sample of the controller side of the sampled loop (``state = (s, s', x_f)``),
-    the same expressions as :func:`timescale.closed_loop.build_step`."""
+    the same expressions as :func:`timescale.simulation.closed_loop.build_step`."""
     cfg = dataclasses.replace(cfg, parametric_plant=False)  # the plant is not exported
     n = cfg.n
     p = ca.SX.sym("p", loop_parameters(cfg).size)
@@ -84,7 +84,7 @@ def online_function(cfg: LoopConfig) -> ca.Function:
 
 
 def export_parameters(cfg: LoopConfig) -> np.ndarray:
-    """:func:`~timescale.closed_loop.loop_parameters` of the controller side (the end
+    """:func:`~timescale.simulation.closed_loop.loop_parameters` of the controller side (the end
     snap's coefficient of ``dt^2`` is data: the exported step takes ``dt`` at run time)."""
     return loop_parameters(dataclasses.replace(cfg, parametric_plant=False)).copy()
 
@@ -252,8 +252,8 @@ def export_c(cfg: LoopConfig, out_dir: str | Path,
     """Write ``timescale_online.c`` / ``.h`` for ``cfg`` (its model, path, profile,
     controller, gains and secondary loop) into ``out_dir``; return what was written.
 
-    ``estimator``: Algorithm 3's (:meth:`timescale.adaptive.Adaptation.estimator`, at the
-    export's ``dt``), written beside the step (:mod:`timescale.export_estimator`); it
+    ``estimator``: Algorithm 3's (:meth:`timescale.simulation.adaptive.Adaptation.estimator`, at the
+    export's ``dt``), written beside the step (:mod:`timescale.export.estimator`); it
     needs the model as data (``cfg.model_parameters``), which its estimates replace."""
     if cfg.delay or cfg.noise != (0.0, 0.0) or cfg.disturbance is not None:
         raise TimescaleError("export-c writes the controller side only: delay, noise and "

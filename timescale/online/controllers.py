@@ -58,7 +58,7 @@ class Gains:
 @dataclass(frozen=True)
 class ModelFunctions:
     """What the controllers read of a model: its projection function ``(q, q', q'') ->
-    a1..a4`` (:meth:`timescale.robot.Robot.projection_function`) and its inverse dynamics
+    a1..a4`` (:meth:`timescale.robot.model.Robot.projection_function`) and its inverse dynamics
     with friction, ``(q, q', q'') -> H q'' + c + g + D q'`` (SX or numbers alike)."""
 
     projection: Callable
@@ -87,7 +87,7 @@ def controller_terms(kind: str, model: Robot | ModelFunctions, kp, kv, f, fd, fd
     ``s'`` and the measured ``q, q'`` (SX or numbers alike).
 
     Both come from the projection's own function ``(q, q', q'') -> a1..a4``
-    (:meth:`timescale.robot.Robot.projection_function`): ``a1(q, w) = H(q) w``,
+    (:meth:`timescale.robot.model.Robot.projection_function`): ``a1(q, w) = H(q) w``,
     ``a2(q, v, w) = H(q) w + c(q, v)``, ``a3 = D v``, ``a4 = g(q)`` - except computed
     torque's ``b2 = a2 + a3 + a4``, which is the model's inverse dynamics
     ``ID(q, v, w) = H w + c + g`` (one pass instead of two) plus ``D v``.

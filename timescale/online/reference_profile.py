@@ -2,10 +2,10 @@
 
 The secondary loop needs ``s'_n(s)`` and ``s''_n(s)`` at any ``s`` (Algorithms
 1 and 2, and nominal execution).  :class:`ReferenceProfile` holds the planned
-:class:`~timescale.profile.PathProfile` itself, not a resampled table, and
+:class:`~timescale.planning.profile.PathProfile` itself, not a resampled table, and
 evaluates its cubic cells exactly, twice on purpose: in numpy (the plain-Python
 reference run) and as a CasADi function with the cells as constants (the closed-loop
-step reads them as data instead, :class:`~timescale.loop_data.ProfileData`).
+step reads them as data instead, :class:`~timescale.simulation.loop_data.ProfileData`).
 
 The CasADi form finds the cell in O(log M): a binary-search linear interpolant
 over the cell boundaries returns ``k + tau`` (cell index plus position in it),

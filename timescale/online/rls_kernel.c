@@ -1,4 +1,4 @@
-/* The on-line estimator's per-sample loop (timescale.estimation.RecursiveEstimator.feed)
+/* The on-line estimator's per-sample loop (timescale.online.estimation.RecursiveEstimator.feed)
    in C: for each sample, the second-order low-pass of both sides of z = H phi, the
    torque-step hold-off, and one step of recursive least squares in Kalman form (drift,
    excitation gate, noise level from the innovations, the covariance kept under the prior

@@ -1,7 +1,7 @@
 """On-line bounds on the path acceleration and the secondary loop (paper sections 4-5).
 
 Each law is written twice, on purpose: as CasADi SX (compiled into the
-closed-loop step, :mod:`timescale.closed_loop`) and in plain Python, equation
+closed-loop step, :mod:`timescale.simulation.closed_loop`) and in plain Python, equation
 by equation (:func:`bounds_reference`, :meth:`SecondaryLoop.reference`), which
 the tests run against the generated C.
 
@@ -41,7 +41,7 @@ import casadi as ca
 from ..errors import TimescaleError
 
 ALGORITHMS = ("nominal", "alg1", "alg2")
-#: what a run may name: the secondary loops, and Algorithm 3 (:mod:`timescale.adaptive`),
+#: what a run may name: the secondary loops, and Algorithm 3 (:mod:`timescale.simulation.adaptive`),
 #: which runs over Algorithm 2
 RUN_ALGORITHMS = (*ALGORITHMS, "alg3")
 CONFLICT_RULES = ("pareto", "paper")

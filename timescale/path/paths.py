@@ -53,7 +53,7 @@ class JointPath:
             it numbers come from CasADi.  The symbolic form is then built only when
             something symbolic asks for it.
         spline: a cubic spline's knots and coefficients, for code that takes the path
-            as data (:mod:`timescale.loop_data`).
+            as data (:mod:`timescale.simulation.loop_data`).
     """
 
     def __init__(

@@ -1,10 +1,10 @@
-/* The numeric core of the phase-plane planner's assembly (timescale.phase_plane._assemble)
+/* The numeric core of the phase-plane planner's assembly (timescale.planning.assembly.assemble)
    in C: per node the bounds on s'' at the profile, the MVC's slope, which nodes touch the
    MVC or lose a row's s''; per cell its kind (forward arc, backward arc, crossing, slide
    along the MVC), its slopes at both ends and whether to use the chord; and, per crossing
    cell, where the two arcs meet (Illinois on the cubics' difference).
 
-   The same operations in the same order as the numpy code (_assemble_numpy), which stays
+   The same operations in the same order as the numpy code (_core_numpy), which stays
    as the no-compiler path and the twin the tests hold it to bit for bit: compiled without
    fused multiply-adds (-ffp-contract=off), reductions in the same order (max/min only),
    numpy.gradient's formulas and its test for a uniform grid. */

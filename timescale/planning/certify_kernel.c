@@ -1,4 +1,4 @@
-/* The certification of a profile's cubic cells (timescale.admissibility) in C.
+/* The certification of a profile's cubic cells (timescale.planning.admissibility) in C.
 
    For each group of P samples (sample i reads the rows at row_of[i]) (a grid cell's sub-points, or a cell's extra points):
    the cubic x(s) and s'' = (1/2) dx/ds at each sample, every row's ratio

@@ -1,6 +1,6 @@
 """Limits along a path in one coefficient form, for every planner.
 
-The kinds of limit are objects (:mod:`timescale.constraint_kinds`); this module
+The kinds of limit are objects (:mod:`timescale.planning.constraint_kinds`); this module
 stacks them.  Each constraint row ``r`` reads
 
     lo_r <= A_r(s) s'' + B_r(s) s'^2 + C_r(s) s' + D_r(s) <= hi_r
@@ -146,9 +146,9 @@ class ConstraintRows:
 class PathConstraints:
     """The constraint rows of a robot along a path under :class:`Limits`.
 
-    The limits are constraint objects (:mod:`timescale.constraint_kinds`): joint
+    The limits are constraint objects (:mod:`timescale.planning.constraint_kinds`): joint
     torques always, joint velocities and accelerations as :class:`Limits` says, and any
-    ``extra`` ones (a :class:`~timescale.constraint_kinds.ToolSpeed`, or a constraint of
+    ``extra`` ones (a :class:`~timescale.planning.constraint_kinds.ToolSpeed`, or a constraint of
     your own); their rows and speed bounds are stacked into one
     :class:`ConstraintRows` for the planners.
 

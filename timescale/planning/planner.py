@@ -1,13 +1,13 @@
 """``plan()``: robot + path + limits -> a checked minimum-time nominal trajectory.
 
 It chooses the planner (phase-plane by default, or direct collocation), wraps
-the profile as a :class:`~timescale.trajectory.NominalTrajectory` with its
+the profile as a :class:`~timescale.planning.trajectory.NominalTrajectory` with its
 metadata, and re-checks that trajectory densely and independently
-(:mod:`timescale.recheck`: Pinocchio on the exported motion).
+(:mod:`timescale.planning.recheck`: Pinocchio on the exported motion).
 
 The phase-plane profile is admissible by construction: its cubic cells are
 checked against every limit between the nodes and backed off where they
-overshoot (:mod:`timescale.admissibility`).  Anything left over the limits,
+overshoot (:mod:`timescale.planning.admissibility`).  Anything left over the limits,
 by either planner, is reported in ``warnings`` (never silently): collocation
 enforces its limits at the nodes only.
 """
@@ -107,18 +107,18 @@ def plan(
         grid: number of cells (default 1000 for phase-plane, 400 for collocation).
         warm_start: start collocation from a phase-plane profile.
         extra_constraints: limits beyond the joints' (e.g.
-            :class:`~timescale.constraint_kinds.ToolSpeed`, or your own
-            :class:`~timescale.constraint_kinds.Constraint`).
+            :class:`~timescale.planning.constraint_kinds.ToolSpeed`, or your own
+            :class:`~timescale.planning.constraint_kinds.Constraint`).
         parametric: project through the robot tree's parametric projection, so that
             planning a variant of a robot (a payload, an inertia or friction error: a
             true plant's own minimum time) compiles nothing.
         check: how the dense re-check evaluates the torques of the exported motion:
             ``"compiled"`` (the robot's inverse dynamics in generated C, batched) or
             ``"pinocchio"`` (``pinocchio.rnea`` point by point, slower; the tests' choice);
-            see :mod:`timescale.recheck`.
+            see :mod:`timescale.planning.recheck`.
 
     Raises:
-        TimescaleError: bad input; :class:`~timescale.phase_plane.InfeasiblePathError`
+        TimescaleError: bad input; :class:`~timescale.planning.phase_plane.InfeasiblePathError`
             when no trajectory exists.
     """
     t_enter = time.perf_counter()

@@ -1,6 +1,6 @@
 """Dense re-check of a trajectory, independent of the planner.
 
-It reads what the user gets: the :class:`~timescale.trajectory.NominalTrajectory`
+It reads what the user gets: the :class:`~timescale.planning.trajectory.NominalTrajectory`
 evaluates ``q = f(s)``, ``q' = f'(s) s'`` and ``q'' = f'(s) s'' + f''(s) s'^2`` with
 ``s' = sqrt(x(s))`` and ``s'' = (1/2) dx/ds`` of the profile's own cubic (the same
 numbers its CSV and npz files hold), and inverse dynamics of that motion (plus

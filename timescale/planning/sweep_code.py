@@ -3,9 +3,9 @@ RK4 / implicit sweep steps, as CasADi graphs over ``R`` constraint rows given as
 the hand-written C sweep that stands in for the steps (:func:`sweep_kernel`).
 
 They depend on the number of rows alone (never on a robot or a path), and are compiled
-once per ``R`` (:func:`~timescale.compile.compile_recipe`, keyed by this module's source
+once per ``R`` (:func:`~timescale.codegen.compile.compile_recipe`, keyed by this module's source
 and the tolerances', so a library on disk loads without building its graphs).
-:mod:`timescale.phase_plane` drives them.
+:mod:`timescale.planning.phase_plane` drives them.
 """
 
 from __future__ import annotations
@@ -42,7 +42,7 @@ def _sx_first_positive_root(a, b, c):
 
 def _recipe(R: int) -> str:
     """What the planner's generated functions for ``R`` rows are made from: this module's
-    source and the tolerances' (for :func:`~timescale.compile.compile_recipe`)."""
+    source and the tolerances' (for :func:`~timescale.codegen.compile.compile_recipe`)."""
     return f"R={R} " + source_hash(sys.modules[__name__], tolerances)
 
 

@@ -1,4 +1,4 @@
-/* The phase-plane sweeps (timescale.sweep_code's step functions) hand-written in C: one
+/* The phase-plane sweeps (timescale.planning.sweep_code's step functions) hand-written in C: one
    RK4 step of dx/ds = 2 u_max (forward) or 2 u_min (backward) over a cell, with R
    constraint rows as data at the cell's start, middle and end, the explicit-Euler
    fallback where a stage leaves the admissible region, implicit Euler with Richardson

@@ -1,7 +1,7 @@
 """The nominal trajectory: a planned profile read as functions of time and of ``s``.
 
 :class:`NominalTrajectory` reads one thing, the profile ``x(s) = s'^2``
-(:class:`~timescale.profile.PathProfile`), and derives everything from it:
+(:class:`~timescale.planning.profile.PathProfile`), and derives everything from it:
 
     s(t)   the inverse of t(s) = integral ds / sqrt(x), solved to round-off
     s'     = sqrt(x(s)),   s'' = (1/2) dx/ds (the cubic's own derivative)

@@ -194,7 +194,7 @@ class Robot:
         """``(q, q', q'', theta, D) -> a1..a4`` as an SX function (dense): the
         :meth:`projection_function` of every robot of this kinematic tree, with the links'
         inertial parameters ``theta``
-        (:meth:`~timescale.rigid_body.KinematicTree.inertial_parameters`) and the viscous
+        (:meth:`~timescale.robot.rigid_body.KinematicTree.inertial_parameters`) and the viscous
         friction ``D`` (n,) as inputs (symbolic or numbers alike)."""
         key = ("sx", self.tree.structure())
         if key not in _PARAMETRIC_PROJECTIONS:
@@ -238,7 +238,7 @@ class Robot:
     def _recipe(self) -> str:
         """Everything the robot's generated functions are made from: its name, its tree
         (structure and inertial parameters), friction, and the source of the modules that
-        build them (for :func:`~timescale.compile.compile_recipe`: a library on disk loads
+        build them (for :func:`~timescale.codegen.compile.compile_recipe`: a library on disk loads
         without building its graphs)."""
         return " ".join([self.name, repr(self.tree.structure()),
                          self.tree.inertial_parameters().tobytes().hex(),

@@ -4,9 +4,9 @@
 every link in Pinocchio's order and convention (``pinocchio.Inertia.toDynamicParameters``:
 ``m, m c_x, m c_y, m c_z, I_xx, I_xy, I_yy, I_xz, I_yz, I_zz``, the inertia about the
 joint frame's origin) and ``tau_a`` the armature's part (rotor inertia, not a link's).
-Friction is not part of it (:class:`timescale.robot.Robot` adds ``D q'``).
+Friction is not part of it (:class:`timescale.robot.model.Robot` adds ``D q'``).
 
-``Y`` is the Jacobian of our symbolic RNEA (:mod:`timescale.rigid_body`) with respect to
+``Y`` is the Jacobian of our symbolic RNEA (:mod:`timescale.robot.rigid_body`) with respect to
 ``pi`` - exact, since the inverse dynamics is linear in ``pi`` - built as CasADi SX and
 compiled once per kinematic tree.  ``tests/test_estimation.py`` holds it to Pinocchio's
 own numeric ``computeJointTorqueRegressor``.
@@ -43,7 +43,7 @@ def dynamic_parameters(tree: KinematicTree) -> np.ndarray:
 
 def inertial_parameters(pi: np.ndarray) -> np.ndarray:
     """The inverse of :func:`dynamic_parameters`: per link mass, centre of mass and inertia
-    about it, in :meth:`~timescale.rigid_body.KinematicTree.inertial_parameters`' order
+    about it, in :meth:`~timescale.robot.rigid_body.KinematicTree.inertial_parameters`' order
     (what the parametric algorithms read), from ``pi`` (10 n,).  A link's mass must be
     > 0 (its centre of mass is ``m c / m``)."""
     pi = np.asarray(pi, float).reshape(-1, LINK_DYNAMIC_PARAMETERS)

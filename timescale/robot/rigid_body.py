@@ -9,7 +9,7 @@ inertias, armature); this module builds, as CasADi SX expressions,
 
 in Pinocchio's conventions (local frames, linear-angular spatial vectors), so
 that they can be checked against ``pinocchio.rnea / crba / aba`` number for
-number.  Friction is not part of these: :class:`timescale.robot.Robot` adds it.
+number.  Friction is not part of these: :class:`timescale.robot.model.Robot` adds it.
 
 Coordinates: one scalar per degree of freedom.  A continuous (unbounded
 revolute) joint, which Pinocchio stores as ``(cos q, sin q)``, is the angle

@@ -1,9 +1,9 @@
 """URDF arms through Pinocchio: locating example-robot-data files, loading, locking joints.
 
 Pinocchio parses the URDF (tree, placements, inertias, limits, damping); the
-dynamics are then built symbolically by :mod:`timescale.rigid_body`.  Pinocchio
+dynamics are then built symbolically by :mod:`timescale.robot.rigid_body`.  Pinocchio
 accepts URDFs with zero effort limits, negative masses or massless chains
-silently; :class:`timescale.robot.Robot` checks those itself.
+silently; :class:`timescale.robot.model.Robot` checks those itself.
 """
 
 from __future__ import annotations

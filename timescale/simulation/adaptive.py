@@ -5,10 +5,10 @@ Algorithm 3 does, every ``period`` seconds of the loop:
 
 1. **estimate** the model error from the measured motion and the torque the controller
    commanded (clipped to the actuators' limits: what it knows was applied), with the
-   recursive least squares of :mod:`timescale.estimation` - fed sample by sample
-   (:meth:`~timescale.estimation.RecursiveEstimator.feed`), so the estimate lags the
+   recursive least squares of :mod:`timescale.online.estimation` - fed sample by sample
+   (:meth:`~timescale.online.estimation.RecursiveEstimator.feed`), so the estimate lags the
    loop by one sample and one period - and make it a rigid body
-   (:meth:`~timescale.estimation.ParameterMap.physical`: a payload's centre of mass
+   (:meth:`~timescale.online.error_model.ParameterMap.physical`: a payload's centre of mass
    within its radius, its inertia positive; else the estimated mass matrix may lose
    its definiteness and the computed-torque loop diverge);
 2. **adopt** the estimate in the controller: the generated step reads its model's
@@ -29,11 +29,11 @@ limits rides them, and every model error left pushes the reference off its time 
 (measured on the paper's case with the exact model: 1.0010x the minimum time at the
 full limits, 1.0026x with 0.995, and path error 2.6e-4 against 1e-10).
 
-The 1 kHz loop is the generated C step (:func:`timescale.closed_loop.rollout`, one call
+The 1 kHz loop is the generated C step (:func:`timescale.simulation.closed_loop.rollout`, one call
 per period); the estimator and the re-planner run between the calls, at the rate
 ``1 / period`` (20 Hz by default), as a real controller would run them beside its
 servo loop.  :func:`run_adaptive` with ``twin=True`` runs the same loop with the
-plain-Python step (:func:`timescale.closed_loop.reference_run`) instead.
+plain-Python step (:func:`timescale.simulation.closed_loop.reference_run`) instead.
 """
 
 from __future__ import annotations
@@ -46,7 +46,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import TimescaleError
-from ..online.estimation import ParameterMap, RecursiveEstimator
+from ..online.error_model import ParameterMap
+from ..online.estimation import RecursiveEstimator
 from ..online.reference_profile import ReferenceProfile
 from ..planning.admissibility import SubGrid
 from ..planning.constraints import PathConstraints
@@ -76,7 +77,7 @@ class Adaptation:
         scales: estimate an inertia scale per link; ``payload_max`` (kg) > 0: estimate a
             payload on the last link (mass, centre of mass within ``payload_radius`` m,
             inertia); ``friction``: an added viscous friction per joint
-            (:meth:`~timescale.estimation.ParameterMap.of`; on by default: an unmodelled
+            (:meth:`~timescale.online.error_model.ParameterMap.of`; on by default: an unmodelled
             friction error otherwise lands in the inertias - measured, ur5 with damping
             2.0 against the model's 0.5: 1.46x its minimum time and a negative payload
             inertia, against 1.002x with it).
@@ -86,7 +87,7 @@ class Adaptation:
         filter_hz, torque_jump: the estimator's low-pass corner (Hz; default 50 Hz, or a
             fifth of the loop's sampling rate where that is lower) and the torque step
             (fraction of the limit) after which it holds off
-            (:class:`~timescale.estimation.RecursiveEstimator`).  Higher than the
+            (:class:`~timescale.online.estimation.RecursiveEstimator`).  Higher than the
             estimator's defaults (20 Hz, 0.02), which suit a noisy measured ``q'``: an
             estimate 75 ms late lets a wrong model drive the fastest part of a UR5 plan
             (measured, 8 kg payload: 1.31x its own minimum time and 0.68 rad of path
@@ -142,7 +143,7 @@ class Replanner:
 
     It re-uses what the nominal plan fixed: the path, the limits (the torque limits times
     ``headroom``), the extra constraints, the zero-inertia tolerance and the grid's nodes
-    (from ``s`` on).  The profile is the sweeps' (:func:`timescale.phase_plane._solve`),
+    (from ``s`` on).  The profile is the sweeps' (:func:`timescale.planning.phase_plane._solve`),
     not certified between the nodes: it is a reference for the on-line loop, whose
     bounds hold the torques at every instant, not a trajectory handed out.
     """
@@ -226,7 +227,7 @@ def run_adaptive(cfg: LoopConfig, constraints: PathConstraints, grid: int,
                  adaptation: Adaptation, duration: float, seed: int = 0,
                  twin: bool = False) -> tuple[RunRecord, dict, AdaptationLog]:
     """Run Algorithm 3 (module doc) on ``cfg``'s plant until the run has ended
-    (:func:`timescale.metrics.run_metrics`) or ``duration`` (s) has passed.
+    (:func:`timescale.simulation.metrics.run_metrics`) or ``duration`` (s) has passed.
 
     Args:
         cfg: the loop of the nominal plan, with Algorithm 2 and computed torque.
@@ -237,7 +238,7 @@ def run_adaptive(cfg: LoopConfig, constraints: PathConstraints, grid: int,
         twin: run the plain-Python step instead of the generated C (the test of the C).
 
     Returns:
-        The record, the metrics (:func:`timescale.metrics.run_metrics`; a stall is judged
+        The record, the metrics (:func:`timescale.simulation.metrics.run_metrics`; a stall is judged
         against the latest re-plan's mean speed) with the adaptation's summary under
         ``"adaptation"``, and the log.
     """

@@ -85,8 +85,8 @@ def _unpack(cfg: LoopConfig, p: ca.SX):
 
 
 def controller_model(cfg: LoopConfig, parameters=None):
-    """What :func:`~timescale.controllers.controller_terms` reads the model from: the
-    robot, or :meth:`~timescale.controllers.ModelFunctions.parametric` at ``parameters``
+    """What :func:`~timescale.online.controllers.controller_terms` reads the model from: the
+    robot, or :meth:`~timescale.online.controllers.ModelFunctions.parametric` at ``parameters``
     ((theta, D): SX views of the step's data, or ``cfg.model_parameters``'s numbers by
     default)."""
     if cfg.model_parameters is None:
@@ -245,7 +245,7 @@ def _structure(cfg: LoopConfig) -> tuple:
 
 def _recipe(cfg: LoopConfig) -> str | None:
     """What the generated step is made from, as content (for
-    :func:`~timescale.compile.compile_recipe`: a library on disk then loads without
+    :func:`~timescale.codegen.compile.compile_recipe`: a library on disk then loads without
     building the step's graph, ~0.4 s for a 6-joint arm): :func:`_structure` with the
     robots by their content (name, tree, inertias, friction, limits) instead of their
     identity, and the source of every module that builds it.  None for an analytic path,

@@ -92,7 +92,7 @@ class LoopConfig:
     @classmethod
     def from_plan(cls, plan: Any, plant: Robot, controller: str, gains: Gains,
                   loop: SecondaryLoop, **options: Any) -> LoopConfig:
-        """The loop of a :class:`~timescale.planning.Plan`: its model, path, profile and
+        """The loop of a :class:`~timescale.planning.planner.Plan`: its model, path, profile and
         zero-inertia tolerance (the planner's, for the torque rows), nothing derived
         again.  ``options``: the other fields (``mode``, ``dt``, ...)."""
         dyn = plan.constraints.dynamics
@@ -250,7 +250,7 @@ def model_parameters(robot: Robot) -> np.ndarray:
 
 def plant_parameters(plant: Robot) -> np.ndarray:
     """A plant as data: its links' inertial parameters
-    (:meth:`~timescale.rigid_body.KinematicTree.inertial_parameters`), its viscous
+    (:meth:`~timescale.robot.rigid_body.KinematicTree.inertial_parameters`), its viscous
     friction (n,) and its torque limits (n,)."""
     return np.concatenate([plant.tree.inertial_parameters(), plant.damping,
                            plant.torque_limits])

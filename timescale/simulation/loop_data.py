@@ -13,8 +13,8 @@ it returns ``k + tau`` (segment index and position in it); over the integers
 ``0..K``, an equidistant grid it indexes directly (``lookup_mode`` ``exact``, no
 search), it returns segment ``k``'s coefficients exactly (at an integer the
 interpolation weight is exactly 0).  The step evaluates the same
-cubic pieces as :class:`~timescale.paths.Path` (Horner) and
-:class:`~timescale.profile.PathProfile` (Hermite); the plain-Python twin of the loop
+cubic pieces as :class:`~timescale.path.paths.Path` (Horner) and
+:class:`~timescale.planning.profile.PathProfile` (Hermite); the plain-Python twin of the loop
 evaluates those classes themselves, in numpy, so a test comparing the two compares
 the lookup with the plan.
 """
@@ -69,7 +69,7 @@ def _lookup(s, grid, ints, values, count: int, width: int, cells):
 @dataclass(frozen=True)
 class SplineData:
     """A cubic spline path as a table: ``knots`` (K+1,), ``coef`` (K, 4, n) with
-    ``f(s) = c0 + c1 h + c2 h^2 + c3 h^3``, ``h = s - knot_k`` (:mod:`timescale.spline`)."""
+    ``f(s) = c0 + c1 h + c2 h^2 + c3 h^3``, ``h = s - knot_k`` (:mod:`timescale.path.spline`)."""
 
     knots: np.ndarray
     coef: np.ndarray
@@ -102,7 +102,7 @@ class SplineData:
 
 @dataclass(frozen=True)
 class ProfileData:
-    """A :class:`~timescale.profile.PathProfile` as a table of its cubic Hermite cells."""
+    """A :class:`~timescale.planning.profile.PathProfile` as a table of its cubic Hermite cells."""
 
     profile: PathProfile
 

@@ -1,7 +1,7 @@
 """``simulate()``: a scenario run end to end - plan, closed loop in generated C, metrics.
 
 The run stops at the first time the end condition holds (see
-:func:`timescale.metrics.run_metrics`) or at the scenario's ``duration``,
+:func:`timescale.simulation.metrics.run_metrics`) or at the scenario's ``duration``,
 whichever comes first; it is rolled out in chunks of :data:`CHUNK_SECONDS`
 so a run that ends early does not pay for the whole horizon.
 """
@@ -34,7 +34,7 @@ METRIC_KEYS = ("reached_end", "end_reason", "traversal_time", "reference_arrival
 @dataclass
 class SimulationResult:
     """A finished run: its config, the nominal plan (if planned), the traces and metrics
-    (and for Algorithm 3, its :class:`~timescale.adaptive.AdaptationLog`)."""
+    (and for Algorithm 3, its :class:`~timescale.simulation.adaptive.AdaptationLog`)."""
 
     scenario: str
     config: LoopConfig
@@ -92,7 +92,7 @@ TRACE_UNITS = {
 def run_config(cfg: LoopConfig, duration: float, seed: int = 0, hold: float = 0.0, *,
                chunk_seconds: float = CHUNK_SECONDS, after_chunk=None,
                twin: bool = False) -> tuple[RunRecord, dict]:
-    """Roll the loop out until the run has ended (:func:`timescale.metrics.run_metrics`:
+    """Roll the loop out until the run has ended (:func:`timescale.simulation.metrics.run_metrics`:
     the reference at ``sf``, the robot within
     :data:`~timescale.tolerances.END_TOLERANCE_Q` of ``f(sf)``) or ``duration`` (s) has
     passed; return the traces and the metrics.  ``hold`` (s): go on recording that long
@@ -102,7 +102,7 @@ def run_config(cfg: LoopConfig, duration: float, seed: int = 0, hold: float = 0.
     ended)``, if given, runs after each call with its record and inputs and whether the
     run has ended, and returns the config and the state to go on from (Algorithm 3
     estimates and re-plans there; the step's structure must stay the same).  ``twin``:
-    the plain-Python step (:func:`timescale.closed_loop.reference_run`) instead of the
+    the plain-Python step (:func:`timescale.simulation.closed_loop.reference_run`) instead of the
     generated C."""
     for what, value in (("duration", duration), ("hold", hold)):
         if not (isinstance(value, (int, float)) and math.isfinite(value)
@@ -185,7 +185,7 @@ def execute(plan: Plan, plant, *, algorithm: str = "alg2", kp: float = 2500.0,
         kp, kv: computed-torque gains (1/s^2, 1/s), or torque gains for feedforward-PD.
         duration: time limit (default: three times the plan's traversal time).
         conflict: the ``s''`` where the on-line bounds conflict, ``"pareto"`` or the
-            paper's ``"paper"`` (:mod:`timescale.online`).
+            paper's ``"paper"`` (:mod:`timescale.online.scaling`).
         hold: keep recording this long (s) after the run ended, to see the robot settle.
         parametric_plant: the plant's inertial parameters, friction and torque limits as
             data of the generated step: one compiled loop for every variant of the

@@ -43,7 +43,7 @@ SCHEMA: dict[str, dict[str, tuple[tuple, bool, Any]]] = {
     "loop": {"algorithm": ((str,), True, None), "alpha": (NUM, False, 20.0),
              "beta": (NUM, False, 1.0), "k": (NUM, False, 4.0), "a": (NUM, False, 0.05),
              "conflict": ((str,), False, "pareto")},
-    # Algorithm 3 (timescale.adaptive.Adaptation): read when [loop] algorithm = "alg3"
+    # Algorithm 3 (timescale.simulation.adaptive.Adaptation): read when [loop] algorithm = "alg3"
     "adaptation": {"period": (NUM, False, 0.05), "headroom": (NUM, False, 0.995),
                    "scales": ((bool,), False, True), "payload_max": (NUM, False, 0.0),
                    "payload_radius": (NUM, False, 0.2), "friction": ((bool,), False, True),
@@ -159,8 +159,9 @@ def plant_of(table: dict[str, Any], model, file: str = "scenario"):
 
 
 def adaptation_of(scenario: Scenario, algorithm: str | None = None):
-    """Algorithm 3's :class:`~timescale.adaptive.Adaptation` from ``[adaptation]`` when the
-    run is Algorithm 3 (``algorithm``, else ``[loop] algorithm``, is ``"alg3"``), else None."""
+    """Algorithm 3's :class:`~timescale.simulation.adaptive.Adaptation` from
+    ``[adaptation]`` when the run is Algorithm 3 (``algorithm``, else ``[loop] algorithm``,
+    is ``"alg3"``), else None."""
     from .adaptive import Adaptation
 
     if (algorithm or scenario.spec["loop"]["algorithm"]) != "alg3":
@@ -174,7 +175,8 @@ def adaptation_of(scenario: Scenario, algorithm: str | None = None):
 
 
 def limits_of(spec: dict[str, Any]):
-    """The planner's :class:`~timescale.constraints.Limits` of a scenario's ``[limits]``."""
+    """The planner's :class:`~timescale.planning.constraints.Limits` of a scenario's
+    ``[limits]``."""
     from ..planning.constraints import Limits
 
     lim = spec["limits"]
@@ -217,7 +219,7 @@ def build(scenario: Scenario, algorithm: str | None = None):
     if kind not in RUN_ALGORITHMS:
         raise ScenarioError(f"scenario {scenario.name!r}: [loop] algorithm {kind!r}: expected "
                             f"one of {', '.join(RUN_ALGORITHMS)}")
-    # Algorithm 3 runs over Algorithm 2 (timescale.adaptive)
+    # Algorithm 3 runs over Algorithm 2 (timescale.simulation.adaptive)
     loop = SecondaryLoop("alg2" if kind == "alg3" else kind, float(lp["alpha"]),
                          float(lp["beta"]), float(lp["k"]), float(lp["a"]), lp["conflict"])
     sim = spec["simulation"]

@@ -18,7 +18,7 @@ from .loop_config import LoopConfig, initial_state
 def reference_run(cfg: LoopConfig, steps: int, z0: np.ndarray | None = None,
                   w: np.ndarray | None = None) -> RunRecord:
     """The same closed loop in plain Python: the secondary loop and the bounds eq. by eq.
-    (:mod:`timescale.online`), the controller and the plant through CasADi's VM."""
+    (:mod:`timescale.online.scaling`), the controller and the plant through CasADi's VM."""
     n, h = cfg.n, cfg.dt
     sym = {k: ca.SX.sym(k, n) for k in ("f", "fd", "fdd", "q", "v")}
     sd_sym = ca.SX.sym("sd")

@@ -5,12 +5,12 @@ and cached by its content; every case then changes only data of the compiled ste
 the plant (``LoopConfig(parametric_plant=True)``: inertial parameters, friction,
 actuator limits), the gains, the loop's constants and the noise.  The algorithm and
 the delay select one of a few compiled steps, built or loaded once per process.
-Algorithm 3 (``alg3``) runs :func:`timescale.adaptive.run_adaptive` with the base
+Algorithm 3 (``alg3``) runs :func:`timescale.simulation.adaptive.run_adaptive` with the base
 scenario's ``[adaptation]``; its step reads the controller's estimated model as data too.
 
 Each case also records its plant's own minimum time on the path: time ratios are
 against that physical limit.  It is the phase-plane sweeps' time
-(:func:`timescale.phase_plane.sweep_time`: the tree's parametric projection, the base
+(:func:`timescale.planning.phase_plane.sweep_time`: the tree's parametric projection, the base
 scenario's planner limits and grid, the plant's own actuator limits), without the
 certification between nodes that ``plan()`` adds (a fifth of the cost; the certified
 plan is at most 1e-4 slower, measured 2e-6 to 5e-5).  It is cached per plant within a
@@ -73,7 +73,7 @@ def case_plant(scenario: Scenario, model, case: dict[str, Any]):
 
 
 def case_config(scenario: Scenario, case: dict[str, Any]):
-    """The :class:`~timescale.closed_loop.LoopConfig` of a case (the base's, with the
+    """The :class:`~timescale.simulation.closed_loop.LoopConfig` of a case (the base's, with the
     plant as data and the case's values), and the base plan."""
     from ..online.controllers import Gains
 

@@ -1,7 +1,7 @@
 """What a user looks at after a sweep: a summary table per algorithm and PNG plots of
 path error and time ratio against each axis, one line per algorithm.
 
-Both read the Parquet dataset (:func:`timescale.sweep.read_results`), never the
+Both read the Parquet dataset (:func:`timescale.sweeps.run.read_results`), never the
 workers' memory: what is reported is what was written.
 """
 

@@ -3,7 +3,7 @@
 * **Where it runs.**  A ``LocalCluster`` of worker processes (one thread each) by
   default - nothing to start; or an existing scheduler by address (``dask scheduler``
   on one machine, ``dask worker ADDRESS`` on each machine with timescale installed).
-  Each task runs one batch of cases (:func:`timescale.sweep_run.run_batch`).
+  Each task runs one batch of cases (:func:`timescale.sweeps.case.run_batch`).
 * **Nothing lost.**  The driver writes each finished batch as one Parquet file of the
   dataset ``OUT/results/`` (written to a hidden temporary file, then renamed: a part is
   whole or absent), one row per case.  ``--resume`` reads the case keys already there
@@ -12,7 +12,7 @@
   again on another worker, and the driver writes each batch once: every case exactly
   once.
 * **What it shows.**  A progress bar on a terminal (plain lines otherwise), then the
-  summary table (:mod:`timescale.sweep_report`) and its PNG plots in ``OUT``.
+  summary table (:mod:`timescale.sweeps.report`) and its PNG plots in ``OUT``.
 
 Dask distributed is used, not a pool of ours: it reschedules the work of a dead
 worker, runs unchanged on a real cluster, and scales past one machine.  pyarrow
@@ -185,7 +185,7 @@ def run_sweep(spec: SweepSpec, out: str | Path, *, scheduler: str | None = None,
     """Run every case of ``spec`` not yet in ``out`` and write the results there.
 
     Args:
-        spec: a validated spec (:func:`timescale.sweep_spec.load_sweep_spec`).
+        spec: a validated spec (:func:`timescale.sweeps.spec.load_sweep_spec`).
         out: the output folder (``results/`` Parquet dataset, ``sweep.json``).
         scheduler: address of a running Dask scheduler (default: a LocalCluster).
         workers: LocalCluster worker processes (default: the number of cores).
