@@ -255,25 +255,25 @@ def _cmd_export_c(args: argparse.Namespace) -> int:
     cfg = config_from_file(args.plan, args.controller, lambda n: Gains.of(kp, kv, n), loop,
                            args.dt)
     keys = {"payload_max": args.payload_max, "payload_radius": args.payload_radius,
-            "scales": args.scales, "friction": args.friction, "noise_std": args.noise_std}
+            "scales": args.scales, "friction": args.friction, "noise_std": args.noise_std,
+            "headroom": args.headroom}
     given = {k: v for k, v in keys.items() if v is not None}
-    estimator = None
+    estimator = replan = None
     if given and not adaptive:
         flags = ", ".join("--" + k.replace("_", "-") for k in given)
-        raise TimescaleError(f"{flags}: the estimator's settings need --algorithm alg3")
+        raise TimescaleError(f"{flags}: Algorithm 3's settings need --algorithm alg3")
     if args.payload_radius is not None and not (args.payload_max or 0) > 0:
         raise TimescaleError(f"--payload-radius {args.payload_radius!r}: bounds a payload, "
                              "expected with --payload-max KG > 0")
     if adaptive:
-        import dataclasses
-
-        from ..simulation.adaptive import Adaptation
-        from ..simulation.loop_config import model_parameters
+        from ..export.step import replan_from_file
+        from ..simulation.adaptive import Adaptation, adaptive_config
 
         if args.controller != "computed-torque":
             raise TimescaleError("--algorithm alg3 adapts the computed-torque controller, "
                                  f"not {args.controller!r}")
-        cfg = dataclasses.replace(cfg, model_parameters=model_parameters(cfg.model))
+        constraints, grid = replan_from_file(args.plan, cfg)
+        cfg = adaptive_config(cfg, grid)   # the model as data, room for a re-plan
         # the exported step is a digital controller: its torque is held over each sample
         try:
             adaptation = Adaptation(**given)
@@ -283,7 +283,8 @@ def _cmd_export_c(args: argparse.Namespace) -> int:
                 text = text.replace(f"adaptation {k} =", f"--{k.replace('_', '-')}")
             raise TimescaleError(text) from None
         estimator = adaptation.estimator(cfg.model, cfg.dt, held_torque=True)
-    written = export_c(cfg, args.out, estimator)
+        replan = (constraints, grid, adaptation.headroom)
+    written = export_c(cfg, args.out, estimator, replan)
     return _report(args, written, [f"wrote {written['source']} and {written['header']} "
                                    f"({written['parameters']} doubles of plan data, "
                                    f"{written['work_doubles']} of work)"])

@@ -172,11 +172,10 @@ def _parser() -> argparse.ArgumentParser:
                     help="derivative gain(s) (default 100)")
     ex.add_argument("--algorithm", choices=["nominal", "alg1", "alg2", "alg3"], default="alg2",
                     help="alg3: Algorithm 2 with the controller's model as data, which "
-                         "ts_set_model replaces, and Algorithm 3's estimator beside it "
-                         "(ts_estimator_feed, ts_estimate_model; the re-planner is not "
-                         "exported: ts_set_profile takes its profiles)")
-    est = ex.add_argument_group("Algorithm 3's estimator (with --algorithm alg3; the "
-                                "[adaptation] keys of a scenario)")
+                         "ts_set_model replaces, and Algorithm 3's estimator and re-planner "
+                         "beside it (ts_estimator_feed, ts_estimate_model, ts_replan)")
+    est = ex.add_argument_group("Algorithm 3's estimator and re-planner (with --algorithm "
+                                "alg3; the [adaptation] keys of a scenario)")
     est.add_argument("--payload-max", type=float, metavar="KG",
                      help="estimate a payload on the last link up to this mass (default 0: "
                           "none)")
@@ -189,6 +188,9 @@ def _parser() -> argparse.ArgumentParser:
                      help="an added viscous friction per joint (default on)")
     est.add_argument("--noise-std", type=float, metavar="NM",
                      help="the torque noise the estimator expects (default 0.05 N m)")
+    est.add_argument("--headroom", type=float, metavar="F",
+                     help="the re-planner's factor on the torque limits, in (0, 1] "
+                          "(default 0.995: room for Algorithm 2 under it)")
     ex.add_argument("--alpha", type=float, default=20.0)
     ex.add_argument("--beta", type=float, default=1.0)
     ex.add_argument("--k", type=float, default=4.0)

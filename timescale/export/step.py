@@ -47,6 +47,8 @@ from ..simulation.closed_loop import _law_terms, _sample_update, _settled, _unpa
 from ..simulation.loop_config import LoopConfig, _layout, initial_state, loop_parameters
 from ..simulation.loop_data import ProfileData, SplineData
 from .estimator import estimator_c, rls_source, rows_function
+from .replanner import kernel_sources, mvc_function, replanner_c
+from .replanner import rows_function as replan_rows
 
 #: ``ts_step``'s return values.
 STATUS = {"following": 0, "arrived": 1, "conflict": 2, "bad input": -1}
@@ -248,17 +250,21 @@ int ts_step(ts_state *state, const double *q, const double *qd, double dt, ts_ou
 
 
 def export_c(cfg: LoopConfig, out_dir: str | Path,
-             estimator: RecursiveEstimator | None = None) -> dict[str, Any]:
+             estimator: RecursiveEstimator | None = None,
+             replan: tuple[Any, int, float] | None = None) -> dict[str, Any]:
     """Write ``timescale_online.c`` / ``.h`` for ``cfg`` (its model, path, profile,
     controller, gains and secondary loop) into ``out_dir``; return what was written.
 
     ``estimator``: Algorithm 3's (:meth:`timescale.simulation.adaptive.Adaptation.estimator`, at the
     export's ``dt``), written beside the step (:mod:`timescale.export.estimator`); it
-    needs the model as data (``cfg.model_parameters``), which its estimates replace."""
+    needs the model as data (``cfg.model_parameters``), which its estimates replace.
+    ``replan``: ``(constraints, grid, headroom)`` of the nominal plan - Algorithm 3's
+    re-planner, written beside them (:mod:`timescale.export.replanner`; ``cfg``'s profile
+    table must hold a re-plan: :func:`timescale.simulation.adaptive.adaptive_config`)."""
     if cfg.delay or cfg.noise != (0.0, 0.0) or cfg.disturbance is not None:
         raise TimescaleError("export-c writes the controller side only: delay, noise and "
                              "disturbance belong to the simulated plant")
-    if estimator is not None and cfg.model_parameters is None:
+    if (estimator is not None or replan is not None) and cfg.model_parameters is None:
         raise TimescaleError("export-c: an estimator needs the controller's model as data "
                              "(Algorithm 3: cfg.model_parameters)")
     out = Path(out_dir)
@@ -273,6 +279,13 @@ def export_c(cfg: LoopConfig, out_dir: str | Path,
     rows = None if estimator is None else rows_function(estimator)
     if rows is not None:
         gen.add(rows)
+    planner = None
+    if replan is not None:
+        side = dataclasses.replace(cfg, parametric_plant=False)
+        planner = (replan_rows(side, replan[0]), mvc_function(
+            replan[0].rows(np.array([cfg.path.s0])).n_rows))
+        for f in planner:
+            gen.add(f)
     code = gen.dump()
     p = export_parameters(cfg)
     data = "\n".join(textwrap.wrap(", ".join(repr(float(v)) for v in p), 96,
@@ -281,6 +294,8 @@ def export_c(cfg: LoopConfig, out_dir: str | Path,
     model = cfg.model_parameters is not None
     m = 0 if not model else int(np.asarray(cfg.model_parameters).size)
     est_header, est_source = ("", "") if rows is None else estimator_c(estimator, rows)
+    plan_header, plan_source = (("", "") if planner is None else
+                                replanner_c(cfg, replan[0], replan[1], replan[2], planner))
     title = textwrap.fill(
         f"The on-line time scaling of one timescale plan ({cfg.name}), exported by "
         f"`timescale export-c`: robot {cfg.model.name!r}, path {cfg.path.name!r}, "
@@ -292,7 +307,8 @@ def export_c(cfg: LoopConfig, out_dir: str | Path,
     header = _HEADER.format(title=title,
                             n=cfg.n,
                             s0=cfg.path.s0, sf=cfg.path.sf, sd0=sd0,
-                            model_api=(_MODEL_API.format(m=m) if model else "") + est_header,
+                            model_api=((_MODEL_API.format(m=m) if model else "") + est_header
+                                       + plan_header),
                             capacity=_layout(cfg)[1])
     wrapper = _WRAPPER.format(np=p.size, data=data, sz_arg=fn.sz_arg(), sz_res=fn.sz_res(),
                               sz_iw=max(fn.sz_iw(), 1), sz_w=max(fn.sz_w(), 1), sd0=sd0)
@@ -304,6 +320,8 @@ def export_c(cfg: LoopConfig, out_dir: str | Path,
         size=ProfileData.size(prof_cap))
     if rows is not None:
         wrapper += "\n" + rls_source() + est_source
+    if planner is not None:
+        wrapper += "\n" + kernel_sources() + plan_source
     source = out / "timescale_online.c"
     try:
         (out / "timescale_online.h").write_text(header)
@@ -312,7 +330,8 @@ def export_c(cfg: LoopConfig, out_dir: str | Path,
         raise TimescaleError(f"cannot write into {str(out)!r}: {exc.strerror}") from exc
     return {"source": str(source), "header": str(out / "timescale_online.h"),
             "parameters": int(p.size), "work_doubles": int(fn.sz_w()),
-            "estimates": None if estimator is None else list(estimator.params.names)}
+            "estimates": None if estimator is None else list(estimator.params.names),
+            "replanner": planner is not None}
 
 
 def config_from_file(file: str | Path, controller: str, gains: Any, loop: Any,
@@ -353,6 +372,29 @@ def config_from_file(file: str | Path, controller: str, gains: Any, loop: Any,
     gains_obj = gains(robot.n) if callable(gains) else gains
     return LoopConfig(robot, robot, path, ReferenceProfile(traj.profile, True), controller,
                       gains_obj, loop, mode="sampled", dt=dt, name=Path(file).stem)
+
+
+def replan_from_file(file: str | Path, cfg: LoopConfig) -> tuple[Any, int]:
+    """The nominal plan's constraints and grid, from a plan saved as ``.npz``, for the
+    exported re-planner: the limits it was planned under (its metadata), on ``cfg``'s
+    robot and path (:func:`config_from_file`)."""
+    from ..planning.constraints import Limits, PathConstraints
+    from ..planning.trajectory import NominalTrajectory
+    from ..projection import project
+
+    meta = NominalTrajectory.load(file).metadata
+    extra = meta.get("extra_constraints") or []
+    if extra:
+        kinds = ", ".join(repr(e.get("kind")) for e in extra)
+        raise TimescaleError(f"{str(file)!r} was planned with {kinds} limits, which the "
+                             "exported re-planner does not hold: export it with --algorithm "
+                             "alg2, or plan it without them")
+    try:
+        limits, grid = Limits(**meta["limits"]), int(meta["grid"])
+    except KeyError as exc:
+        raise TimescaleError(f"{str(file)!r} holds no {exc.args[0]!r}: plan it again with "
+                             "this version of timescale to export its re-planner") from exc
+    return PathConstraints(project(cfg.model, cfg.path), limits), grid
 
 
 def _describe(cfg: LoopConfig, estimating: bool = False) -> str:

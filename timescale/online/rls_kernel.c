@@ -12,7 +12,10 @@
 #include <stdlib.h>
 #include <string.h>
 
+#ifndef TS_INT_DEFINED
+#define TS_INT_DEFINED
 typedef long long ts_int;
+#endif
 
 /* y = b0 x + b1 x1 + b2 x2 - a1 y1 - a2 y2 on k values; state (4 k): x1, x2, y1, y2 */
 static void lowpass(ts_int k, const double* c, const double* x, double* st, double* started,

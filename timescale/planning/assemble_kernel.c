@@ -10,7 +10,10 @@
    numpy.gradient's formulas and its test for a uniform grid. */
 #include <math.h>
 
+#ifndef TS_INT_DEFINED
+#define TS_INT_DEFINED
 typedef long long ts_int;
+#endif
 
 /* the cell kinds (the strings of profile.info["cell_kind"] are built from them) */
 enum { K_F = 0, K_B = 1, K_X = 2, K_S = 3, K_MX = 4, K_XM = 5, K_STIFF = 8, K_DEGEN = 16 };

@@ -10,7 +10,10 @@
    Rows with |A| <= eps bound s' only: they give -+1e300 in the bound (as the graph). */
 #include <math.h>
 
+#ifndef TS_INT_DEFINED
+#define TS_INT_DEFINED
 typedef long long ts_int;
+#endif
 
 #define BIG 1e300
 

@@ -65,6 +65,8 @@ from .run import run_config
 PROFILE_CAPACITY_FACTOR = 2
 #: the estimator's low-pass corner (Hz) unless the loop samples slower than five times it
 DEFAULT_FILTER_HZ = 50.0
+#: the re-plans' factor on the torque limits (Algorithm 2's room under them)
+DEFAULT_HEADROOM = 0.995
 
 
 @dataclass(frozen=True)
@@ -95,7 +97,7 @@ class Adaptation:
     """
 
     period: float = 0.05
-    headroom: float = 0.995
+    headroom: float = DEFAULT_HEADROOM
     scales: bool = True
     payload_max: float = 0.0
     payload_radius: float = 0.2

@@ -1,0 +1,161 @@
+"""Algorithm 3's re-planner as C99, beside the exported step (``export-c --algorithm alg3``).
+
+:func:`replanner_c` writes ``ts_replan(&state)``: the minimum-time profile of the
+controller's model - the one ``ts_set_model`` last set, which the step's data hold - from
+the reference's ``(s, s')`` to the end, handed to the step as :func:`ts_set_profile` would
+(Algorithm 2's filter restarts).  It is
+:meth:`timescale.simulation.adaptive.Replanner.profile` in C: the plan's grid nodes from
+``s`` on, the rows of the torque limits (times the headroom), the joint-velocity and the
+joint-acceleration limits generated as CasADi code over the step's own path data and
+model parameters, the maximum velocity curve (the planner's generated MVC), the sweeps
+of ``sweep_kernel.c``, the cells of ``assemble_kernel.c`` and the crossing nodes inserted
+as :func:`timescale.planning.assembly.assemble` does (``replan.c``).
+
+Limits beyond the joints' (a tool speed, a constraint of your own) are not exported:
+:func:`replanner_c` refuses them.  ``tests/test_export_replanner.py`` holds the C to the
+Python re-planner (1e-10) from several states and estimated models.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from ..errors import TimescaleError
+from ..planning.constraint_kinds import JointAcceleration, JointTorque, JointVelocity
+from ..planning.sweep_code import _mvc_graph
+from ..simulation.adaptive import Replanner
+from ..simulation.closed_loop import _unpack
+from ..simulation.loop_config import LoopConfig, loop_parameters
+from ..tolerances import (
+    CROSSING_STEPS,
+    IMPLICIT_SOLVE_STEPS,
+    MVC_TOUCH_RELATIVE,
+    MVC_ZERO_RELATIVE,
+    ON_CURVE_RELATIVE,
+    ROUND_OFF_RELATIVE,
+    STIFF_STEP,
+)
+
+REPLAN_API = """
+/* Algorithm 3's re-planner (exported with --algorithm alg3): the minimum-time profile of
+ * the model ts_set_model last set, from the reference's (s, s') to sf on the plan's grid
+ * ({nodes} nodes) at {headroom!r} x the torque limits, handed to the step (x_f restarts
+ * at 0).  Returns 0 (a new profile is in place), 1 (within 3 cells of the end: nothing
+ * to re-plan), -1 (the model admits no motion from here: the profile is kept), -2 (a bad
+ * state, or no room).  ts_replan_profile computes it without handing it over (the
+ * arrays as ts_set_profile takes them, cells <= TS_PROFILE_CAPACITY).  Static work
+ * arrays of about {kb} kB. */
+int ts_replan(ts_state *state);
+int ts_replan_profile(const ts_state *state, int *cells, double *s, double *xa, double *xb,
+                      double *da, double *db);
+"""
+
+
+def _kinds(constraints) -> tuple[list, JointVelocity | None]:
+    """The row constraints in the planner's order, and the velocity limit (if any);
+    refuses what the exported rows do not know."""
+    rows, velocity = [], None
+    for c in constraints.kinds:
+        if isinstance(c, (JointTorque, JointAcceleration)):
+            rows.append(c)
+        elif isinstance(c, JointVelocity):
+            velocity = c if c.joints.size else None
+        else:
+            raise TimescaleError(f"export-c: Algorithm 3's re-planner exports joint torque, "
+                                 f"velocity and acceleration limits, not {c.kind!r}")
+    return rows, velocity
+
+
+def rows_function(cfg: LoopConfig, constraints) -> ca.Function:
+    """``(s, p) -> (A, B, C, D, g, dg)``: the rows of ``constraints``' kinds at ``s`` for
+    the model held in the step's data ``p`` (torque rows from the parametric projection,
+    acceleration rows ``(f', f'', 0, 0)``), and the velocity limit's ``g = f'_j^2``,
+    ``dg = 2 f'_j f''_j`` per limited joint (at least one entry, unused if none)."""
+    rows, velocity = _kinds(constraints)
+    n = cfg.n
+    s = ca.SX.sym("s")
+    p = ca.SX.sym("p", loop_parameters(cfg).size)
+    path_at, *_, model = _unpack(cfg, p)
+    if model is None:
+        raise TimescaleError("export-c: the re-planner reads the controller's model as data "
+                             "(Algorithm 3: cfg.model_parameters)")
+    f, fd, fdd = path_at(s)
+    a1, a2, a3, a4 = cfg.model.parametric_projection_function()(f, fd, fdd, *model)
+    zero = ca.SX.zeros(n)
+    blocks = [(a1, a2, a3, a4) if isinstance(c, JointTorque) else (fd, fdd, zero, zero)
+              for c in rows]
+    A, B, C, D = (ca.vertcat(*(b[i] for b in blocks)) for i in range(4))
+    joints = [] if velocity is None else [int(j) for j in velocity.joints]
+    g = ca.vertcat(*(fd[j] * fd[j] for j in joints)) if joints else ca.SX.zeros(1)
+    dg = ca.vertcat(*(2 * fd[j] * fdd[j] for j in joints)) if joints else ca.SX.zeros(1)
+    return ca.Function("ts_replan_rows", [s, p], [A, B, C, D, g, dg], ["s", "p"],
+                       ["A", "B", "C", "D", "g", "dg"])
+
+
+def mvc_function(R: int) -> ca.Function:
+    """The planner's generated MVC (:func:`timescale.planning.sweep_code._mvc_graph`)
+    under the name the re-planner calls."""
+    graph = _mvc_graph(R)
+    args = graph.sx_in()
+    return ca.Function("ts_replan_mvc", args, graph.call(args), graph.name_in(),
+                       graph.name_out())
+
+
+def _array(name: str, values, ctype: str = "double") -> str:
+    values = np.ravel(values)
+    if values.size == 0:
+        values = np.zeros(1)
+    body = ", ".join(repr(float(v)) if ctype == "double" else str(int(v)) for v in values)
+    return f"static const {ctype} {name}[{values.size}] = {{{body}}};\n"
+
+
+def replanner_c(cfg: LoopConfig, constraints, grid: int, headroom: float,
+                functions: tuple[ca.Function, ca.Function]) -> tuple[str, str]:
+    """``(header, source)`` of the re-planner (module doc) for the nominal plan's
+    ``constraints`` and ``grid`` and the re-plans' ``headroom``; ``functions``
+    (:func:`rows_function`, :func:`mvc_function`) must already be in the same CasADi code
+    generator, and the source goes after the step, the estimator and the two kernels."""
+    replanner = Replanner(constraints, grid, headroom)
+    rows, velocity = _kinds(constraints)
+    limits = replanner.limits
+    from ..planning.constraints import PathConstraints
+
+    cons = PathConstraints(constraints.dynamics, limits, constraints.extra)
+    sample = cons.rows(np.array([constraints.dynamics.path.s0]))
+    R = sample.n_rows
+    joints = [] if velocity is None else list(velocity.joints)
+    vmax2 = (np.asarray(velocity.limits)[joints] ** 2) if joints else np.zeros(1)
+    rows_fn, mvc_fn = functions
+    sz = {k: max(getattr(rows_fn, f"sz_{k}")(), getattr(mvc_fn, f"sz_{k}")(), 1)
+          for k in ("arg", "res", "iw", "w")}
+    nodes = np.asarray(replanner.nodes, float)
+    defines = "\n".join([
+        "/* ---- Algorithm 3's re-planner: its data, then replan.c ---- */",
+        f"#define TR_R {R}", f"#define TR_NODES {nodes.size}", f"#define TR_VEL {len(joints)}",
+        f"#define TR_MIN_CELL {float(replanner.min_cell)!r}",
+        f"#define TR_X_END {float(limits.end_speed) ** 2!r}",
+        f"#define TR_MVC_ZERO {MVC_ZERO_RELATIVE!r}",
+        f"#define TR_ROUND_OFF {ROUND_OFF_RELATIVE!r}",
+        f"#define TR_ON_CURVE {ON_CURVE_RELATIVE!r}",
+        f"#define TR_MVC_TOUCH {MVC_TOUCH_RELATIVE!r}",
+        f"#define TR_STIFF_STEP {STIFF_STEP!r}",
+        f"#define TR_SOLVE_STEPS {IMPLICIT_SOLVE_STEPS}",
+        f"#define TR_CROSSING_STEPS {CROSSING_STEPS}",
+        *(f"#define TR_SZ_{k.upper()} {v}" for k, v in sz.items()), ""])
+    data = (_array("tr_nodes", nodes) + _array("tr_lo", sample.lo) + _array("tr_hi", sample.hi)
+            + _array("tr_eps", constraints.zero_inertia_eps) + _array("tr_vmax2", vmax2))
+    source = defines + data + (Path(__file__).with_name("replan.c")).read_text()
+    kb = 8 * (2 * (nodes.size + 1) * (4 * R + 3) + (nodes.size + 1) * (4 * R + 3 + 12 * R + 40)
+              ) // 1000
+    header = REPLAN_API.format(nodes=nodes.size, headroom=float(headroom), kb=kb)
+    return header, source
+
+
+def kernel_sources() -> str:
+    """``sweep_kernel.c`` and ``assemble_kernel.c``, as the re-planner calls them."""
+    here = Path(__file__).parents[1] / "planning"
+    return "".join((here / name).read_text() + "\n"
+                   for name in ("sweep_kernel.c", "assemble_kernel.c"))
