@@ -82,7 +82,7 @@ def targets() -> None:
 def sweeps() -> None:
     import pyarrow.parquet as pq
 
-    from timescale.sweeps.run import run_sweep
+    from timescale.sweeps.campaign import run_sweep
     from timescale.sweeps.spec import load_sweep_spec
 
     print("\n| sweep | plants | alg3 reaches the end | alg3 more path error than alg2 | "

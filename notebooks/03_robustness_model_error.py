@@ -18,8 +18,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pyarrow.parquet as pq
 
+from timescale.sweeps.campaign import run_sweep
 from timescale.sweeps.report import SUMMARY_HEAD, format_table, summary_rows
-from timescale.sweeps.run import run_sweep
 from timescale.sweeps.spec import load_sweep_spec
 
 spec = load_sweep_spec("paper-mass")

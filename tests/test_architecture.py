@@ -77,7 +77,9 @@ def test_every_import_follows_the_pipeline():
                 continue
             dest = _stage(target)
             assert dest in LAYER, f"{file}:{line}: unknown stage {dest!r}"
-            if dest != source and LAYER[dest] >= LAYER[source] and LAYER[source] > 0:
+            allowed = (LAYER[dest] == 0 if LAYER[source] == 0 else
+                       dest == source or LAYER[dest] < LAYER[source])
+            if not allowed:
                 bad.append(f"{file.relative_to(ROOT)}:{line} imports {'.'.join(target)} "
                            f"({dest}, stage {LAYER[dest]}) from stage {LAYER[source]}")
     assert not bad, "\n".join(bad)

@@ -197,7 +197,7 @@ def test_cross_check_report():
 @pytest.mark.parametrize("case", ["lab2", "planar2", "panda"])
 def test_mvc_generated_c_equals_numpy(case):
     """The maximum velocity curve in generated C against its numpy twin (same formulas)."""
-    from timescale.planning.sweeps import max_velocity_curve, max_velocity_curve_c
+    from timescale.planning.phase_sweeps import max_velocity_curve, max_velocity_curve_c
 
     name, options, path_name, limits = CASES[case]
     c = PathConstraints(project(load_robot(name, **options), load_path(path_name)), limits)
@@ -382,7 +382,7 @@ def test_sweep_kernel_equals_the_generated_step(monkeypatch):
     that the viscous term and the stiff steps near zero-inertia points are exercised) to
     1e-13 relative, the same stiff flags - and the same plan."""
     from timescale import spline_path
-    from timescale.planning import sweeps
+    from timescale.planning import phase_sweeps as sweeps
 
     robot = load_robot("ur5", damping=2.0)
     rng = np.random.default_rng(4)

@@ -19,8 +19,8 @@ from timescale import load_path, plan
 from timescale.progress import Progress
 from timescale.simulation.run import simulate
 from timescale.simulation.scenario import load_scenario
+from timescale.sweeps.campaign import SweepError, read_results, run_sweep
 from timescale.sweeps.report import plot_axes, summary_rows
-from timescale.sweeps.run import SweepError, read_results, run_sweep
 from timescale.sweeps.spec import load_sweep_spec
 
 SPEC = """

@@ -49,13 +49,15 @@ class PathError(TimescaleError):
 class ScenarioError(TimescaleError):
     """A scenario file is malformed: the message names the table and key."""
 
-    hint = "the shipped scenarios under models/ show every table and key"
+    hint = ("the shipped scenarios (timescale.data.models_dir(), models/ in the repository) "
+            "show every table and key")
 
 
 class SweepSpecError(TimescaleError):
     """A sweep spec is malformed: the message names the key."""
 
-    hint = "the shipped specs under models/sweeps/ show every key"
+    hint = ("the shipped specs (sweeps/ of timescale.data.models_dir(), models/sweeps/ in "
+            "the repository) show every key")
 
 
 class SweepError(TimescaleError):

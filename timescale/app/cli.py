@@ -266,15 +266,12 @@ def _cmd_export_c(args: argparse.Namespace) -> int:
         raise TimescaleError(f"--payload-radius {args.payload_radius!r}: bounds a payload, "
                              "expected with --payload-max KG > 0")
     if adaptive:
-        from ..export.step import replan_from_file
-        from ..simulation.adaptive import Adaptation, adaptive_config
+        from ..export.step import adaptive_export
+        from ..simulation.adaptive import Adaptation
 
         if args.controller != "computed-torque":
             raise TimescaleError("--algorithm alg3 adapts the computed-torque controller, "
                                  f"not {args.controller!r}")
-        constraints, grid = replan_from_file(args.plan, cfg)
-        cfg = adaptive_config(cfg, grid)   # the model as data, room for a re-plan
-        # the exported step is a digital controller: its torque is held over each sample
         try:
             adaptation = Adaptation(**given)
         except TimescaleError as exc:  # name the flag, not the [adaptation] key
@@ -282,8 +279,7 @@ def _cmd_export_c(args: argparse.Namespace) -> int:
             for k in given:
                 text = text.replace(f"adaptation {k} =", f"--{k.replace('_', '-')}")
             raise TimescaleError(text) from None
-        estimator = adaptation.estimator(cfg.model, cfg.dt, held_torque=True)
-        replan = (constraints, grid, adaptation.headroom)
+        cfg, estimator, replan = adaptive_export(args.plan, cfg, adaptation)
     written = export_c(cfg, args.out, estimator, replan)
     return _report(args, written, [f"wrote {written['source']} and {written['header']} "
                                    f"({written['parameters']} doubles of plan data, "
@@ -294,8 +290,8 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from ..errors import TimescaleError
+    from ..sweeps.campaign import run_sweep
     from ..sweeps.report import write_report
-    from ..sweeps.run import run_sweep
     from ..sweeps.spec import load_sweep_spec
 
     if args.workers is not None and args.workers < 1:

@@ -66,7 +66,7 @@ class NativeBatch:
     """Evaluates a compiled function on N points in one C call (see :data:`_BATCH_C`).
 
     Inputs and outputs are dense; a point's values lie contiguous in CasADi's
-    column-major order.  Built by :func:`compile_functions`.
+    column-major order.  Built by :func:`~timescale.codegen.compile.compile_functions`.
     """
 
     def __init__(self, lib_path: Path, fn: ca.Function) -> None:
@@ -139,8 +139,9 @@ _native: dict[int, tuple[Path, ca.Function]] = {}
 
 
 def native_batch(fn: ca.Function) -> NativeBatch | None:
-    """The one-call C batch evaluator of a function returned by :func:`compile_functions`,
-    or None for a function that was not compiled here (or has sparse inputs/outputs)."""
+    """The one-call C batch evaluator of a function returned by
+    :func:`~timescale.codegen.compile.compile_functions`, or None for a function that was
+    not compiled here (or has sparse inputs/outputs)."""
     entry = _native.get(id(fn))
     if entry is None or entry[1] is not fn:
         return None
@@ -152,9 +153,9 @@ def native_batch(fn: ca.Function) -> NativeBatch | None:
 class Evaluator:
     """One way to evaluate a dense CasADi function on numbers: on a batch of points
     (:meth:`batch`) or as a recurrence (:meth:`scan`), through its library's one-call C
-    loop where :func:`compile_functions` compiled it, else on CasADi's virtual machine
-    (where there is no C compiler: :func:`compile_functions` has warned once) - the same
-    interface and shapes either way, never None.
+    loop where :func:`~timescale.codegen.compile.compile_functions` compiled it, else on
+    CasADi's virtual machine (where there is no C compiler: ``compile_functions`` has
+    warned once) - the same interface and shapes either way, never None.
 
     Inputs are per input an array (n, size) or (size,) (the same at every point or step);
     outputs per output an array (n, size).

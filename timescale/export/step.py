@@ -374,6 +374,26 @@ def config_from_file(file: str | Path, controller: str, gains: Any, loop: Any,
                       gains_obj, loop, mode="sampled", dt=dt, name=Path(file).stem)
 
 
+def adaptive_export(file: str | Path, cfg: LoopConfig, adaptation: Any
+                    ) -> tuple[LoopConfig, RecursiveEstimator, tuple[Any, int, float]]:
+    """What :func:`export_c` takes for Algorithm 3 from a plan saved as ``.npz`` and its
+    loop ``cfg`` (:func:`config_from_file`, Algorithm 2 with computed torque): ``cfg``
+    with its model as data and room for a re-plan, the estimator of ``adaptation``
+    (:class:`~timescale.simulation.adaptive.Adaptation`) at ``cfg.dt`` with the torque held
+    over each sample (the exported step is a digital controller), and the re-planner's
+    ``(constraints, grid, headroom)``::
+
+        cfg = config_from_file("plan.npz", "computed-torque", gains, SecondaryLoop("alg2"), dt)
+        export_c(*adaptive_export("plan.npz", cfg, Adaptation(payload_max=10.0)), "out/")
+    """
+    from ..simulation.adaptive import adaptive_config
+
+    constraints, grid = replan_from_file(file, cfg)
+    cfg = adaptive_config(cfg, grid)
+    return (cfg, adaptation.estimator(cfg.model, cfg.dt, held_torque=True),
+            (constraints, grid, adaptation.headroom))
+
+
 def replan_from_file(file: str | Path, cfg: LoopConfig) -> tuple[Any, int]:
     """The nominal plan's constraints and grid, from a plan saved as ``.npz``, for the
     exported re-planner: the limits it was planned under (its metadata), on ``cfg``'s

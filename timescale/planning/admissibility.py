@@ -1,4 +1,5 @@
-"""Admissibility of a profile between its nodes, and the local back-off that secures it.
+"""Admissibility of a profile between its nodes (the back-off that secures it is
+:mod:`timescale.planning.margins`).
 
 A planner's sweeps make the limits hold at their nodes; the profile the user
 gets is the cubic ``x(s)`` between them, with ``s'' = (1/2) dx/ds``.  This module
@@ -10,10 +11,11 @@ with the coefficients of the *original* limits:
     ratio_r = (A_r s'' + B_r x + C_r sqrt(x) + D_r) / hi_r   (or / lo_r when negative)
     velocity ratio = sqrt(x / x_velocity)
 
-Where a cell exceeds 1, :class:`Margins` tightens the limits the sweeps see in that
-cell and its neighbours (by scaling the row's coefficients by ``1 / (1 - mu)``, which
-is the box ``(1 - mu) [lo, hi]``), and the planner sweeps again: the profile backs off
-only where its cubic cells overshoot, and the time this costs is reported.
+Where a cell exceeds 1, :class:`~timescale.planning.margins.Margins` tightens the limits
+the sweeps see in that cell and its neighbours (by scaling the row's coefficients by
+``1 / (1 - mu)``, which is the box ``(1 - mu) [lo, hi]``), and the planner sweeps again:
+the profile backs off only where its cubic cells overshoot, and the time this costs is
+reported.
 """
 
 from __future__ import annotations

@@ -56,8 +56,8 @@ from .admissibility import Certificate, SubGrid, certify
 from .assembly import assemble, illinois
 from .constraints import ConstraintRows, PathConstraints
 from .margins import Margins
+from .phase_sweeps import SweepMemo, _coef_stack
 from .profile import PathProfile
-from .sweeps import SweepMemo, _coef_stack
 
 
 # -- the planner ------------------------------------------------------------------

@@ -26,7 +26,8 @@ _MVC_CACHE: dict[int, object] = {}
 
 
 def _sx_first_positive_root(a, b, c):
-    """SX twin of :func:`_first_positive_root` (same formulas, same branches)."""
+    """SX twin of :func:`~timescale.planning.phase_sweeps._first_positive_root` (same
+    formulas, same branches)."""
     disc = b * b - 4 * a * c
     ok = disc >= 0
     sq = ca.sqrt(ca.fmax(disc, 0))
@@ -47,8 +48,9 @@ def _recipe(R: int) -> str:
 
 
 def mvc_function(R: int):
-    """Generated-C twin of :func:`max_velocity_curve` for one point: (A, B, C, D, lo, hi,
-    eps, x_velocity) -> x_mvc (``-1`` where even ``s' = 0`` is infeasible)."""
+    """Generated-C twin of :func:`~timescale.planning.phase_sweeps.max_velocity_curve` for
+    one point: (A, B, C, D, lo, hi, eps, x_velocity) -> x_mvc (``-1`` where even ``s' = 0``
+    is infeasible)."""
     if R not in _MVC_CACHE:
         compiled = compile_recipe(lambda: [_mvc_graph(R)], [f"mvc_{R}"], f"mvc_{R}",
                                   _recipe(R))[0]

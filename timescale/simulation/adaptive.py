@@ -33,7 +33,7 @@ The 1 kHz loop is the generated C step (:func:`timescale.simulation.closed_loop.
 per period); the estimator and the re-planner run between the calls, at the rate
 ``1 / period`` (20 Hz by default), as a real controller would run them beside its
 servo loop.  :func:`run_adaptive` with ``twin=True`` runs the same loop with the
-plain-Python step (:func:`timescale.simulation.closed_loop.reference_run`) instead.
+plain-Python step (:func:`timescale.simulation.twin.reference_run`) instead.
 """
 
 from __future__ import annotations

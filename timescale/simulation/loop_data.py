@@ -13,7 +13,7 @@ it returns ``k + tau`` (segment index and position in it); over the integers
 ``0..K``, an equidistant grid it indexes directly (``lookup_mode`` ``exact``, no
 search), it returns segment ``k``'s coefficients exactly (at an integer the
 interpolation weight is exactly 0).  The step evaluates the same
-cubic pieces as :class:`~timescale.path.paths.Path` (Horner) and
+cubic pieces as :class:`~timescale.path.paths.JointPath` (Horner) and
 :class:`~timescale.planning.profile.PathProfile` (Hermite); the plain-Python twin of the loop
 evaluates those classes themselves, in numpy, so a test comparing the two compares
 the lookup with the plan.

@@ -102,7 +102,7 @@ def run_config(cfg: LoopConfig, duration: float, seed: int = 0, hold: float = 0.
     ended)``, if given, runs after each call with its record and inputs and whether the
     run has ended, and returns the config and the state to go on from (Algorithm 3
     estimates and re-plans there; the step's structure must stay the same).  ``twin``:
-    the plain-Python step (:func:`timescale.simulation.closed_loop.reference_run`) instead of the
+    the plain-Python step (:func:`timescale.simulation.twin.reference_run`) instead of the
     generated C."""
     for what, value in (("duration", duration), ("hold", hold)):
         if not (isinstance(value, (int, float)) and math.isfinite(value)

@@ -1,7 +1,7 @@
 """What a user looks at after a sweep: a summary table per algorithm and PNG plots of
 path error and time ratio against each axis, one line per algorithm.
 
-Both read the Parquet dataset (:func:`timescale.sweeps.run.read_results`), never the
+Both read the Parquet dataset (:func:`timescale.sweeps.campaign.read_results`), never the
 workers' memory: what is reported is what was written.
 """
 
@@ -139,7 +139,7 @@ def write_report(spec: Any, out: str | Path,
                  plots: bool = True) -> tuple[str, list[Path]]:
     """Read ``out``'s results; write ``summary.md`` and (``plots``) the plots; return the
     table's text and the files."""
-    from .run import read_results
+    from .campaign import read_results
 
     table = read_results(out)
     text = format_table(SUMMARY_HEAD, summary_rows(table, spec.scenario.spec["loop"][
