@@ -123,9 +123,13 @@ def test_exported_model_as_data_takes_an_estimate(tmp_path):
     assert np.abs(got[:, 1:4] - ref.z[1:, 2 * n:2 * n + 3]).max() <= 1e-10
     tau = ref.tau_cmd
     assert np.abs(got[:, 5:5 + n] - tau).max() <= 1e-10 * max(1.0, np.abs(tau).max())
-    for bad in (0, 3):  # a massless first link, a NaN centre of mass
+    n10 = 10 * robot.n
+    for bad, value in ((0, 0.0), (3, np.nan), (4, -1e-3), (5, 1.0), (1, 1e200),
+                       (n10, -0.1)):
+        # a massless first link, a NaN centre of mass, a negative inertia, an inertia that
+        # is no rigid body's (|xy| > sqrt(xx yy)), a value beyond 1e12, a negative friction
         model = model_parameters(heavier)
-        model[bad] = 0.0 if bad == 0 else np.nan
+        model[bad] = value
         text = " ".join(repr(float(v)) for v in model) + "\n"
         out = subprocess.run([str(exe)], input=text, capture_output=True, text=True)
         assert out.stdout.splitlines()[0] == "-1"

@@ -121,7 +121,11 @@ def test_exported_replanner_statuses(tmp_path):
     with pytest.raises(InfeasiblePathError):
         replanner.profile(hm[:m], hm[m:], path.s0, 0.0)
     assert [ln[:2] for ln in _run(exe, hm, [(end, 0.1, 0.0), (path.s0, 0.0, 0.0),
-                                            (np.nan, 0.0, 0.0)])] == [[1, 0], [-1, 0], [-2, 0]]
+                                            (np.nan, 0.0, 0.0), (path.s0 - 0.1, 1.0, 0.0),
+                                            (path.sf + 0.1, 1.0, 0.0)])] == [
+        [1, 0], [-1, 0], [-2, 0], [-2, 0], [1, 0]]
+    # ts_reset_model: the exported (nominal) model again, which can move
+    assert _run(exe, hm, [(path.s0, 0.0, 0.0)], "reset")[0][0] == 0
     got = _run(exe, model_parameters(plant), [(path.s0, 0.0, 0.7)], "set")
     assert got == [[0.0, 0.0]]
 

@@ -2,7 +2,8 @@
  * controller's model (TS_MODEL_PARAMETERS doubles) and prints what ts_set_model returned;
  * then per line a state "s sdot xf" and prints what ts_replan_profile returned, the number
  * of cells and the profile (s: cells + 1 values, then xa, xb, da, db: cells each); with
- * the argument "set", what ts_replan returned and the state's x_f after it instead. */
+ * the argument "set", what ts_replan returned and the state's x_f after it instead; with
+ * "reset", ts_reset_model is called after ts_set_model (the exported model again). */
 #include <stdio.h>
 #include <string.h>
 #include "timescale_online.h"
@@ -15,6 +16,7 @@ int main(int argc, char **argv) {
   ts_state state;
   for (i = 0; i < TS_MODEL_PARAMETERS; ++i) if (scanf("%lf", &model[i]) != 1) return 1;
   printf("%d\n", ts_set_model(model));
+  if (argc > 1 && strcmp(argv[1], "reset") == 0) ts_reset_model();
   ts_init(&state);
   while (scanf("%lf %lf %lf", &state.s, &state.sdot, &state.xf) == 3) {
     if (set) {

@@ -88,6 +88,7 @@ int ts_replan_profile(const ts_state* state, int* cells, double* s_out, double* 
   ts_int N = 0, k, r, P, Nc, split = 0, c;
   int free0, free1;
   if (!isfinite(s) || !isfinite(sd)) return -2;
+  if (s < TS_S0 - 1e-12 * (1.0 + fabs(TS_S0)) || s > TS_SF) return s > TS_SF ? 1 : -2;
   tr_S[N++] = s;
   for (k = 0; k < TR_NODES; ++k)
     if (tr_nodes[k] > s + TR_MIN_CELL) tr_S[N++] = tr_nodes[k];
@@ -224,6 +225,10 @@ int ts_replan_profile(const ts_state* state, int* cells, double* s_out, double* 
       }
     }
     s_out[out] = tr_S[N - 1];
+    for (c = 0; c < out; ++c)   /* a model whose numbers overflow gives no profile */
+      if (!isfinite(xa_out[c]) || !isfinite(xb_out[c]) || !isfinite(da_out[c])
+          || !isfinite(db_out[c]) || !isfinite(s_out[c]))
+        return -1;
     *cells = (int)out;
   }
   return 0;

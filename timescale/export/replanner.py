@@ -41,12 +41,21 @@ from ..tolerances import (
 
 REPLAN_API = """
 /* Algorithm 3's re-planner (exported with --algorithm alg3): the minimum-time profile of
- * the model ts_set_model last set, from the reference's (s, s') to sf on the plan's grid
- * ({nodes} nodes) at {headroom!r} x the torque limits, handed to the step (x_f restarts
- * at 0).  Returns 0 (a new profile is in place), 1 (within 3 cells of the end: nothing
- * to re-plan), -1 (the model admits no motion from here: the profile is kept), -2 (a bad
- * state, or no room).  ts_replan_profile computes it without handing it over (the
- * arrays as ts_set_profile takes them, cells <= TS_PROFILE_CAPACITY).  Static work
+ * the model ts_set_model last set (the exported one before any), from the reference's
+ * (s, s') to sf, on the plan's grid from s on ({nodes} nodes: the nominal grid and its
+ * zero-inertia points), at {headroom!r} x the torque limits, handed to the step (x_f
+ * restarts at 0).  A speed s' above what the model can still stop from in time starts
+ * the profile at the highest one it can (the reference keeps its s': Algorithm 2 brings
+ * it down, status 2 while its bounds conflict); a negative s' is rest.  The profile is a
+ * reference, as the simulator's re-plans are: made at the nodes, not certified between
+ * them as plan()'s are (its cubic cells may pass the limits next to a crossing or a
+ * path's end, where Algorithm 2's bounds hold the torques).  Returns 0 (a new profile is
+ * in place), 1 (within 3 cells of the end: nothing to re-plan), -1 (the model admits no
+ * motion from here: the profile is kept), -2 (s outside [TS_S0, TS_SF], a NaN, or no
+ * room).  It takes milliseconds (bench_adaptive: 1-4 ms from the path's start): run it
+ * beside the servo loop, between samples or in another thread under the lock that
+ * serialises every ts_ call.  ts_replan_profile computes it without handing it over
+ * (the arrays as ts_set_profile takes them, cells <= TS_PROFILE_CAPACITY).  Static work
  * arrays of about {kb} kB. */
 int ts_replan(ts_state *state);
 int ts_replan_profile(const ts_state *state, int *cells, double *s, double *xa, double *xb,

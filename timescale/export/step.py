@@ -27,7 +27,8 @@ Algorithm 3's estimator comes with it (:mod:`timescale.export.estimator`)::
 ``ts_step`` returns (and writes to ``out->status``) :data:`STATUS`: 0 following,
 1 arrived (the reference rests at ``sf``), 2 the bounds conflicted (no ``s''`` kept
 every torque in its limits; the conflict rule chose one), -1 bad input (a NaN or
-infinite measurement, or ``dt <= 0``: the state is left unchanged and ``tau`` is 0).
+infinite measurement, or ``dt <= 0``, or a step whose numbers overflow: the state is left
+unchanged and ``tau`` is 0).
 """
 
 from __future__ import annotations
@@ -110,11 +111,14 @@ typedef struct {{
   double tau[TS_N];         /* torque command (N m or N) */
   double s, sdot, sddot;    /* the reference after the step, and the s'' it took */
   double sddot_min, sddot_max, gamma;
-  int status;               /* 0 following, 1 arrived, 2 bounds conflicted, -1 bad input */
+  int status;               /* 0 following, 1 arrived, 2 bounds conflicted, -1 bad input
+                               (or a step that overflowed) */
 }} ts_output;
 
 /* At the path's start: s = s0, s' = the plan's start speed (s'_n(s0) = {sd0!r}), x_f = 0;
- * and the exported plan's profile again, if ts_set_profile replaced it. */
+ * and the exported plan's profile again, if ts_set_profile replaced it.  Not
+ * thread-safe: every ts_ function shares static state - call them from one thread, or
+ * hold one lock around each call. */
 void ts_init(ts_state *state);
 
 /* One sample: measured q, q' (TS_N each), the sample period dt (s) - returns the status. */
@@ -145,18 +149,46 @@ _MODEL_API = """
  * an estimator beside it may replace at any sample).  TS_MODEL_PARAMETERS doubles: per link,
  * in joint order, its mass (kg), centre of mass (3, m, in the joint frame) and inertia
  * about it (xx, xy, xz, yy, yz, zz; kg m^2), then the viscous friction per joint.  Returns
- * 0, or -1 (and keeps the model it had) if a value is not finite or a mass not > 0. */
+ * 0, or -1 (and keeps the model it had) for what is no rigid body: a value not finite or
+ * beyond 1e12, a mass not > 0, an inertia about the centre of mass not positive
+ * semi-definite, a negative friction.  ts_reset_model sets the exported model again
+ * (ts_init leaves the model as it is). */
 #define TS_MODEL_PARAMETERS {m}
 int ts_set_model(const double *model);
+void ts_reset_model(void);
 """
 
 _MODEL_WRAPPER = """
+static double ts_model0[TS_MODEL_PARAMETERS];   /* the exported model, for ts_init */
+static int ts_model_saved = 0;
+
+void ts_reset_model(void) {{
+  int i;
+  if (ts_model_saved)
+    for (i = 0; i < TS_MODEL_PARAMETERS; ++i) TS_P[{offset} + i] = ts_model0[i];
+}}
+
 int ts_set_model(const double *model) {{
   int i;
   for (i = 0; i < TS_MODEL_PARAMETERS; ++i)
-    if (!isfinite(model[i])) return -1;
+    if (!isfinite(model[i]) || fabs(model[i]) > 1e12) return -1;
+  for (i = 0; i < {links}; ++i) {{
+    const double *l = model + 10 * i;   /* m, c (3), xx, xy, xz, yy, yz, zz about c */
+    double xx = l[4], xy = l[5], xz = l[6], yy = l[7], yz = l[8], zz = l[9];
+    double tr = xx + yy + zz, tol2 = 1e-9 * tr * tr, tol3 = 1e-9 * tr * tr * tr;
+    double det = xx * (yy * zz - yz * yz) - xy * (xy * zz - yz * xz) + xz * (xy * yz - yy * xz);
+    if (!(l[0] > 0.0)) return -1;
+    /* a rigid body: its inertia about its centre of mass positive semi-definite */
+    if (xx < 0.0 || yy < 0.0 || zz < 0.0 || xx * yy - xy * xy < -tol2
+        || xx * zz - xz * xz < -tol2 || yy * zz - yz * yz < -tol2 || det < -tol3)
+      return -1;
+  }}
   for (i = 0; i < {links}; ++i)
-    if (!(model[10 * i] > 0.0)) return -1;
+    if (model[10 * {links} + i] < 0.0) return -1;   /* friction */
+  if (!ts_model_saved) {{
+    for (i = 0; i < TS_MODEL_PARAMETERS; ++i) ts_model0[i] = TS_P[{offset} + i];
+    ts_model_saved = 1;
+  }}
   for (i = 0; i < TS_MODEL_PARAMETERS; ++i) TS_P[{offset} + i] = model[i];
   return 0;
 }}
@@ -240,6 +272,13 @@ int ts_step(ts_state *state, const double *q, const double *qd, double dt, ts_ou
   ts_res[0] = x1; ts_res[1] = out->tau; ts_res[2] = &sdd; ts_res[3] = &smin;
   ts_res[4] = &smax; ts_res[5] = &gamma; ts_res[6] = &status;
   if (ts_online_step(ts_arg, ts_res, ts_iw, ts_w, 0)) {{ out->status = -1; return -1; }}
+  bad = !isfinite(x1[0]) || !isfinite(x1[1]) || !isfinite(x1[2]);
+  for (i = 0; i < TS_N; ++i) bad = bad || !isfinite(out->tau[i]);
+  if (bad) {{   /* a model that overflows: nothing is followed */
+    for (i = 0; i < TS_N; ++i) out->tau[i] = 0.0;
+    out->status = -1;
+    return -1;
+  }}
   state->s = x1[0]; state->sdot = x1[1]; state->xf = x1[2];
   out->s = x1[0]; out->sdot = x1[1]; out->sddot = sdd;
   out->sddot_min = smin; out->sddot_max = smax; out->gamma = gamma;
