@@ -32,7 +32,8 @@ from pathlib import Path
 
 import numpy as np
 
-from timescale.export.step import adaptive_export, config_from_file, export_c
+from timescale.export.plan_file import adaptive_export, config_from_file
+from timescale.export.step import export_c
 from timescale.online.controllers import Gains
 from timescale.online.scaling import SecondaryLoop
 from timescale.planning.planner import plan

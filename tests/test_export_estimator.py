@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 
 from timescale import execute, load_path, load_robot, plan
-from timescale.export.step import config_from_file, export_c
+from timescale.export.plan_file import config_from_file
+from timescale.export.step import export_c
 from timescale.online.controllers import Gains
 from timescale.online.scaling import SecondaryLoop
 from timescale.robot.regressor import inertial_parameters

@@ -14,7 +14,8 @@ import pytest
 
 from timescale import load_path, load_robot, plan
 from timescale.errors import InfeasiblePathError
-from timescale.export.step import config_from_file, export_c, replan_from_file
+from timescale.export.plan_file import config_from_file, replan_from_file
+from timescale.export.step import export_c
 from timescale.online.controllers import Gains
 from timescale.online.scaling import SecondaryLoop
 from timescale.simulation.adaptive import Adaptation, Replanner, adaptive_config

@@ -238,7 +238,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
 def _cmd_export_c(args: argparse.Namespace) -> int:
     from ..errors import TimescaleError
-    from ..export.step import config_from_file, export_c
+    from ..export.plan_file import config_from_file
+    from ..export.step import export_c
     from ..online.controllers import Gains
     from ..online.scaling import SecondaryLoop
 
@@ -266,7 +267,7 @@ def _cmd_export_c(args: argparse.Namespace) -> int:
         raise TimescaleError(f"--payload-radius {args.payload_radius!r}: bounds a payload, "
                              "expected with --payload-max KG > 0")
     if adaptive:
-        from ..export.step import adaptive_export
+        from ..export.plan_file import adaptive_export
         from ..simulation.adaptive import Adaptation
 
         if args.controller != "computed-torque":
