@@ -17,9 +17,9 @@
 
 static double tr_S[TR_MAXN], tr_pts[2 * TR_MAXN];
 static double tr_pA[2 * TR_MAXN * TR_R], tr_pB[2 * TR_MAXN * TR_R], tr_pC[2 * TR_MAXN * TR_R],
-    tr_pD[2 * TR_MAXN * TR_R], tr_pxv[2 * TR_MAXN], tr_pxvf[2 * TR_MAXN], tr_pxvs[2 * TR_MAXN];
+    tr_pD[2 * TR_MAXN * TR_R], tr_pxv[2 * TR_MAXN], tr_pxvs[2 * TR_MAXN];
 static double tr_A[TR_MAXN * TR_R], tr_B[TR_MAXN * TR_R], tr_C[TR_MAXN * TR_R],
-    tr_D[TR_MAXN * TR_R], tr_xv[TR_MAXN], tr_xvf[TR_MAXN], tr_xvs[TR_MAXN];
+    tr_D[TR_MAXN * TR_R], tr_xv[TR_MAXN], tr_xvs[TR_MAXN];
 static double tr_coef[TR_MAXN * 12 * TR_R], tr_h[TR_MAXN], tr_cap[TR_MAXN];
 static double tr_mvc[TR_MAXN], tr_K[TR_MAXN], tr_Kf[TR_MAXN], tr_x[TR_MAXN],
     tr_xfree[TR_MAXN], tr_stiff[TR_MAXN], tr_tmp[3 * TR_MAXN];
@@ -30,9 +30,10 @@ static casadi_int tr_iw[TR_SZ_IW];
 static casadi_real tr_w[TR_SZ_W];
 
 /* the rows at one s (ConstraintRows.rows_from_sample): A, B, C, D (TR_R each) and the
-   speed bound x_velocity, as the limits give it, and its slope */
+   speed bound x_velocity and its slope (a re-plan backs nothing off: the bound is the
+   limits' own, ConstraintRows.x_velocity_free, too) */
 static int tr_rows(double s, double* A, double* B, double* C, double* D, double* xv,
-                   double* xvf, double* xvs) {
+                   double* xvs) {
   double g[TR_VEL + 1], dg[TR_VEL + 1], best = INFINITY, slope = 0.0;
   int j, first = 1;
   tr_arg[0] = &s;
@@ -46,7 +47,6 @@ static int tr_rows(double s, double* A, double* B, double* C, double* D, double*
     first = 0;
   }
   *xv = best;
-  *xvf = best;
   *xvs = isfinite(best) ? slope : 0.0;
   return 0;
 }
@@ -85,8 +85,8 @@ static int tr_free_end(ts_int k) {
 int ts_replan_profile(const ts_state* state, int* cells, double* s_out, double* xa_out,
                       double* xb_out, double* da_out, double* db_out) {
   double s = state->s, sd = state->sdot, x_start, x_end, xmax, top;
-  ts_int N = 0, k, r, P, Nc, split = 0, c;
-  int free0, free1;
+  ts_int N = 0, k, r, P, Nc, c;
+  int free1;
   if (!isfinite(s) || !isfinite(sd)) return -2;
   if (s < TS_S0 - 1e-12 * (1.0 + fabs(TS_S0)) || s > TS_SF) return s > TS_SF ? 1 : -2;
   tr_S[N++] = s;
@@ -102,14 +102,14 @@ int ts_replan_profile(const ts_state* state, int* cells, double* s_out, double* 
   tr_pts[P - 1] = tr_S[N - 1];
   for (k = 0; k < P; ++k)
     if (tr_rows(tr_pts[k], tr_pA + k * TR_R, tr_pB + k * TR_R, tr_pC + k * TR_R,
-                tr_pD + k * TR_R, &tr_pxv[k], &tr_pxvf[k], &tr_pxvs[k]))
+                tr_pD + k * TR_R, &tr_pxv[k], &tr_pxvs[k]))
       return -2;
   for (k = 0; k < N; ++k) {
     for (r = 0; r < TR_R; ++r) {
       tr_A[k * TR_R + r] = tr_pA[2 * k * TR_R + r]; tr_B[k * TR_R + r] = tr_pB[2 * k * TR_R + r];
       tr_C[k * TR_R + r] = tr_pC[2 * k * TR_R + r]; tr_D[k * TR_R + r] = tr_pD[2 * k * TR_R + r];
     }
-    tr_xv[k] = tr_pxv[2 * k]; tr_xvf[k] = tr_pxvf[2 * k]; tr_xvs[k] = tr_pxvs[2 * k];
+    tr_xv[k] = tr_pxv[2 * k]; tr_xvs[k] = tr_pxvs[2 * k];
   }
   /* the MVC, and what makes the path impassable (_solve's checks) */
   xmax = -INFINITY;
@@ -121,13 +121,12 @@ int ts_replan_profile(const ts_state* state, int* cells, double* s_out, double* 
   top = TR_MVC_ZERO * (xmax > 1.0 ? xmax : 1.0);
   for (k = 1; k + 1 < N; ++k)
     if (tr_mvc[k] <= top) return -1;
-  free0 = tr_free_end(0);
   free1 = tr_free_end(N - 1);
   x_start = sd > 0 ? sd * sd : 0.0;
   x_end = free1 ? tr_mvc[N - 1] : TR_X_END;
   if (x_start > tr_mvc[0]) x_start = tr_mvc[0];            /* clamp_start */
   if (x_end > tr_mvc[N - 1] * (1 + TR_ROUND_OFF)) return -1;
-  (void)free0;                                            /* clamped start: not used */
+  /* (a free start end changes nothing: the start is clamped to what the model allows) */
   for (k = 0; k < N - 1; ++k) tr_h[k] = tr_S[k + 1] - tr_S[k];
   /* backward sweep: cells reversed, from the end */
   for (k = 0; k < N - 1; ++k) {
@@ -169,7 +168,7 @@ int ts_replan_profile(const ts_state* state, int* cells, double* s_out, double* 
                         TR_STIFF_STEP};
     double *nd = tr_node, *cl = tr_cell;
     ts_assemble(N, TR_R, TR_CROSSING_STEPS, tr_S, tr_x, tr_xfree, tr_K, tr_Kf, tr_mvc,
-                tr_stiff, tr_A, tr_B, tr_C, tr_D, tr_lo, tr_hi, tr_eps, tr_xv, tr_xvf, tr_xvs,
+                tr_stiff, tr_A, tr_B, tr_C, tr_D, tr_lo, tr_hi, tr_eps, tr_xv, tr_xv, tr_xvs,
                 consts, nd, nd + TR_MAXN, nd + 2 * TR_MAXN, nd + 3 * TR_MAXN,
                 nd + 4 * TR_MAXN, nd + 5 * TR_MAXN, nd + 6 * TR_MAXN, nd + 7 * TR_MAXN,
                 nd + 8 * TR_MAXN, cl, cl + TR_MAXN, cl + 2 * TR_MAXN, cl + 3 * TR_MAXN,
@@ -201,8 +200,8 @@ int ts_replan_profile(const ts_state* state, int* cells, double* s_out, double* 
         ++out;
       } else {
         double sc = tr_S[c] + t * h, x = xc[c], sf = slf[c], sb = slb[c];
-        double A[TR_R], B[TR_R], C[TR_R], D[TR_R], xv, xvf, xvs, lower, upper, chord;
-        if (tr_rows(sc, A, B, C, D, &xv, &xvf, &xvs)) return -2;
+        double A[TR_R], B[TR_R], C[TR_R], D[TR_R], xv, xvs, lower, upper, chord;
+        if (tr_rows(sc, A, B, C, D, &xv, &xvs)) return -2;
         bounds(TR_R, A, B, C, D, tr_lo, tr_hi, tr_eps, x, &lower, &upper);
         if (!(touch[c] != 0.0 || !isfinite(upper))) sf = 2 * upper;
         if (!(touch[c + 1] != 0.0 || !isfinite(lower))) sb = 2 * lower;
@@ -221,7 +220,6 @@ int ts_replan_profile(const ts_state* state, int* cells, double* s_out, double* 
         if (!isfinite(da_out[out])) da_out[out] = chord;
         if (cb_[c] != 0.0 || !isfinite(db_out[out])) db_out[out] = chord;
         ++out;
-        ++split;
       }
     }
     s_out[out] = tr_S[N - 1];

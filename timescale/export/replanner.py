@@ -25,6 +25,7 @@ import numpy as np
 
 from ..errors import TimescaleError
 from ..planning.constraint_kinds import JointAcceleration, JointTorque, JointVelocity
+from ..planning.constraints import PathConstraints
 from ..planning.sweep_code import _mvc_graph
 from ..simulation.adaptive import Replanner
 from ..simulation.closed_loop import _unpack
@@ -128,10 +129,9 @@ def replanner_c(cfg: LoopConfig, constraints, grid: int, headroom: float,
     (:func:`rows_function`, :func:`mvc_function`) must already be in the same CasADi code
     generator, and the source goes after the step, the estimator and the two kernels."""
     replanner = Replanner(constraints, grid, headroom)
-    rows, velocity = _kinds(constraints)
+    _, velocity = _kinds(constraints)
     limits = replanner.limits
-    from ..planning.constraints import PathConstraints
-
+    # the boxes at the re-plans' limits (they do not vary along the path)
     cons = PathConstraints(constraints.dynamics, limits, constraints.extra)
     sample = cons.rows(np.array([constraints.dynamics.path.s0]))
     R = sample.n_rows

@@ -321,8 +321,8 @@ def export_c(cfg: LoopConfig, out_dir: str | Path,
     planner = None
     if replan is not None:
         side = dataclasses.replace(cfg, parametric_plant=False)
-        planner = (replan_rows(side, replan[0]), mvc_function(
-            replan[0].rows(np.array([cfg.path.s0])).n_rows))
+        rows_fn = replan_rows(side, replan[0])
+        planner = (rows_fn, mvc_function(rows_fn.size1_out(0)))   # R rows: A's length
         for f in planner:
             gen.add(f)
     code = gen.dump()
