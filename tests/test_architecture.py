@@ -13,7 +13,7 @@ ROOT = Path(__file__).resolve().parents[1] / "timescale"
 #: the stages in pipeline order; a stage may import the ones before it (peers on one
 #: line may not import each other)
 LAYERS = [
-    {"errors", "tolerances", "data", "progress"},   # base
+    {"errors", "tolerances", "bounds", "data", "progress"},   # base
     {"codegen"},
     {"robot", "path"},
     {"projection"},
