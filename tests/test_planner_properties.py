@@ -23,7 +23,7 @@ free or given end speeds (a natural spline, where ``f' != 0`` at the ends) and a
 Profiles: ``HYPOTHESIS_PROFILE=ci`` (the default, 18 examples, about 40 s) and
 ``HYPOTHESIS_PROFILE=long`` (400 examples, about 10 minutes) for local runs:
 
-    HYPOTHESIS_PROFILE=long python -m pytest tests/test_planner_properties.py -q
+    HYPOTHESIS_PROFILE=long pytest tests/test_planner_properties.py -q
 
 A failure found here is frozen, waypoints logged with ``.tolist()``, in
 ``tests/data/planner_regressions.json`` and replayed by :func:`test_frozen_regressions`.
