@@ -1,5 +1,8 @@
 """Shared fixtures.  The compiled-function cache goes to a fresh folder per test session,
-so every run exercises code generation and compilation from scratch."""
+so every run exercises code generation and compilation from scratch; the notice a
+compilation prints on stderr is off (TIMESCALE_COMPILE_NOTICE=0: the checks of one-line
+errors must not depend on what an earlier test compiled; tests/test_cache_faults.py turns
+it on where it checks it)."""
 
 from __future__ import annotations
 
@@ -19,6 +22,7 @@ def _fresh_cache(tmp_path_factory):
     folder = tmp_path_factory.mktemp("timescale-cache")
     old = os.environ.get("TIMESCALE_CACHE_DIR")
     os.environ["TIMESCALE_CACHE_DIR"] = str(folder)
+    os.environ.setdefault("TIMESCALE_COMPILE_NOTICE", "0")
     yield folder
     if old is None:
         os.environ.pop("TIMESCALE_CACHE_DIR", None)

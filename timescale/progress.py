@@ -1,15 +1,19 @@
 """Progress of a long job on stderr: a tqdm bar on a terminal, plain lines in a log.
 
 One class for ``timescale paper`` (its steps, by name) and ``timescale sweep`` (cases
-finished of the total).  On a terminal the bar is tqdm's (elapsed, rate, time left);
-elsewhere - a CI log, a file, a pipe - a bar redrawn with carriage returns would be
-unreadable, so each named step is one line, and counted work one line at each tenth.
+finished of the total), and :func:`elapsed` for a job of unknown length (a compilation).
+On a terminal the bar is tqdm's (elapsed, rate, time left); elsewhere - a CI log, a
+file, a pipe - a bar redrawn with carriage returns would be unreadable, so each named
+step is one line, and counted work one line at each tenth.
 """
 
 from __future__ import annotations
 
+import contextlib
 import sys
+import threading
 import time
+from collections.abc import Iterator
 from typing import TextIO
 
 
@@ -69,3 +73,58 @@ class Progress:
         if self._bar is not None:
             self._bar.close()
             self._bar = None
+
+
+@contextlib.contextmanager
+def elapsed(label: str, after: float = 3.0, stream: TextIO | None = None,
+            tty: bool | None = None, tick: float = 0.5) -> Iterator[None]:
+    """The time a job of unknown length has taken, once it takes longer than ``after``
+    seconds (nothing before: most are quick): on a terminal a tqdm line counting the
+    seconds (redrawn every ``tick`` s, left with the total when done); elsewhere one line
+    at ``after``, 2 ``after``, 4 ``after``, ... seconds, and one with the total.
+
+    Args:
+        label: what runs ("compiling ..."), first on the line.
+        after: seconds of silence before anything shows.
+        stream: where to write (default stderr).
+        tty: draw a bar (default: whether ``stream`` is a terminal).
+        tick: seconds between redraws of the bar.
+    """
+    out = sys.stderr if stream is None else stream
+    bar_mode = (hasattr(out, "isatty") and out.isatty()) if tty is None else tty
+    stop, t0 = threading.Event(), time.perf_counter()
+    shown: list[object] = []
+
+    def watch() -> None:
+        if stop.wait(after):
+            return
+        if bar_mode:
+            from tqdm import tqdm
+
+            bar = tqdm(total=None, desc=label, file=out, bar_format="{desc}: {elapsed}",
+                       leave=True, dynamic_ncols=True)
+            shown.append(bar)
+            while not stop.wait(tick):
+                bar.refresh()
+            return
+        mark = after
+        while True:
+            out.write(f"{label}: {time.perf_counter() - t0:.0f} s so far\n")
+            out.flush()
+            shown.append(mark)
+            mark *= 2
+            if stop.wait(max(mark - (time.perf_counter() - t0), 0.0)):
+                return
+
+    thread = threading.Thread(target=watch, name="timescale-elapsed", daemon=True)
+    thread.start()
+    try:
+        yield
+    finally:
+        stop.set()
+        thread.join()
+        if shown and bar_mode:
+            shown[0].close()
+        elif shown:
+            out.write(f"{label}: done in {time.perf_counter() - t0:.1f} s\n")
+            out.flush()

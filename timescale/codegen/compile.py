@@ -7,9 +7,12 @@ with the system C compiler and loads each function with ``casadi.external``.
 The library is cached under :func:`cache_dir`, keyed by a SHA-256 of the
 serialised functions, the CasADi version, the compiler and its flags, so a
 second run (or a second process) loads it without compiling.  Concurrent
-compilations of the same key are serialised by a file lock, and the library
-is written under a temporary name and renamed into place, so a reader never
-sees a half-written file.
+compilations of the same key are serialised by a file lock; the library is
+written under a temporary name, flushed, made 0600, its SHA-256 recorded, and
+renamed into place, and it is checked against that record before it is loaded
+(:mod:`.cache`: a truncated or changed library is built again, never loaded).
+Compiling prints one line on stderr (what, and that it is cached afterwards),
+and its elapsed time when it takes more than a few seconds.
 
 Without a C compiler the functions are returned as they are (CasADi's virtual
 machine) with one warning.
@@ -18,7 +21,6 @@ machine) with one warning.
 from __future__ import annotations
 
 import ctypes
-import fcntl
 import hashlib
 import os
 import shutil
@@ -33,7 +35,8 @@ from typing import Any
 import casadi as ca
 
 from ..errors import CompilationError, TimescaleError
-from . import patches
+from . import cache, patches
+from .cache import stats
 from .native import _BATCH_C, _native
 
 #: Compiler flags; override with the environment variable TIMESCALE_CFLAGS.
@@ -68,8 +71,9 @@ DEFAULT_CFLAGS = ("-O3", "-march=native", "-fno-semantic-interposition", "-fno-m
 _OPTIONAL_CFLAGS = ("-march=native", "-fno-semantic-interposition", "-fno-gcse",
                     "--param=max-inline-insns-auto=1000")
 
-#: Counts of what this process did, for tests and reports.
-stats = {"compiled": 0, "loaded_from_cache": 0, "virtual_machine": 0}
+#: Part of every key: the layout of the cache's files (2: a library with its recorded
+#: SHA-256, :mod:`.cache`), so that no library of another layout is ever looked at.
+CACHE_LAYOUT = "2"
 
 _warned_no_compiler = False
 
@@ -98,9 +102,11 @@ _warned_folders: set[str] = set()
 def private_folder(directory: str | Path | None = None) -> Path:
     """The folder to build and load libraries in: ``directory`` (default
     :func:`cache_dir`), created private (0700), if this user owns it and no one else can
-    write to it.  A library there runs as this user, so a shared or world-writable folder
-    (where anyone could plant a ``.so`` under the name timescale will load) is not used:
-    it gets one warning, and a private folder of this user's is used instead."""
+    write to it, and this user can write to it.  A library there runs as this user, so a
+    shared or world-writable folder (where anyone could plant a ``.so`` under the name
+    timescale will load) is not used, nor one this user cannot write to (mode 0500): it
+    gets one warning, and a private folder of this user's is used instead (a clean error,
+    exit 2, if that one is not fit either)."""
     folder = Path(directory) if directory is not None else cache_dir()
     try:
         folder.mkdir(parents=True, exist_ok=True, mode=0o700)
@@ -111,20 +117,25 @@ def private_folder(directory: str | Path | None = None) -> Path:
         raise TimescaleError(f"cache folder {str(folder)!r} (TIMESCALE_CACHE_DIR or "
                              f"cache_dir): {what}", hint="set TIMESCALE_CACHE_DIR to a folder "
                              "of yours") from exc
-    if st.st_uid == os.getuid() and not st.st_mode & 0o022:
+    mode = oct(st.st_mode & 0o777)
+    if st.st_uid != os.getuid():
+        why = f"another user's: a library planted there would run as you (owner {st.st_uid})"
+    elif st.st_mode & 0o022:
+        why = f"writable by others: a library planted there would run as you (mode {mode})"
+    elif not os.access(folder, os.W_OK | os.X_OK):
+        why = f"not writable by you: no library can be built there (mode {mode})"
+    else:
         return folder
     fallback = Path(os.path.expanduser("~")) / ".cache" / f"timescale-private-{os.getuid()}"
+    if Path(folder).resolve() == fallback.resolve():
+        raise TimescaleError(f"cache folder {str(folder)!r} is {why}",
+                             hint="chmod 700 it, or set TIMESCALE_CACHE_DIR to a folder "
+                             "of yours")
     if str(folder) not in _warned_folders:
         _warned_folders.add(str(folder))
-        who = "another user's" if st.st_uid != os.getuid() else "writable by others"
-        warnings.warn(f"cache folder {str(folder)!r} is {who}: a library planted there would "
-                      f"run as you; timescale builds and loads its libraries in "
-                      f"{str(fallback)!r} instead", RuntimeWarning, stacklevel=3)
-    if Path(folder).resolve() == fallback.resolve():
-        raise CompilationError(f"cache folder {str(folder)!r} is not private (mode "
-                               f"{oct(st.st_mode & 0o777)}, owner {st.st_uid})",
-                               hint="chmod 700 it, or set TIMESCALE_CACHE_DIR to a folder "
-                               "of yours")
+        warnings.warn(f"cache folder {str(folder)!r} is {why}; timescale builds and loads "
+                      f"its libraries in {str(fallback)!r} instead", RuntimeWarning,
+                      stacklevel=3)
     return private_folder(fallback)
 
 
@@ -167,7 +178,7 @@ def cpu_signature() -> str:
 def library_key(functions: Sequence[ca.Function], compiler: str, flags: Sequence[str]) -> str:
     """SHA-256 of the functions' serialisation, CasADi's version, compiler, flags, CPU and
     the source patches."""
-    h = hashlib.sha256()
+    h = hashlib.sha256(CACHE_LAYOUT.encode())
     h.update(ca.__version__.encode())
     h.update(repr(patches.SOURCE_PATCHES).encode())
     h.update(cpu_signature().encode())
@@ -255,37 +266,11 @@ def compile_c(source: Path, extra_flags: Sequence[str] = (), *,
     def build() -> None:
         _link([str(source)], lib, compiler, flags, str(source))
 
-    _build_once(lib, build)
-    return ctypes.CDLL(str(lib))
-
-
-def _foreign(file: Path) -> bool:
-    """Whether ``file`` is not this user's own, or others may write to it."""
-    st = file.stat()
-    return st.st_uid != os.getuid() or bool(st.st_mode & 0o022)
-
-
-def _build_once(lib: Path, build: Callable[[], None]) -> bool:
-    """Run ``build`` (which puts ``lib`` in place) unless ``lib`` exists, one process at a
-    time: a lock file beside it, removed afterwards (a process that waited on it then
-    finds the library; none is left behind).  Returns whether this process built it."""
-    if lib.exists() and _foreign(lib):
-        warnings.warn(f"library {str(lib)!r} is another user's or writable by others: it is "
-                      "not loaded, and built again", RuntimeWarning, stacklevel=3)
-        lib.unlink()
-    if lib.exists():
-        return False
-    lock_path = lib.with_name(f"{lib.name}.lock")
-    with open(lock_path, "w") as lock:
-        fcntl.flock(lock, fcntl.LOCK_EX)
-        try:
-            if lib.exists():
-                return False
-            build()
-            stats["compiled"] += 1
-            return True
-        finally:
-            lock_path.unlink(missing_ok=True)
+    built, loaded = cache.load_checked(lib, build, lambda: ctypes.CDLL(str(lib)),
+                                       Path(source).name)
+    if not built:
+        stats["loaded_from_cache"] += 1
+    return loaded
 
 
 def source_hash(*modules: Any) -> str:
@@ -309,9 +294,12 @@ def _load(build, names: list[str], name: str, key: str, compiler: str, flags: li
             raise CompilationError(f"library {name}: built {built}, expected {names}")
         _build(functions, lib, compiler, flags, key)
 
-    if not _build_once(lib, make):
+    shown = ", ".join(names[:3]) + (f" and {len(names) - 3} more" if len(names) > 3 else "")
+    what = name if names == [name] else f"{name} ({shown})"
+    built, loaded = cache.load_checked(lib, make, lambda: [ca.external(n, str(lib))
+                                                           for n in names], what)
+    if not built:
         stats["loaded_from_cache"] += 1
-    loaded = [ca.external(n, str(lib)) for n in names]
     for ext in loaded:
         _native[id(ext)] = (lib, ext)
     return loaded
@@ -325,7 +313,10 @@ def compile_function(fn: ca.Function, *, directory: str | Path | None = None) ->
 
 def _build(functions: list[ca.Function], lib: Path, compiler: str, flags: list[str],
            key: str) -> None:
-    with tempfile.TemporaryDirectory(prefix="timescale_cg_") as tmp:
+    # (in the cache folder, named as the library's partial files: a killed build's is
+    # removed by the next build, see cache.clean_stale)
+    with tempfile.TemporaryDirectory(dir=lib.parent, prefix=f".{lib.name}.{os.getpid()}.",
+                                     suffix=".tmp") as tmp:
         cname = f"ts_{key[:20]}.c"
         gen = ca.CodeGenerator(cname, {"with_header": False})
         for fn in functions:
@@ -342,9 +333,10 @@ def _build(functions: list[ca.Function], lib: Path, compiler: str, flags: list[s
 
 def _link(sources: list[str], lib: Path, compiler: str, flags: list[str], what: str) -> None:
     """Compile ``sources`` into the shared library ``lib``: into a partial file first,
-    moved into place when done; retried without :data:`_OPTIONAL_CFLAGS` when the
-    compiler refuses (an older compiler, another CPU)."""
-    partial = lib.with_name(f".{lib.name}.{os.getpid()}.tmp")
+    installed when done (flushed, 0600, its hash recorded: :func:`.cache.install`);
+    retried without :data:`_OPTIONAL_CFLAGS` when the compiler refuses (an older
+    compiler, another CPU)."""
+    partial = cache.partial_name(lib)
     cmd = [compiler, *flags, *sources, "-o", str(partial), "-lm"]
     result = subprocess.run(cmd, capture_output=True, text=True)
     optional = [f for f in _OPTIONAL_CFLAGS if f in cmd]
@@ -356,4 +348,4 @@ def _link(sources: list[str], lib: Path, compiler: str, flags: list[str], what: 
         tail = "\n".join(result.stderr.strip().splitlines()[-5:])
         raise CompilationError(f"compiling {what} with {compiler} failed "
                                f"(exit {result.returncode}): {tail}")
-    os.replace(partial, lib)
+    cache.install(partial, lib)
