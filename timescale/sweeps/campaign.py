@@ -39,6 +39,8 @@ from .spec import AXES, SweepSpec
 
 RESULTS_DIR = "results"
 META_FILE = "sweep.json"
+#: where ``--resume`` moves a results part it cannot read (kept for a look, not read)
+CORRUPT_DIR = "corrupt"
 
 
 @dataclass
@@ -76,15 +78,55 @@ def results_dir(out: str | Path) -> Path:
     return Path(out) / RESULTS_DIR
 
 
-def finished_keys(out: str | Path) -> set[str]:
-    """Case keys of every row already written under ``out``."""
+def _read_part(part: Path):
+    """One part as a pyarrow Table, read whole; :class:`_CorruptPart` where it cannot be
+    (truncated, corrupt, not Parquet) or lacks the case keys every part has."""
+    import pyarrow as pa
     import pyarrow.parquet as pq
 
+    try:
+        table = pq.read_table(part)
+    except (pa.ArrowException, OSError) as exc:
+        text = str(exc).strip().splitlines()
+        raise _CorruptPart(f"{type(exc).__name__}: {text[0][:160] if text else ''}") from exc
+    missing = [c for c in ("case_key", "case_index") if c not in table.column_names]
+    if missing:
+        raise _CorruptPart(f"no {missing[0]} column")
+    if table.column("case_key").null_count or table.column("case_index").null_count:
+        raise _CorruptPart("a row without its case key or index")
+    return table
+
+
+class _CorruptPart(Exception):
+    """A results part that cannot be read (truncated, corrupt, not Parquet)."""
+
+
+def _set_aside(out: Path, part: Path) -> Path:
+    """Move ``part`` to ``OUT/corrupt/`` (a new name if one is there): kept, not read."""
+    folder = Path(out) / CORRUPT_DIR
+    folder.mkdir(exist_ok=True)
+    target, n = folder / part.name, 1
+    while target.exists():
+        target, n = folder / f"{part.name}.{n}", n + 1
+    os.replace(part, target)
+    return target
+
+
+def finished_keys(out: str | Path) -> set[str]:
+    """Case keys of every row already written under ``out``.  A part that cannot be read
+    whole (truncated, corrupt) is moved to ``OUT/corrupt/`` with one warning, and its
+    cases count as not finished (``--resume`` runs them again)."""
     keys: set[str] = set()
     folder = results_dir(out)
     if folder.is_dir():
         for part in sorted(folder.glob("part-*.parquet")):
-            keys.update(pq.read_table(part, columns=["case_key"]).column(0).to_pylist())
+            try:
+                keys.update(_read_part(part).column("case_key").to_pylist())
+            except _CorruptPart as exc:
+                moved = _set_aside(Path(out), part)
+                warnings.warn(f"results part {str(part)!r} is corrupt or truncated ({exc}): "
+                              f"moved to {str(moved)!r}; its cases run again",
+                              RuntimeWarning, stacklevel=3)
     return keys
 
 
@@ -92,19 +134,39 @@ def read_results(out: str | Path):
     """The dataset under ``out`` as a pyarrow Table (one row per case; a case found in
     two parts - two drivers on one folder - is kept once)."""
     import pyarrow as pa
-    import pyarrow.parquet as pq
 
     folder = results_dir(out)
     parts = sorted(folder.glob("part-*.parquet")) if folder.is_dir() else []
     if not parts:
         raise SweepError(f"{str(folder)!r} holds no results: run 'timescale sweep' first")
-    table = pa.concat_tables([pq.read_table(p) for p in parts], promote_options="default")
+    tables = []
+    for part in parts:
+        try:
+            tables.append(_read_part(part))
+        except _CorruptPart as exc:
+            raise SweepError(f"results part {str(part)!r} is corrupt or truncated ({exc})",
+                             hint="run the sweep again with --resume: the part is moved "
+                             "aside and its cases run again") from exc
+    try:
+        table = pa.concat_tables(tables, promote_options="default")
+    except pa.ArrowException as exc:
+        raise SweepError(f"the results parts in {str(folder)!r} do not share one schema "
+                         f"({exc})", hint="results of another timescale version or spec: "
+                         "move them away, or choose another --out") from exc
     keys = table.column("case_key").to_pylist()
     seen: set[str] = set()
     keep = [i for i, k in enumerate(keys) if not (k in seen or seen.add(k))]
     table = table.take(keep) if len(keep) < len(keys) else table
     order = sorted(range(table.num_rows), key=table.column("case_index").to_pylist().__getitem__)
     return table.take(order)
+
+
+def _fsync(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
 
 
 def _write_part(out: Path, spec: SweepSpec, rows: list[dict[str, Any]]) -> Path:
@@ -119,7 +181,9 @@ def _write_part(out: Path, spec: SweepSpec, rows: list[dict[str, Any]]) -> Path:
     name = f"part-{rows[0]['case_index']:07d}-{digest}.parquet"
     tmp = folder / f".{name}.tmp"
     pq.write_table(table, tmp)
+    _fsync(tmp)        # the part's bytes on disk before its name,
     os.replace(tmp, folder / name)
+    _fsync(folder)     # and its name too (a power loss leaves it whole or absent)
     return folder / name
 
 
