@@ -231,16 +231,24 @@ def test_leftovers_of_other_libraries_go_unless_their_build_runs(tmp_path):
         [lib.name, lib.name + cache.RECORD, busy.name])
 
 
-def _without_root_powers() -> None:
-    """(In the child, before exec) drop the capabilities that let root write anywhere
-    (CAP_DAC_OVERRIDE, CAP_DAC_READ_SEARCH) from the bounding set: the program then
-    runs as root under the file modes, as any user does."""
+def _drop_root_powers():
+    """A function for the child, before exec (preexec_fn), that drops the capabilities
+    that let root write anywhere (CAP_DAC_OVERRIDE, CAP_DAC_READ_SEARCH) from the bounding
+    set: the program then runs as root under the file modes, as any user does.  Made in
+    the parent (no import after the fork); the child exits 97 if the kernel refuses."""
     import ctypes
 
-    libc = ctypes.CDLL(None, use_errno=True)
-    for cap in (1, 2):                      # CAP_DAC_OVERRIDE, CAP_DAC_READ_SEARCH
-        if libc.prctl(24, cap, 0, 0, 0):    # PR_CAPBSET_DROP
-            os._exit(97)
+    prctl = ctypes.CDLL(None, use_errno=True).prctl
+
+    def drop() -> None:
+        for cap in (1, 2):                  # CAP_DAC_OVERRIDE, CAP_DAC_READ_SEARCH
+            if prctl(24, cap, 0, 0, 0):     # PR_CAPBSET_DROP
+                os._exit(97)
+    return drop
+
+
+def _as_a_user() -> dict:
+    return {"preexec_fn": _drop_root_powers()} if os.getuid() == 0 else {}
 
 
 def test_a_cache_folder_of_mode_0500(tmp_path):
@@ -250,7 +258,7 @@ def test_a_cache_folder_of_mode_0500(tmp_path):
     folder, home = tmp_path / "cache", tmp_path / "home"
     folder.mkdir()
     folder.chmod(0o500)
-    kw = {"preexec_fn": _without_root_powers} if os.getuid() == 0 else {}
+    kw = _as_a_user()
     proc, out, err = _run(folder, env=_env(HOME=str(home)), **kw)
     if proc.returncode == 97:
         pytest.skip("root here cannot drop CAP_DAC_OVERRIDE: every folder is writable")
@@ -260,6 +268,27 @@ def test_a_cache_folder_of_mode_0500(tmp_path):
     assert "is not writable by you: no library can be built there (mode 0o500)" in warning
     private = home / ".cache" / f"timescale-private-{os.getuid()}"
     assert str(private) in warning and _library(private) and not list(folder.iterdir())
+
+
+def test_no_writable_cache_folder_at_all_is_a_clean_error(tmp_path):
+    """The private fallback folder itself of mode 0500: ``timescale plan`` exits 2 with
+    one line that names the folder, its mode and what to do (before: exit 1, "internal
+    error", PermissionError)."""
+    home = tmp_path / "home"
+    private = home / ".cache" / f"timescale-private-{os.getuid()}"
+    private.mkdir(parents=True)
+    private.chmod(0o500)
+    kw = _as_a_user()
+    res = subprocess.run([sys.executable, "-m", "timescale", "plan", "--robot", "ur5",
+                          "--path", "ur5-demo"], capture_output=True, text=True,
+                         env=_env(HOME=str(home), TIMESCALE_CACHE_DIR=str(private)),
+                         timeout=300, **kw)
+    if res.returncode == 97:
+        pytest.skip("root here cannot drop CAP_DAC_OVERRIDE: every folder is writable")
+    assert res.returncode == 2, res.stderr
+    (line,) = res.stderr.strip().splitlines()
+    assert line.startswith(f"error: cache folder '{private}' is not writable by you")
+    assert "(mode 0o500); hint: chmod 700 it, or set TIMESCALE_CACHE_DIR" in line
 
 
 def test_compiling_prints_one_line_and_loading_none(tmp_path):
