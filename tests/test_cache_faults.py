@@ -327,11 +327,19 @@ class _Terminal(io.StringIO):
 
 
 def test_elapsed_draws_a_bar_on_a_terminal_and_nothing_for_a_quick_job():
+    """On a terminal: nothing for ``after`` seconds, then one line redrawn (carriage
+    returns) with the seconds since the start, left with the total; nothing at all for a
+    job shorter than ``after``, on a terminal or in a log."""
     term = _Terminal()
+    t0 = time.perf_counter()
     with elapsed("compiling x", after=0.2, stream=term, tick=0.05):
         time.sleep(0.7)
-    shown = term.getvalue()
-    assert "\r" in shown and shown.rstrip().endswith("compiling x: 00:00"), repr(shown)
+    took = time.perf_counter() - t0
+    draws = term.getvalue().rstrip("\n").split("\r")
+    assert draws[0] == "" and len(draws) >= 5, draws      # redrawn, every tick
+    seconds = [float(d.removeprefix("compiling x: ").removesuffix(" s")) for d in draws[1:]]
+    assert 0.2 <= seconds[0] <= 0.3 and seconds == sorted(seconds)
+    assert 0.7 <= seconds[-1] <= took + 0.05 and term.getvalue().endswith("\n")
     log, term = io.StringIO(), _Terminal()
     for stream in (log, term):
         with elapsed("compiling y", after=1.0, stream=stream):

@@ -10,6 +10,8 @@ step is one line, and counted work one line at each tenth.
 from __future__ import annotations
 
 import contextlib
+import io
+import os
 import sys
 import threading
 import time
@@ -80,7 +82,7 @@ def elapsed(label: str, after: float = 3.0, stream: TextIO | None = None,
             tty: bool | None = None, tick: float = 0.5) -> Iterator[None]:
     """The time a job of unknown length has taken, once it takes longer than ``after``
     seconds (nothing before: most are quick): on a terminal a tqdm line counting the
-    seconds (redrawn every ``tick`` s, left with the total when done); elsewhere one line
+    seconds since the start (redrawn every ``tick`` s, left with the total); elsewhere one line
     at ``after``, 2 ``after``, 4 ``after``, ... seconds, and one with the total.
 
     Args:
@@ -101,12 +103,18 @@ def elapsed(label: str, after: float = 3.0, stream: TextIO | None = None,
         if bar_mode:
             from tqdm import tqdm
 
-            bar = tqdm(total=None, desc=label, file=out, bar_format="{desc}: {elapsed}",
-                       leave=True, dynamic_ncols=True)
+            try:   # (a pty opened without a size has 0 x 0: tqdm would hide its line)
+                size = os.get_terminal_size(out.fileno())
+            except (AttributeError, OSError, ValueError, io.UnsupportedOperation):
+                size = os.terminal_size((0, 0))
+            bar = tqdm(total=None, desc=f"{label}: {time.perf_counter() - t0:.1f} s",
+                       file=out, bar_format="{desc}", leave=True,
+                       ncols=size.columns or 80, nrows=size.lines or 24)
             shown.append(bar)
-            while not stop.wait(tick):
-                bar.refresh()
-            return
+            while True:
+                bar.set_description_str(f"{label}: {time.perf_counter() - t0:.1f} s")
+                if stop.wait(tick):
+                    return
         mark = after
         while True:
             out.write(f"{label}: {time.perf_counter() - t0:.0f} s so far\n")
@@ -124,6 +132,7 @@ def elapsed(label: str, after: float = 3.0, stream: TextIO | None = None,
         stop.set()
         thread.join()
         if shown and bar_mode:
+            shown[0].set_description_str(f"{label}: {time.perf_counter() - t0:.1f} s")
             shown[0].close()
         elif shown:
             out.write(f"{label}: done in {time.perf_counter() - t0:.1f} s\n")
