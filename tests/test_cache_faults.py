@@ -306,7 +306,8 @@ def test_compiling_prints_one_line_and_loading_none(tmp_path):
 def test_a_slow_compilation_shows_its_progress(tmp_path):
     """A compilation that takes longer than cache.PROGRESS_AFTER seconds (here a
     compiler that first sleeps that long and 1.5 s more) shows its elapsed time: in a log,
-    a line when it passes that and one with the total."""
+    a line when it passes that and one with the total; with TIMESCALE_COMPILE_NOTICE=0,
+    nothing."""
     env = {k: v for k, v in os.environ.items() if k != cache.NOTICE_ENV}
     env.update(CC=str(_compiler(tmp_path)), TS_TEST_SLOW=str(cache.PROGRESS_AFTER + 1.5))
     t0 = time.perf_counter()
@@ -319,6 +320,9 @@ def test_a_slow_compilation_shows_its_progress(tmp_path):
     total = float(lines[2].removeprefix("timescale: compiling f_fault: done in ")
                   .removesuffix(" s"))
     assert cache.PROGRESS_AFTER + 1.5 <= total <= took
+    env[cache.NOTICE_ENV] = "0"     # off: neither the notice nor the progress
+    proc, out, err = _run(tmp_path / "other", env=env)
+    assert proc.returncode == 0 and _stats(out)["compiled"] == 1 and err == "", err
 
 
 class _Terminal(io.StringIO):

@@ -45,8 +45,9 @@ MODE = 0o600
 #: seconds a build may take before its progress shows (a bar on a terminal, plain lines
 #: elsewhere): "a few seconds", past which a silent wait looks like a hang
 PROGRESS_AFTER = 3.0
-#: environment variable: set to 0 for no compile notice on stderr (the test suite does,
-#: so that its checks of one-line errors do not depend on what is already cached)
+#: environment variable: set to 0 for no compile notice and no progress on stderr (the
+#: test suite does, so that its checks of one-line errors do not depend on what is
+#: already cached)
 NOTICE_ENV = "TIMESCALE_COMPILE_NOTICE"
 
 _MISSING = "is missing"
@@ -213,11 +214,14 @@ def discard(lib: Path) -> None:
     lib.with_name(lib.name + RECORD).unlink(missing_ok=True)
 
 
-def _notice(what: str, lib: Path) -> None:
-    if os.environ.get(NOTICE_ENV, "1") != "0":
-        sys.stderr.write(f"timescale: compiling {what} to C, once: later runs load it "
-                         f"from {lib.parent}/\n")
-        sys.stderr.flush()
+def _notice(what: str, lib: Path) -> bool:
+    """The line on stderr that says a compilation starts; False where they are off."""
+    if os.environ.get(NOTICE_ENV, "1") == "0":
+        return False
+    sys.stderr.write(f"timescale: compiling {what} to C, once: later runs load it from "
+                     f"{lib.parent}/\n")
+    sys.stderr.flush()
+    return True
 
 
 def build_once(lib: Path, build: Callable[[], None], what: str, *,
@@ -240,8 +244,9 @@ def build_once(lib: Path, build: Callable[[], None], what: str, *,
                               "again", RuntimeWarning, stacklevel=5)
                 stats["rebuilt"] += 1
             discard(lib)
-            _notice(what, lib)
-            with elapsed(f"timescale: compiling {what}", after=PROGRESS_AFTER):
+            shown = _notice(what, lib)
+            with elapsed(f"timescale: compiling {what}", after=PROGRESS_AFTER) if shown \
+                    else contextlib.nullcontext():
                 build()
             stats["compiled"] += 1
             return True
