@@ -189,3 +189,13 @@ STUCK_ABOVE: float = 1e2
 #: A commanded torque within this fraction of its limit counts as saturated (a run's
 #: ``saturation_fraction``).
 SATURATED_RELATIVE: float = 1e-9
+
+#: A plan file agrees with what the robot, path and profile rebuilt from it give, to this
+#: relative precision: its profile spans the path's interval and its joint table's rows
+#: lie on the profile's cells, to this fraction of ``1 + |sf|``; the table's ``q, q', q'',
+#: tau`` (export-c recomputes them rather than trusting them) to this fraction of each
+#: quantity's largest magnitude in the table (at least 1).  The three example plans agree
+#: to 0 (``s, q, q', q''``) and 1.5e-15 (``tau``: the planner's compiled projection against
+#: Pinocchio's RNEA); edited waypoints, profile or inertias, or a spline rebuilt with other
+#: options, differ by far more.
+PLAN_FILE_TOLERANCE: float = 1e-9

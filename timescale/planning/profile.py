@@ -132,8 +132,12 @@ class PathProfile:
                 raise TimescaleError(f"profile {name} has shape {arr.shape}, expected ({M},) "
                                      f"for {M + 1} cell boundaries")
             setattr(self, name, arr)
-        if M < 1 or np.any(np.diff(self.s) <= 0):
-            raise TimescaleError("profile cell boundaries must increase strictly (at least 2)")
+        if self.s.ndim != 1 or M < 1 or not np.all(np.diff(self.s) > 0):  # NaN: not > 0
+            raise TimescaleError(f"profile cell boundaries s (shape {self.s.shape}): expected "
+                                 "at least 2 finite values, increasing strictly")
+        if not np.all(np.isfinite(self.s)):
+            raise TimescaleError(f"profile cell boundaries s end at {float(self.s[-1])!r}: "
+                                 "expected finite values")
         if np.any(~np.isfinite(self.xa)) or np.any(~np.isfinite(self.xb)):
             raise TimescaleError("profile s'^2 values must be finite")
         self.h = np.diff(self.s)
@@ -268,11 +272,11 @@ class PathProfile:
 
     @classmethod
     def from_arrays(cls, data: Any, prefix: str = "profile_") -> PathProfile:
-        """The profile saved by :meth:`arrays` (from a mapping such as an ``NpzFile``)."""
-        meta = json.loads(str(data[f"{prefix}meta"]))
-        fields = {name: np.array(data[f"{prefix}{name}"]) for name in _ARRAYS
-                  if f"{prefix}{name}" in data}
-        return cls(**fields, method=meta["method"], grid=int(meta["grid"]),
+        """The profile saved by :meth:`arrays` (from a mapping such as an ``NpzFile``),
+        checked as a file must be (:func:`checked_arrays`): every array 1-D and finite,
+        ``s`` strictly increasing, ``xa, xb >= 0``, its metadata of the types it saves."""
+        fields, meta = checked_arrays(data, prefix)
+        return cls(**fields, method=meta["method"], grid=meta["grid"],
                    switch_points=[SwitchPoint(**p) for p in meta["switch_points"]],
                    binding=list(meta["binding"]), info=meta["info"])
 
@@ -299,6 +303,82 @@ class PathProfile:
         slope = (vb - va) / (b - a)
         return cls(np.concatenate([a, b[-1:]]), va**2, vb**2, 2 * va * slope, 2 * vb * slope,
                    method="hand-made", grid=int(piece.size))
+
+
+def checked_arrays(data: Any, prefix: str = "profile_") -> tuple[dict[str, np.ndarray],
+                                                                  dict[str, Any]]:
+    """The profile's arrays and metadata as :meth:`PathProfile.arrays` saved them, from a
+    mapping read from a file, refused (:class:`TimescaleError`, naming the array, the index
+    and the value) unless they are what a planner makes: ``s`` (M+1,) finite and strictly
+    increasing; ``xa, xb, da, db`` (M,) finite, ``xa, xb >= 0`` (``s'^2``); ``mvc_s,
+    mvc_x`` 1-D of one length, not NaN; the metadata a JSON object with ``method`` (text),
+    ``grid`` (an integer >= 1), ``binding`` (texts), ``switch_points`` (objects of ``s,
+    sdot, kind``) and ``info`` (an object)."""
+    for name in ("s", "xa", "xb", "da", "db", "meta"):
+        if f"{prefix}{name}" not in data:
+            raise TimescaleError(f"no {prefix}{name} array: expected the profile's "
+                                 f"{', '.join(prefix + a for a in _ARRAYS[:5])} and {prefix}meta")
+    fields = {name: np.array(data[f"{prefix}{name}"]) for name in _ARRAYS
+              if f"{prefix}{name}" in data}
+    for name, arr in fields.items():
+        if arr.dtype.kind not in "fiu" or arr.ndim != 1:
+            raise TimescaleError(f"{prefix}{name} is a {arr.ndim}-D array of {arr.dtype}: "
+                                 "expected a 1-D array of numbers")
+        fields[name] = arr = arr.astype(float)
+        bad = np.flatnonzero(np.isnan(arr) if name.startswith("mvc") else ~np.isfinite(arr))
+        if bad.size:
+            raise TimescaleError(f"{prefix}{name}[{bad[0]}] = {float(arr[bad[0]])!r}: expected "
+                                 "finite numbers")
+    M = fields["s"].size - 1
+    for name in ("xa", "xb", "da", "db"):
+        if fields[name].size != M:
+            raise TimescaleError(f"{prefix}{name} holds {fields[name].size} values: expected "
+                                 f"{M}, one per cell of {prefix}s ({M + 1} boundaries)")
+    step = np.flatnonzero(~(np.diff(fields["s"]) > 0))
+    if M < 1 or step.size:
+        where = (f": {prefix}s[{step[0] + 1}] = {float(fields['s'][step[0] + 1])!r} after "
+                 f"{float(fields['s'][step[0]])!r}") if step.size else f" ({M + 1} values)"
+        raise TimescaleError(f"{prefix}s{where}: expected at least 2 cell boundaries, "
+                             "increasing strictly")
+    for name in ("xa", "xb"):
+        neg = np.flatnonzero(fields[name] < 0)
+        if neg.size:
+            raise TimescaleError(f"{prefix}{name}[{neg[0]}] = {float(fields[name][neg[0]])!r}: "
+                                 "expected s'^2 >= 0")
+    if ("mvc_s" in fields) != ("mvc_x" in fields) or (
+            "mvc_s" in fields and fields["mvc_s"].size != fields["mvc_x"].size):
+        raise TimescaleError(f"{prefix}mvc_s and {prefix}mvc_x: expected both, of one length")
+    try:
+        meta = json.loads(str(data[f"{prefix}meta"]))
+    except (ValueError, RecursionError) as exc:
+        raise TimescaleError(f"{prefix}meta is not JSON ({exc})") from None
+    kinds = {"method": str, "grid": int, "binding": list, "switch_points": list, "info": dict}
+    if not isinstance(meta, dict):
+        raise TimescaleError(f"{prefix}meta is a JSON {type(meta).__name__}: expected an "
+                             f"object with {', '.join(kinds)}")
+    for key, kind in kinds.items():
+        value = meta.get(key)
+        if not isinstance(value, kind) or isinstance(value, bool):
+            raise TimescaleError(f"{prefix}meta {key} = {short_repr(value)}: expected a JSON "
+                                 f"{'integer' if kind is int else kind.__name__}")
+    if meta["grid"] < 1:
+        raise TimescaleError(f"{prefix}meta grid = {meta['grid']}: expected a number of "
+                             "cells >= 1")
+    keys = {"s", "sdot", "kind"}
+    for p in meta["switch_points"]:
+        if not (isinstance(p, dict) and set(p) == keys and isinstance(p["kind"], str)
+                and all(isinstance(p[k], (int, float)) for k in ("s", "sdot"))):
+            raise TimescaleError(f"{prefix}meta switch point {short_repr(p)}: expected an "
+                                 "object of s, sdot (numbers) and kind (text)")
+    if not all(isinstance(b, str) for b in meta["binding"]):
+        raise TimescaleError(f"{prefix}meta binding: expected a list of texts")
+    return fields, meta
+
+
+def short_repr(value: Any, width: int = 60) -> str:
+    """``repr(value)``, cut to ``width`` characters (a message names a value, not a file)."""
+    text = repr(value)
+    return text if len(text) <= width else text[:width - 3] + "..."
 
 
 def _json_safe(value: Any) -> Any:

@@ -25,6 +25,7 @@ import numpy as np
 
 from ..errors import TimescaleError
 from ..projection import ProjectedDynamics
+from ..tolerances import PLAN_FILE_TOLERANCE
 from .profile import PathProfile
 
 #: Rows of the joint table stored in ``.npz`` files, per profile cell.
@@ -171,9 +172,7 @@ class NominalTrajectory:
             if file.suffix == ".npz":
                 arrays = self.profile.arrays()
                 if self.dynamics is not None:
-                    prof = self.profile
-                    tau = np.linspace(0.0, 1.0, JOINT_TABLE_PER_CELL + 1)[:-1]
-                    s = np.append((prof.s[:-1, None] + tau * prof.h[:, None]).ravel(), prof.sf)
+                    s = table_points(self.profile)
                     smp = self.at_s(s)
                     arrays["joint_table"] = np.column_stack([s, smp.q, smp.qd, smp.qdd, smp.tau])
                 elif self.joint_table is not None:
@@ -205,14 +204,13 @@ class NominalTrajectory:
         file = Path(file)
         if file.suffix == ".csv":
             return cls._load_csv(file, dynamics)
+        data = read_npz(file)
         try:
-            with np.load(file) as data:
-                profile = PathProfile.from_arrays(data)
-                meta = json.loads(str(data["metadata"]))
-                joint = np.array(data["joint_table"]) if "joint_table" in data else None
-        except (OSError, KeyError, ValueError, TypeError, TimescaleError) as exc:
-            raise TimescaleError(f"{str(file)!r} is not a timescale trajectory file: "
-                                 f"{exc}") from exc
+            profile = PathProfile.from_arrays(data)
+            meta = _metadata(data)
+            joint = _joint_table(data, profile)
+        except TimescaleError as exc:
+            raise TimescaleError(f"{str(file)!r}: {exc}", hint=PLAN_FILE_HINT) from None
         return cls(dynamics, profile, metadata=meta, joint_table=joint)
 
     @classmethod
@@ -231,3 +229,117 @@ class NominalTrajectory:
         return cls(dynamics, None, metadata=meta,
                    joint_table=np.column_stack([data[:, 1], data[:, 4:]]),
                    time_table=data[:, :4])
+
+
+#: What to do about a plan file that is refused.
+PLAN_FILE_HINT = ("a plan file is what 'timescale plan ... --out FILE.npz' wrote, read as it "
+                  "is: plan it again rather than edit it")
+
+#: ``.npy`` header readers by format version (numpy writes 1.0, and 2.0 for big headers).
+_NPY_HEADERS = {(1, 0): np.lib.format.read_array_header_1_0,
+                (2, 0): np.lib.format.read_array_header_2_0}
+
+
+def read_npz(file: Path) -> dict[str, np.ndarray]:
+    """The arrays of the ``.npz`` file ``file``, after its size on disk and every array's
+    declared size (its ``.npy`` header) have been checked against
+    :data:`~timescale.bounds.PLAN_FILE_MAX_BYTES`: no array is read before.  Anything
+    unreadable (missing, empty, truncated, not a zip of ``.npy`` arrays, a pickled object)
+    is a :class:`TimescaleError` naming the file."""
+    import zipfile
+    import zlib
+
+    from ..bounds import PLAN_FILE_MAX_BYTES
+
+    name = repr(str(file))
+    try:
+        size = file.stat().st_size
+    except OSError as exc:
+        raise TimescaleError(f"cannot read {name}: {exc.strerror}",
+                             hint="give the .npz file 'timescale plan --out' wrote") from None
+    if size > PLAN_FILE_MAX_BYTES:
+        raise TimescaleError(f"{name} is {size / 2**20:.1f} MB: expected a plan file of at "
+                             f"most {PLAN_FILE_MAX_BYTES / 2**20:.0f} MB "
+                             "(timescale.bounds.PLAN_FILE_MAX_BYTES)", hint=PLAN_FILE_HINT)
+    try:
+        with zipfile.ZipFile(file) as archive:
+            declared, members = 0, {}
+            for info in archive.infolist():
+                if not info.filename.endswith(".npy"):
+                    raise TimescaleError(f"{name} holds {info.filename!r}: expected only "
+                                         ".npy arrays")
+                with archive.open(info) as fh:
+                    version = np.lib.format.read_magic(fh)
+                    if version not in _NPY_HEADERS:
+                        raise TimescaleError(f"{name}: {info.filename!r} is .npy format "
+                                             f"{version}: expected 1.0 or 2.0")
+                    shape, _, dtype = _NPY_HEADERS[version](fh)
+                declared += int(np.prod(shape, dtype=object)) * dtype.itemsize
+                if declared > PLAN_FILE_MAX_BYTES:
+                    raise TimescaleError(f"{name}: its arrays declare more than "
+                                         f"{PLAN_FILE_MAX_BYTES / 2**20:.0f} MB (up to "
+                                         f"{info.filename!r}, shape {shape}): expected at most "
+                                         "timescale.bounds.PLAN_FILE_MAX_BYTES")
+                members[info.filename[:-4]] = info
+            with np.load(file, allow_pickle=False) as data:
+                return {key: np.array(data[key]) for key in members}
+    except TimescaleError as exc:
+        exc.hint = exc.hint or PLAN_FILE_HINT
+        raise
+    except (OSError, EOFError, ValueError, KeyError, TypeError, zipfile.BadZipFile,
+            zlib.error, NotImplementedError) as exc:
+        what = "empty" if size == 0 else f"{type(exc).__name__}: {exc}"
+        raise TimescaleError(f"{name} is not a timescale trajectory file (a .npz of numpy "
+                             f"arrays): {what}", hint=PLAN_FILE_HINT) from None
+
+
+def _metadata(data: dict[str, np.ndarray]) -> dict[str, Any]:
+    """The plan's ``metadata`` array: one JSON object (robot, path, limits, ...)."""
+    raw = data.get("metadata")
+    if raw is None or raw.dtype.kind != "U" or raw.shape != ():
+        what = "no metadata" if raw is None else f"metadata of {raw.dtype}, shape {raw.shape}"
+        raise TimescaleError(f"{what}: expected one JSON text (robot, path, limits, ...)")
+    try:
+        meta = json.loads(str(raw))
+    except (ValueError, RecursionError) as exc:
+        raise TimescaleError(f"metadata is not JSON ({exc})") from None
+    if not isinstance(meta, dict):
+        raise TimescaleError(f"metadata is a JSON {type(meta).__name__}: expected an object "
+                             "(robot, path, limits, ...)")
+    return meta
+
+
+def _joint_table(data: dict[str, np.ndarray], profile: PathProfile) -> np.ndarray | None:
+    """The plan's ``joint_table`` (None if it has none): rows ``s, q, qd, qdd, tau`` of
+    ``1 + 4 n`` finite numbers, ``s`` non-decreasing within the profile's interval."""
+    table = data.get("joint_table")
+    if table is None:
+        return None
+    if table.dtype.kind not in "fiu" or table.ndim != 2 or table.shape[0] < 2 or (
+            table.shape[1] < 5 or (table.shape[1] - 1) % 4):
+        raise TimescaleError(f"joint_table is a {table.ndim}-D array of {table.dtype}, shape "
+                             f"{table.shape}: expected rows s, q, qd, qdd, tau (at least 2 "
+                             "rows of 1 + 4 n numbers)")
+    table = table.astype(float)
+    bad = np.argwhere(~np.isfinite(table))
+    if bad.size:
+        raise TimescaleError(f"joint_table[{bad[0][0]}, {bad[0][1]}] = "
+                             f"{float(table[tuple(bad[0])])!r}: expected finite numbers")
+    rows = JOINT_TABLE_PER_CELL * profile.cells + 1
+    if table.shape[0] != rows:
+        raise TimescaleError(f"joint_table has {table.shape[0]} rows: expected {rows}, "
+                             f"{JOINT_TABLE_PER_CELL} per cell of the profile and its end")
+    gap = np.abs(table[:, 0] - table_points(profile)).max()
+    if gap > PLAN_FILE_TOLERANCE * (1.0 + abs(profile.sf)):
+        raise TimescaleError(f"joint_table's s is {gap:.3g} away from the profile's cells "
+                             f"(it runs from {float(table[0, 0])!r} to {float(table[-1, 0])!r}, "
+                             f"the profile from {profile.s0!r} to {profile.sf!r}): expected "
+                             f"{JOINT_TABLE_PER_CELL} rows evenly in each cell")
+    return table
+
+
+def table_points(profile: PathProfile) -> np.ndarray:
+    """The ``s`` of a joint table's rows (``4 M + 1``,): :data:`JOINT_TABLE_PER_CELL` evenly
+    in each of the profile's cells, then its end ``sf``."""
+    tau = np.linspace(0.0, 1.0, JOINT_TABLE_PER_CELL + 1)[:-1]
+    return np.append((profile.s[:-1, None] + tau * profile.h[:, None]).ravel(), profile.sf)
