@@ -14,47 +14,187 @@ import numpy as np
 
 from ..errors import TimescaleError
 from ..online.estimation import RecursiveEstimator
+from ..planning.profile import short_repr
+from ..planning.trajectory import PLAN_FILE_HINT
 from ..simulation.loop_config import LoopConfig
+from ..tolerances import PLAN_FILE_TOLERANCE
 
 
 def config_from_file(file: str | Path, controller: str, gains: Any, loop: Any,
                      dt: float) -> LoopConfig:
     """The sampled loop of a plan saved as ``.npz`` (``timescale plan --out``): its robot
-    (by name, with the saved torque limits and friction) and path rebuilt, the path
-    checked against the saved joint table, the saved profile itself."""
+    (by name, with the saved torque limits and friction) and path rebuilt, the plan checked
+    against them (:func:`checked_plan`), the saved profile itself."""
     from ..online.reference_profile import ReferenceProfile
-    from ..path.paths import ANALYTIC_PATHS, load_path, spline_path
-    from ..planning.trajectory import NominalTrajectory
-    from ..robot.load import load_robot
 
-    traj = NominalTrajectory.load(file)
-    meta = traj.metadata
-    try:
-        name = meta["robot"]
-        limits, damping = meta["robot_torque_limits"], meta["robot_damping"]
-    except KeyError as exc:
-        raise TimescaleError(f"{str(file)!r} holds no {exc.args[0]!r}: plan it again with "
-                             "this version of timescale to export it") from exc
-    source = meta.get("robot_source") or name
-    robot = load_robot(name if not str(source).endswith(".urdf") else source,
-                       torque_limits=limits, damping=damping)
-    if meta["path"] in ANALYTIC_PATHS:
-        path = load_path(meta["path"])
-    elif meta.get("waypoints") is not None:
-        path = spline_path(np.asarray(meta["waypoints"]), name=meta["path"])
-    else:
-        raise TimescaleError(f"{str(file)!r}: path {meta['path']!r} is neither built in nor "
-                             "saved with its waypoints")
-    table = traj.joint_table
-    if table is not None:  # rows: s, then q, ... - the rebuilt path must give the same q
-        gap = np.abs(path(table[:, 0])[0] - table[:, 1:1 + robot.n]).max()
-        if gap > 1e-9:
-            raise TimescaleError(f"{str(file)!r}: the path rebuilt from its waypoints differs "
-                                 f"from the saved trajectory by {gap:.3g} (made with other "
-                                 "spline options?)")
+    traj, robot, path = checked_plan(file)
     gains_obj = gains(robot.n) if callable(gains) else gains
     return LoopConfig(robot, robot, path, ReferenceProfile(traj.profile, True), controller,
                       gains_obj, loop, mode="sampled", dt=dt, name=Path(file).stem)
+
+
+def checked_plan(file: str | Path) -> tuple[Any, Any, Any]:
+    """The plan saved as ``.npz`` (a :class:`~timescale.planning.trajectory.NominalTrajectory`,
+    its arrays checked as it loads), its robot and its path rebuilt from the metadata, and
+    everything checked against everything else, so that what export-c writes is the plan
+    that was made: the metadata of the types ``plan()`` writes; one joint count in the
+    torque limits, friction, waypoints, joint table, robot and path; the profile spanning
+    the path's interval; and the joint table recomputed from the robot, path and profile
+    (:func:`_check_table`).  A plan without a joint table is refused: ``plan()`` always
+    saves one, and without it an edited waypoint or robot would go unnoticed.  Anything
+    else is a :class:`TimescaleError` (exit 2) naming the value."""
+    from ..planning.trajectory import NominalTrajectory
+
+    name = repr(str(file))
+    traj = NominalTrajectory.load(file)
+    meta = traj.metadata
+    try:
+        robot, path = _rebuilt(meta)
+        _check_plan(traj, robot, path)
+    except TimescaleError as exc:
+        raise type(exc)(f"{name}: {exc}", hint=exc.hint or PLAN_FILE_HINT) from None
+    return traj, robot, path
+
+
+def _rebuilt(meta: dict[str, Any]) -> tuple[Any, Any]:
+    """The robot and path a plan's metadata names, with its joint count checked."""
+    from ..path.paths import ANALYTIC_PATHS, load_path, spline_path
+    from ..robot.load import load_robot, robot_names
+
+    for key in ("robot", "path"):
+        if not isinstance(meta.get(key), str) or not meta[key]:
+            raise TimescaleError(f"metadata {key} = {short_repr(meta.get(key))}: expected the "
+                                 f"{key}'s name (text)")
+    limits = _numbers(meta, "robot_torque_limits", positive=True)
+    damping = _numbers(meta, "robot_damping")
+    n = len(limits)
+    if len(damping) != n:
+        raise TimescaleError(f"metadata robot_damping has {len(damping)} values, "
+                             f"robot_torque_limits {n}: expected one per joint")
+    source = meta.get("robot_source")
+    if source is not None and not isinstance(source, str):
+        raise TimescaleError(f"metadata robot_source = {short_repr(source)}: expected the file "
+                             "the robot was loaded from (text) or null")
+    by_name = meta["robot"] in robot_names() or not str(source or "").endswith(".urdf")
+    robot = load_robot(meta["robot"]) if by_name else load_robot(source)
+    if robot.n != n:
+        raise TimescaleError(f"robot {robot.name!r} has {robot.n} joints, the plan "
+                             f"{n} (its torque limits and friction): expected the robot it "
+                             "was planned for")
+    robot = robot.with_torque_limits(limits).with_friction(damping)
+    waypoints = meta.get("waypoints")
+    if meta["path"] in ANALYTIC_PATHS:
+        path = load_path(meta["path"])
+    elif waypoints is not None:
+        wp = _table(waypoints, "metadata waypoints")
+        if wp.shape[1] != n:
+            raise TimescaleError(f"metadata waypoints have {wp.shape[1]} columns: expected "
+                                 f"{n}, one per joint of the plan")
+        path = spline_path(wp, name=meta["path"])
+    else:
+        raise TimescaleError(f"path {meta['path']!r} is neither built in nor saved with its "
+                             "waypoints")
+    if path.dim != n:
+        raise TimescaleError(f"path {path.name!r} moves {path.dim} joints, the plan {n}: "
+                             "expected the path it was planned along")
+    return robot, path
+
+
+def _check_plan(traj: Any, robot: Any, path: Any) -> None:
+    """The profile spans the path's interval (as does the metadata's ``path_interval``),
+    the metadata's other entries have ``plan()``'s types, and the joint table holds."""
+    prof, meta = traj.profile, traj.metadata
+    slack = PLAN_FILE_TOLERANCE * (1.0 + abs(path.sf))
+    if abs(prof.s0 - path.s0) > slack or abs(prof.sf - path.sf) > slack:
+        raise TimescaleError(f"the profile spans s in [{prof.s0!r}, {prof.sf!r}], the path "
+                             f"{path.name!r} [{path.s0!r}, {path.sf!r}]: expected the "
+                             "profile to cover the path's interval, end to end")
+    interval = meta.get("path_interval")
+    if interval is not None and (_table([interval], "metadata path_interval").shape != (1, 2)
+                                 or np.abs(np.subtract(interval, [path.s0, path.sf])).max()
+                                 > slack):
+        raise TimescaleError(f"metadata path_interval = {short_repr(interval)}: expected the "
+                             f"path's [{path.s0!r}, {path.sf!r}]")
+    for key, kind in (("limits", dict), ("extra_constraints", list)):
+        if meta.get(key) is not None and not isinstance(meta[key], kind):
+            raise TimescaleError(f"metadata {key} = {short_repr(meta[key])}: expected a JSON "
+                                 f"{'object' if kind is dict else 'list'}")
+    if "grid" in meta:
+        _grid(meta)
+    if traj.joint_table is None:
+        raise TimescaleError("no joint_table: expected the rows s, q, qd, qdd, tau that "
+                             "'timescale plan --out' saves, against which the path and "
+                             "robot rebuilt from the metadata are checked")
+    _check_table(traj.joint_table, robot, path, prof)
+
+
+def _check_table(table: np.ndarray, robot: Any, path: Any, prof: Any) -> None:
+    """The joint table's rows ``s, q, q', q'', tau`` against the same quantities recomputed
+    at its ``s``: ``q, f', f''`` from the path, ``s', s''`` from the profile, ``tau`` from
+    Pinocchio's RNEA on the robot plus its viscous friction (not the planner's projection),
+    each within :data:`~timescale.tolerances.PLAN_FILE_TOLERANCE` of its largest value."""
+    import pinocchio as pin
+
+    n = robot.n
+    if table.shape[1] != 1 + 4 * n:
+        raise TimescaleError(f"joint_table has {table.shape[1]} columns: expected "
+                             f"{1 + 4 * n} (s, then q, qd, qdd, tau of {n} joints)")
+    s = table[:, 0]
+    f, fd, fdd = (np.reshape(v, (s.size, n)) for v in path(s))
+    x, dx = prof.x(s)
+    sd, sdd = np.sqrt(x)[:, None], 0.5 * dx[:, None]
+    qd, qdd = fd * sd, fd * sdd + fdd * sd**2
+    model = robot.pinocchio_model
+    data = model.createData()
+    qp = robot.to_pinocchio_configuration(f)
+    tau = np.array([pin.rnea(model, data, qp[k], qd[k], qdd[k]) for k in range(s.size)])
+    tau = tau + robot.damping * qd
+    for i, (what, value) in enumerate((("q", f), ("qd", qd), ("qdd", qdd), ("tau", tau))):
+        saved = table[:, 1 + i * n:1 + (i + 1) * n]
+        gap = np.abs(value - saved)
+        scale = max(1.0, float(np.abs(saved).max()))
+        if not gap.max() <= PLAN_FILE_TOLERANCE * scale:   # NaN: refused too
+            k, j = np.unravel_index(np.nanargmax(gap) if np.isfinite(gap).any() else 0,
+                                    gap.shape)
+            raise TimescaleError(
+                f"the joint table's {what} differs from the {what} of the robot, path and "
+                f"profile rebuilt from the file by {gap[k, j]:.3g} at s = {s[k]:.6g} "
+                f"({robot.joint_names[j]}: saved {saved[k, j]:.6g}, rebuilt {value[k, j]:.6g}"
+                f"; expected within {PLAN_FILE_TOLERANCE:g} of {scale:.3g})",
+                hint="the waypoints, the profile or the robot's model changed since it was "
+                     "planned (or a spline was made with other options): plan it again")
+
+
+def _numbers(meta: dict[str, Any], key: str, positive: bool = False) -> list[float]:
+    """``meta[key]``: a non-empty list of finite numbers (> 0, or >= 0)."""
+    value = meta.get(key)
+    ok = (isinstance(value, list) and value
+          and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value))
+    if not ok or not all(np.isfinite(v) and (v > 0 if positive else v >= 0) for v in value):
+        raise TimescaleError(f"metadata {key} = {short_repr(value)}: expected a list of one "
+                             f"finite number {'> 0' if positive else '>= 0'} per joint")
+    return [float(v) for v in value]
+
+
+def _table(value: Any, what: str) -> np.ndarray:
+    """``value`` (JSON lists) as a 2-D array of finite numbers, or a clean error."""
+    rows = value if isinstance(value, list) else None
+    ok = (rows and all(isinstance(r, list) and r and len(r) == len(rows[0]) for r in rows)
+          and all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                  for r in rows for v in r))
+    if not ok or not np.all(np.isfinite(np.asarray(rows, float))):
+        raise TimescaleError(f"{what} = {short_repr(value)}: expected rows of finite numbers, "
+                             "all of one length")
+    return np.asarray(rows, float)
+
+
+def _grid(meta: dict[str, Any]) -> int:
+    """The metadata's ``grid``: the planner's number of cells, an integer >= 1."""
+    grid = meta.get("grid")
+    if not isinstance(grid, int) or isinstance(grid, bool) or grid < 1:
+        raise TimescaleError(f"metadata grid = {short_repr(grid)}: expected the planner's number "
+                             "of cells, an integer >= 1")
+    return grid
 
 
 def adaptive_export(file: str | Path, cfg: LoopConfig, adaptation: Any
@@ -80,22 +220,57 @@ def adaptive_export(file: str | Path, cfg: LoopConfig, adaptation: Any
 
 def replan_from_file(file: str | Path, cfg: LoopConfig) -> tuple[Any, int]:
     """The nominal plan's constraints and grid, from a plan saved as ``.npz``, for the
-    exported re-planner: the limits it was planned under (its metadata), on ``cfg``'s
-    robot and path (:func:`config_from_file`)."""
+    exported re-planner: the limits it was planned under (its metadata, of the types
+    :class:`~timescale.planning.constraints.Limits` takes), on ``cfg``'s robot and path
+    (:func:`config_from_file`)."""
     from ..planning.constraints import Limits, PathConstraints
     from ..planning.trajectory import NominalTrajectory
     from ..projection import project
 
     meta = NominalTrajectory.load(file).metadata
-    extra = meta.get("extra_constraints") or []
-    if extra:
-        kinds = ", ".join(repr(e.get("kind")) for e in extra)
-        raise TimescaleError(f"{str(file)!r} was planned with {kinds} limits, which the "
-                             "exported re-planner does not hold: export it with --algorithm "
-                             "alg2, or plan it without them")
+    name = repr(str(file))
+    for key in ("limits", "grid"):
+        if key not in meta:
+            raise TimescaleError(f"{name} holds no {key!r}: plan it again with this version "
+                                 "of timescale to export its re-planner")
     try:
-        limits, grid = Limits(**meta["limits"]), int(meta["grid"])
-    except KeyError as exc:
-        raise TimescaleError(f"{str(file)!r} holds no {exc.args[0]!r}: plan it again with "
-                             "this version of timescale to export its re-planner") from exc
-    return PathConstraints(project(cfg.model, cfg.path), limits), grid
+        extra = meta.get("extra_constraints") or []
+        if not isinstance(extra, list):
+            raise TimescaleError(f"metadata extra_constraints = {short_repr(extra)}: expected a "
+                                 "JSON list")
+        if extra:
+            kinds = ", ".join(repr(e.get("kind") if isinstance(e, dict) else e) for e in extra)
+            raise TimescaleError(f"it was planned with {kinds} limits, which the exported "
+                                 "re-planner does not hold: export it with --algorithm alg2, "
+                                 "or plan it without them")
+        limits, grid = _limits(meta["limits"], cfg.n), _grid(meta)
+    except TimescaleError as exc:
+        raise TimescaleError(f"{name}: {exc}", hint=exc.hint or PLAN_FILE_HINT) from None
+    return PathConstraints(project(cfg.model, cfg.path), Limits(**limits)), grid
+
+
+def _limits(value: Any, n: int) -> dict[str, Any]:
+    """The metadata's ``limits`` (``Limits.as_dict()``), its entries of the types
+    :class:`~timescale.planning.constraints.Limits` takes (``n``: the joint count)."""
+    import dataclasses
+
+    from ..planning.constraints import Limits
+
+    keys = [f.name for f in dataclasses.fields(Limits)]
+    if not isinstance(value, dict) or not set(value) <= set(keys):
+        raise TimescaleError(f"metadata limits = {short_repr(value)}: expected an object of "
+                             f"{', '.join(keys)}")
+    number = (int, float)
+    for key, v in value.items():
+        if key == "velocity":
+            ok = isinstance(v, bool)
+        elif key == "acceleration":
+            ok = v is None or (isinstance(v, list) and len(v) == n and all(
+                isinstance(a, number) and not isinstance(a, bool) and a > 0 for a in v))
+        else:
+            ok = isinstance(v, number) and not isinstance(v, bool)
+        if not ok:
+            raise TimescaleError(f"metadata limits {key} = {short_repr(v)}: expected "
+                                 + {"velocity": "true or false", "acceleration":
+                                    f"null or {n} numbers > 0"}.get(key, "a number"))
+    return value
