@@ -5,12 +5,15 @@
  * -DTS_PROFILE_SWAP, it first reads K and M, then a profile of M cells (s: M + 1 values,
  * xa, xb, da, db: M each), hands it to ts_set_profile before sample K and prints what
  * that returned ("set R" in its place among the lines); at the end it starts again
- * (ts_init) and prints the first sample's step once more ("again ..."). */
+ * (ts_init) and prints the first sample's step once more ("again ...").  Its output is
+ * line-buffered, so that a simulated plant can read each sample's torque and answer with
+ * the next measurement (tests/test_export_plan_checks.py). */
 #include <stdio.h>
 #include "timescale_online.h"
 int main(void) {
   ts_state st; ts_output out; double q[TS_N], qd[TS_N], dt; int i;
   double q0[TS_N], qd0[TS_N], dt0 = 0.0;
+  setvbuf(stdout, NULL, _IOLBF, 0);   /* a line per sample: a plant may answer each one */
 #ifdef TS_MODEL_PARAMETERS
   double model[TS_MODEL_PARAMETERS];
   for (i = 0; i < TS_MODEL_PARAMETERS; ++i) if (scanf("%lf", &model[i]) != 1) return 1;
