@@ -109,12 +109,17 @@ CASES = {
     "null limits": ("lab2", lambda a: _set_meta(a, limits=None), ["--algorithm", "alg3"],
                     ["metadata limits = None"]),
     "grid 0": ("lab2", lambda a: _set_meta(a, grid=0), ["--algorithm", "alg3"],
-               ["metadata grid = 0", "integer >= 1"]),
+               ["metadata grid = 0", "an integer from 1 to 131072"]),
     "grid -5": ("lab2", lambda a: _set_meta(a, grid=-5), [], ["metadata grid = -5"]),
     "grid 'x'": ("lab2", lambda a: _set_meta(a, grid="x"), ["--algorithm", "alg3"],
                  ["metadata grid = 'x'"]),
     "grid 10^6": ("lab2", lambda a: _set_meta(a, grid=10**6), ["--algorithm", "alg3"],
-                  ["re-planner grid of 1000000 cells", "at most 32 MB"]),
+                  ["metadata grid = 1000000", "from 1 to 131072"]),
+    "grid 2^63": ("lab2", lambda a: _set_meta(a, grid=2**63), ["--algorithm", "alg3"],
+                  ["metadata grid = 9223372036854775808"]),                # was a TypeError
+    "grid 2^17": ("lab2", lambda a: _set_meta(a, grid=2**17), ["--algorithm", "alg3"],
+                  ["C file would be about 43 MB", "re-planner grid of 131072 cells",
+                   "a profile table of 262144 cells", "at most 32 MB"]),
     "extra_constraints 5": ("lab2", lambda a: _set_meta(a, extra_constraints=5),
                             ["--algorithm", "alg3"], ["metadata extra_constraints = 5"]),
     "2-D profile_s": ("lab2", lambda a: a.update(profile_s=a["profile_s"][None, :]), [],
@@ -185,9 +190,11 @@ def test_a_bad_plan_file_is_one_clean_error_and_no_file(case, plans, tmp_path):
 
 def test_the_size_is_refused_before_anything_is_generated(plans, tmp_path, monkeypatch):
     """grid 10^6 in the metadata wrote a 325 MB .c (gcc could not compile it in 4 GB): now
-    the estimate refuses it before the step's code is built."""
+    such a grid is refused, and one within the bound whose table would make the file too
+    large (2^17: twice that many cells, about 43 MB) is refused by the estimate before the
+    step's code is built."""
     arrays = _arrays(plans("lab2"))
-    _set_meta(arrays, grid=10**6)
+    _set_meta(arrays, grid=2**17)
     np.savez(tmp_path / "plan.npz", **arrays)
 
     def never(*_):
@@ -195,7 +202,7 @@ def test_the_size_is_refused_before_anything_is_generated(plans, tmp_path, monke
     monkeypatch.setattr(step, "online_function", never)
     status, err = _cli("export-c", str(tmp_path / "plan.npz"), "--out", str(tmp_path / "out"),
                        "--algorithm", "alg3")
-    assert status == 2 and "would be about 339 MB" in err, err   # 2^21 cells x 8 x 20 B
+    assert status == 2 and "would be about 43 MB" in err, err   # 2^18 cells x 8 x 20 B
     assert not (tmp_path / "out").exists()
 
 

@@ -33,4 +33,10 @@ PLAN_FILE_MAX_BYTES: int = 256 * 2**20
 #: 30 s and 0.5 GB, where the audit's 325 MB (grid 10^6) did not compile in 4 GB.
 EXPORT_MAX_C_BYTES: int = 32 * 2**20
 
+#: The largest grid (the planner's number of cells) a plan file's metadata may name: what
+#: the C file admits (a profile table of 2^17 cells is 20 MB; with --algorithm alg3 the
+#: table holds twice the grid, so a plan at this grid is refused by the file size, with
+#: the sizes named).  Checked before the grid sizes anything.
+EXPORT_MAX_GRID: int = 2**17
+
 # -- closed-loop runs and sweeps -------------------------------------------------------

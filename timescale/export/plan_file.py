@@ -189,11 +189,15 @@ def _table(value: Any, what: str) -> np.ndarray:
 
 
 def _grid(meta: dict[str, Any]) -> int:
-    """The metadata's ``grid``: the planner's number of cells, an integer >= 1."""
+    """The metadata's ``grid``: the planner's number of cells, an integer from 1 to
+    :data:`~timescale.bounds.EXPORT_MAX_GRID`."""
+    from ..bounds import EXPORT_MAX_GRID
+
     grid = meta.get("grid")
-    if not isinstance(grid, int) or isinstance(grid, bool) or grid < 1:
+    if not isinstance(grid, int) or isinstance(grid, bool) or not 1 <= grid <= EXPORT_MAX_GRID:
         raise TimescaleError(f"metadata grid = {short_repr(grid)}: expected the planner's number "
-                             "of cells, an integer >= 1")
+                             f"of cells, an integer from 1 to {EXPORT_MAX_GRID} "
+                             "(timescale.bounds.EXPORT_MAX_GRID)")
     return grid
 
 
