@@ -159,6 +159,8 @@ CASES = {
         (40, 5), a["joint_table"][40, 5] + 1e-3), [], ["joint table's qdd differs"]),
     "torque limits of 3 joints": ("lab2", lambda a: _set_meta(a, robot_torque_limits=[1, 1, 1]),
                                   [], ["robot_damping has 2 values, robot_torque_limits 3"]),
+    "--dt 1e308 with alg3": ("lab2", lambda a: None, ["--algorithm", "alg3", "--dt", "1e308"],
+                             ["--dt 1e+308", "at most the plan's duration, 3.05"]),  # was exit 1
     "negative friction": ("lab2", lambda a: _set_meta(a, robot_damping=[-1, 0]), [],
                           ["metadata robot_damping = [-1, 0]", ">= 0"]),
 }

@@ -255,6 +255,10 @@ def _cmd_export_c(args: argparse.Namespace) -> int:
                          args.a, args.conflict)
     cfg = config_from_file(args.plan, args.controller, lambda n: Gains.of(kp, kv, n), loop,
                            args.dt)
+    duration = cfg.profile.profile.traversal_time
+    if not args.dt <= duration:   # a sample longer than the motion (1e308 was exit 1)
+        raise TimescaleError(f"--dt {args.dt!r}: expected a sample period > 0 and at most the "
+                             f"plan's duration, {duration:.6g} s")
     keys = {"payload_max": args.payload_max, "payload_radius": args.payload_radius,
             "scales": args.scales, "friction": args.friction, "noise_std": args.noise_std,
             "headroom": args.headroom}
