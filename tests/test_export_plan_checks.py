@@ -278,6 +278,7 @@ def test_the_exported_controller_follows_the_plan_to_its_end(robot, plans, tmp_p
     plan's traversal time, its s(t) within 2 % of the path of the plan's own time law, the
     joints within 1 % of their range of the path at the reference, and they come to rest
     at the path's end; the torques hold their limits wherever the bounds do not conflict.
+    The exported profile is also one that the C's own check (ts_set_profile) accepts.
     The panda plan could not be exported at all before (its URDF was loaded with the
     fingers unlocked: 'torque limit has shape (7,), expected one value or 9 values').
 
@@ -299,6 +300,18 @@ def test_the_exported_controller_follows_the_plan_to_its_end(robot, plans, tmp_p
     model_robot = load_robot(robot).with_torque_limits(   # it was planned for
         traj.metadata["robot_torque_limits"]).with_friction(traj.metadata["robot_damping"])
     path = load_path(EXAMPLES[robot])
+    # the exported plan's profile is one the C's own check takes (ts_set_profile returns 0)
+    swap = tmp_path / "driver_swap"
+    subprocess.run(["gcc", "-std=c99", "-pedantic", "-O2", "-DTS_PROFILE_SWAP", "-I", str(out),
+                    "-o", str(swap), str(DRIVER), str(out / "timescale_online.c"), "-lm"],
+                   check=True, capture_output=True)
+    prof = traj.profile
+    text = f"0 {prof.cells} " + " ".join(repr(float(v)) for v in [*prof.s, *prof.xa, *prof.xb,
+                                                                *prof.da, *prof.db])
+    start = " ".join(repr(float(v)) for v in [*path(path.s0)[0], *np.zeros(model_robot.n), dt])
+    lines = subprocess.run([str(swap)], input=f"{text}\n{start}\n", capture_output=True,
+                           text=True, check=True).stdout.splitlines()
+    assert lines[1] == "set 0", lines[:3]
     n, T = model_robot.n, traj.duration
     model = model_robot.pinocchio_model
     data = model.createData()
