@@ -3,6 +3,11 @@ sampled loop with the robot and path rebuilt and checked against the saved motio
 (:func:`config_from_file`), and for Algorithm 3 the nominal constraints and grid the
 re-planner re-uses (:func:`replan_from_file`) and everything
 :func:`timescale.export.step.export_c` takes (:func:`adaptive_export`).
+
+A plan file is read as it is, never repaired: :func:`checked_plan` refuses (exit 2, the
+value named) whatever is not what ``plan()`` wrote - arrays not finite or of other
+shapes, metadata of other types, joint counts that disagree, a profile that does not span
+the path, a joint table that the rebuilt robot, path and profile do not reproduce.
 """
 
 from __future__ import annotations
@@ -75,6 +80,8 @@ def _rebuilt(meta: dict[str, Any]) -> tuple[Any, Any]:
     if source is not None and not isinstance(source, str):
         raise TimescaleError(f"metadata robot_source = {short_repr(source)}: expected the file "
                              "the robot was loaded from (text) or null")
+    # a built-in or example robot by its name (the example loader locks Panda's fingers,
+    # which its URDF alone does not); another URDF from the file it was planned from
     by_name = meta["robot"] in robot_names() or not str(source or "").endswith(".urdf")
     robot = load_robot(meta["robot"]) if by_name else load_robot(source)
     if robot.n != n:
