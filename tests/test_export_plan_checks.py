@@ -358,3 +358,40 @@ def test_the_exported_controller_follows_the_plan_to_its_end(robot, plans, tmp_p
     if conflict.size:
         far = np.abs(conflict[:, None] - singular[None, :]).min(axis=1)
         assert far.max() <= 0.02 * (path.sf - path.s0)
+
+
+URDF = """<?xml version="1.0"?>
+<robot name="two">
+  <link name="base"/>
+  <link name="l1"><inertial><origin xyz="0.5 0 0"/><mass value="1"/>
+    <inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial></link>
+  <link name="l2"><inertial><origin xyz="0.5 0 0"/><mass value="{m2}"/>
+    <inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial></link>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/>
+    <axis xyz="0 0 1"/><limit lower="-3" upper="3" effort="0" velocity="2"/></joint>
+  <joint name="j2" type="revolute"><parent link="l1"/><child link="l2"/>
+    <origin xyz="1 0 0"/><axis xyz="0 1 0"/>
+    <limit lower="-3" upper="3" effort="0" velocity="2"/></joint>
+</robot>
+"""
+
+
+def test_a_urdf_plan_exports_with_its_limits_and_not_once_its_urdf_changed(tmp_path):
+    """A URDF without effort limits, planned with limits given (``load_robot(...,
+    torque_limits=...)``), exports: its URDF is loaded with the plan's limits.  Once a mass
+    in the URDF is changed, the joint table's torques (Pinocchio's RNEA of the URDF as it
+    now is) no longer match, and the export is refused."""
+    from timescale import plan, spline_path
+
+    urdf = tmp_path / "two.urdf"
+    urdf.write_text(URDF.format(m2=1.0))
+    robot = load_robot(str(urdf), torque_limits=[10.0, 8.0])
+    path = spline_path([[0.0, 0.0], [0.5, 0.3], [1.0, -0.2]], name="two-line")
+    file = tmp_path / "plan.npz"
+    plan(robot, path, grid=100).trajectory.save(file)
+    status, err = _cli("export-c", str(file), "--out", str(tmp_path / "out"))
+    assert status == 0, err                                # was: no torque limits in the URDF
+    urdf.write_text(URDF.format(m2=1.2))
+    status, err = _cli("export-c", str(file), "--out", str(tmp_path / "out2"))
+    assert status == 2 and "joint table's tau differs" in err, err
+    assert not (tmp_path / "out2").exists()

@@ -83,12 +83,15 @@ def _rebuilt(meta: dict[str, Any]) -> tuple[Any, Any]:
     # a built-in or example robot by its name (the example loader locks Panda's fingers,
     # which its URDF alone does not); another URDF from the file it was planned from
     by_name = meta["robot"] in robot_names() or not str(source or "").endswith(".urdf")
-    robot = load_robot(meta["robot"]) if by_name else load_robot(source)
-    if robot.n != n:
-        raise TimescaleError(f"robot {robot.name!r} has {robot.n} joints, the plan "
-                             f"{n} (its torque limits and friction): expected the robot it "
-                             "was planned for")
-    robot = robot.with_torque_limits(limits).with_friction(damping)
+    if by_name:
+        robot = load_robot(meta["robot"])
+        if robot.n != n:
+            raise TimescaleError(f"robot {robot.name!r} has {robot.n} joints, the plan "
+                                 f"{n} (its torque limits and friction): expected the robot "
+                                 "it was planned for")
+        robot = robot.with_torque_limits(limits).with_friction(damping)
+    else:  # with the limits it was planned under (a URDF may have none of its own)
+        robot = load_robot(source, torque_limits=limits, damping=damping)
     waypoints = meta.get("waypoints")
     if meta["path"] in ANALYTIC_PATHS:
         path = load_path(meta["path"])
