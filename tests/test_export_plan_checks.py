@@ -395,3 +395,14 @@ def test_a_urdf_plan_exports_with_its_limits_and_not_once_its_urdf_changed(tmp_p
     status, err = _cli("export-c", str(file), "--out", str(tmp_path / "out2"))
     assert status == 2 and "joint table's tau differs" in err, err
     assert not (tmp_path / "out2").exists()
+
+
+def test_a_csv_trajectory_is_not_a_plan_to_export(tmp_path):
+    """``plan --out F.csv`` writes samples in time, not the profile: export-c read it as a
+    trajectory without a profile and failed on None (exit 1)."""
+    file = tmp_path / "plan.csv"
+    assert _cli("plan", "--robot", "lab2", "--path", "paper-ellipse", "--grid", "100",
+                "--out", str(file))[0] == 0
+    status, err = _cli("export-c", str(file), "--out", str(tmp_path / "out"))
+    assert status == 2 and "expected the .npz plan" in err and len(err.splitlines()) == 1, err
+    assert not (tmp_path / "out").exists()

@@ -51,6 +51,10 @@ def checked_plan(file: str | Path) -> tuple[Any, Any, Any]:
     from ..planning.trajectory import NominalTrajectory
 
     name = repr(str(file))
+    if Path(file).suffix.lower() == ".csv":   # a table of samples, without the profile
+        raise TimescaleError(f"{name} is a trajectory sampled in time (.csv): expected the "
+                             ".npz plan, which holds the profile the exported C follows",
+                             hint="plan again with --out FILE.npz")
     traj = NominalTrajectory.load(file)
     meta = traj.metadata
     try:
