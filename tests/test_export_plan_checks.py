@@ -25,7 +25,7 @@ import pytest
 
 from timescale import load_path, load_robot
 from timescale.app.cli import main
-from timescale.export import step
+from timescale.export import c_file, step
 from timescale.export.plan_file import adaptive_export, config_from_file
 from timescale.online.controllers import Gains
 from timescale.online.scaling import SecondaryLoop
@@ -223,9 +223,9 @@ def test_the_estimate_bounds_the_file_and_the_file_is_checked_too(plans, tmp_pat
             cfg, _, replan = adaptive_export(plans(robot), cfg, Adaptation())
             grid = replan[1]
         size = (out / "timescale_online.c").stat().st_size
-        assert size <= step.estimated_bytes(cfg, grid) <= 1.5 * size, (robot, flags)
-    monkeypatch.setattr(step, "_BYTES_PER_DOUBLE", 1)
-    monkeypatch.setattr(step, "EXPORT_MAX_C_BYTES", 200_000)
+        assert size <= c_file.estimated_bytes(cfg, grid) <= 1.5 * size, (robot, flags)
+    monkeypatch.setattr(c_file, "BYTES_PER_DOUBLE", 1)
+    monkeypatch.setattr(c_file, "EXPORT_MAX_C_BYTES", 200_000)
     status, err = _cli("export-c", str(plans("lab2")), "--out", str(tmp_path / "small"))
     assert status == 2 and "the C file is 0.3 MB: expected at most 0 MB" in err, err
     assert not (tmp_path / "small").exists()
