@@ -44,7 +44,7 @@ import numpy as np
 from ..errors import TimescaleError
 from ..online.controllers import controller_terms
 from ..online.estimation import RecursiveEstimator
-from ..simulation.closed_loop import _law_terms, _sample_update, _settled, _unpack, controller_model
+from ..simulation.closed_loop import _law_terms, _settled, _unpack, controller_model, sample_update
 from ..simulation.loop_config import LoopConfig, _layout, initial_state, loop_parameters
 from ..simulation.loop_data import ProfileData, SplineData
 from .estimator import estimator_c, rls_source, rows_function
@@ -74,7 +74,7 @@ def online_function(cfg: LoopConfig) -> ca.Function:
 
     sdd, xf_dot, tau, extra = _law_terms(cfg, ctrl, nominal, eps, q, qd, s, sd, xf, constants)
     sf = cfg.path.sf
-    s1, sd1, xf1 = _sample_update(s, sd, xf, sdd, xf_dot, dt)
+    s1, sd1, xf1 = sample_update(cfg, nominal, s, sd, xf, sdd, xf_dot, dt, constants)
     s1, sd1 = _settled(s, s1, sd1, sf, ca.fmax(snap_coef[0] * dt**2, snap_coef[1]))
     status = ca.if_else(s >= sf, STATUS["arrived"],
                         ca.if_else(extra[0] > extra[1], STATUS["conflict"], STATUS["following"]))

@@ -13,8 +13,9 @@ Two modes:
 * ``sampled`` - the paper's experiment: every ``dt`` (= ``h``) the controller
   reads the measurement (optionally one sample old, optionally noisy), the
   secondary loop steps (``s += h s' + h^2 s''/2``, ``s' += h s''``,
-  ``x_f += h x_f'``) and the torque is held while the plant is integrated with
-  ``substeps`` RK4 steps.
+  ``x_f += h x_f'``: the sample's ``s''`` held; nominal execution instead integrates
+  its law between samples, ``substeps`` RK4 steps, so that it keeps the profile's time
+  law) and the torque is held while the plant is integrated with ``substeps`` RK4 steps.
 
 In both, the commanded torque saturates at the true actuator limits (the
 plant's), a torque disturbance may be added, ``s'`` is kept >= 0 and ``s`` in
@@ -122,8 +123,46 @@ def _law_terms(cfg: LoopConfig, ctrl, nominal, eps, qm, vm, s, sd, xf, constants
 
 
 def _sample_update(s, sd, xf, sdd, xf_dot, h):
-    """The sampled secondary loop's update over one period ``h`` (SX)."""
+    """The sampled secondary loop's update over one period ``h`` (SX): ``s''`` held."""
     return s + h * sd + 0.5 * h**2 * sdd, sd + h * sdd, xf + h * xf_dot
+
+
+def _nominal_sample(cfg: LoopConfig, nominal, s, sd, h, constants=None):
+    """Nominal execution's reference over one sample ``h`` (SX): ``cfg.substeps`` RK4 steps
+    of eq. 21's law ``s'' = s''_n(s) + (alpha/2)(s'_n(s)^2 - s'^2)``, the profile read at
+    every stage as the continuous loop reads it, so that ``s(t)`` is the profile's time law
+    between samples too (holding the sample's ``s''`` drifted ahead of it: paper-experiment
+    arrived at 3.009 s against the plan's 3.054 s).  The same rules as :func:`_law_terms`:
+    from ``sf`` on it rests, at rest it does not brake.  Returns ``s1, s'1``."""
+    s0, sf = cfg.path.s0, cfg.path.sf
+
+    def rhs(s_, sd_):
+        done = s_ >= sf
+        sd_ = ca.if_else(done, 0, sd_)
+        sdn, sddn = nominal(ca.fmin(ca.fmax(s_, s0), sf))
+        sdd = cfg.loop.sx(sd_, 0, sdn, sddn, 0, 0, constants)[0]
+        sdd = ca.if_else(sd_ <= 0, ca.fmax(sdd, 0), sdd)
+        return sd_, ca.if_else(done, 0, sdd)
+
+    dt = h / cfg.substeps
+    for _ in range(cfg.substeps):
+        k1 = rhs(s, sd)
+        k2 = rhs(s + 0.5 * dt * k1[0], sd + 0.5 * dt * k1[1])
+        k3 = rhs(s + 0.5 * dt * k2[0], sd + 0.5 * dt * k2[1])
+        k4 = rhs(s + dt * k3[0], sd + dt * k3[1])
+        s, sd = (x + dt / 6 * (a + 2 * b + 2 * c + d)
+                 for x, a, b, c, d in zip((s, sd), k1, k2, k3, k4))
+    return s, sd
+
+
+def sample_update(cfg: LoopConfig, nominal, s, sd, xf, sdd, xf_dot, h, constants=None):
+    """The sampled loop's reference after one period ``h`` (SX): the sample's ``s''`` held
+    (Algorithms 1 and 2: it is chosen from the measurement at the sample), or for nominal
+    execution the profile's own law integrated between samples (:func:`_nominal_sample`)."""
+    if cfg.loop.kind != "nominal":
+        return _sample_update(s, sd, xf, sdd, xf_dot, h)
+    s1, sd1 = _nominal_sample(cfg, nominal, s, sd, h, constants)
+    return s1, sd1, xf + h * xf_dot
 
 
 def _settled(s, s1, sd1, sf, snap):
@@ -210,7 +249,7 @@ def build_step(cfg: LoopConfig) -> ca.Function:
             a4 = fd(q1 + dt * (v1 + 0.5 * dt * a2), v1 + dt * a3, tau, s)
             q1, v1 = (q1 + dt * v1 + dt**2 / 6 * (a1 + a2 + a3),
                       v1 + dt / 6 * (a1 + 2 * a2 + 2 * a3 + a4))
-        s1, sd1, xf1 = _sample_update(s, sd, xf, sdd, xf_dot, h)
+        s1, sd1, xf1 = sample_update(cfg, nominal, s, sd, xf, sdd, xf_dot, h, constants)
         extra_state = [q + noise_q, v + noise_v] if cfg.delay else []
     t1 = t + h
     s1, sd1 = _settled(s, s1, sd1, sf, ca.fmax(snap[0] * h**2, snap[1]))

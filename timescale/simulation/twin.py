@@ -61,6 +61,23 @@ def reference_run(cfg: LoopConfig, steps: int, z0: np.ndarray | None = None,
             sdd, xf_dot = 0.0, 0.0
         return sdd, xf_dot, b1 * sdd + b2, [smin, smax, gamma, us]
 
+    def nominal_sample(s, sd):  # closed_loop._nominal_sample: RK4 of eq. 21 over h
+        def rhs(s_, sd_):
+            if s_ >= sf:
+                return 0.0, 0.0
+            sdn, sddn = (float(x) for x in prof.at(min(max(s_, s0), sf)))
+            sdd = cfg.loop.reference(sd_, 0.0, sdn, sddn, 0.0, 0.0)[0]
+            return sd_, max(sdd, 0.0) if sd_ <= 0 else sdd
+        dt = h / cfg.substeps
+        for _ in range(cfg.substeps):
+            k1 = rhs(s, sd)
+            k2 = rhs(s + 0.5 * dt * k1[0], sd + 0.5 * dt * k1[1])
+            k3 = rhs(s + 0.5 * dt * k2[0], sd + 0.5 * dt * k2[1])
+            k4 = rhs(s + dt * k3[0], sd + dt * k3[1])
+            s, sd = (x + dt / 6 * (a + 2 * b + 2 * c + d)
+                     for x, a, b, c, d in zip((s, sd), k1, k2, k3, k4))
+        return s, sd
+
     zs, ys = [z.copy()], []
     for k in range(steps):
         q, v = z[:n], z[n:2 * n]
@@ -98,8 +115,10 @@ def reference_run(cfg: LoopConfig, steps: int, z0: np.ndarray | None = None,
                 a4 = fd(q1 + dt * (v1 + 0.5 * dt * a2), v1 + dt * a3, tau, s)
                 q1, v1 = (q1 + dt * v1 + dt**2 / 6 * (a1 + a2 + a3),
                           v1 + dt / 6 * (a1 + 2 * a2 + 2 * a3 + a4))
-            s1 = s + h * sd + 0.5 * h**2 * sdd
-            sd1 = sd + h * sdd
+            if cfg.loop.kind == "nominal":  # the profile's law between samples
+                s1, sd1 = nominal_sample(s, sd)
+            else:                           # the sample's s'' held
+                s1, sd1 = s + h * sd + 0.5 * h**2 * sdd, sd + h * sdd
             xf1 = xf + h * xf_dot
             extra_state = [q + w[k, :n], v + w[k, n:2 * n]] if cfg.delay else []
         t1 = t + h
