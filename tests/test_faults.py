@@ -76,9 +76,10 @@ FAULTS = {
         lambda: _lab_cfg(lambda r: r.with_scaled_inertia([1.05, 1.05]), "feedforward-pd",
                          (5.0, 0.5), name="fault_ffpd_lab2"), 0.05, "measured 0.026"),
     "feedforward-PD, exact model (ur5)": (
-        lambda: _ur5_cfg(None, "feedforward-pd", (20000.0, 400.0), name="fault_ffpd_ur5"),
-        None, "stalls: its bounds conflict from the start, where f'(0) = 0 leaves b1 ~ 0 "
-              "against PD torques"),
+        lambda: _ur5_cfg(None, "feedforward-pd", (2000.0, 40.0), name="fault_ffpd_ur5"),
+        5e-4, "measured 2.4e-4; kp 20000, kv 400 'stalled' here: unstable at 1 ms (the "
+              "wrist's 0.017 kg m^2 against kv), RK4 chattering at the torque limits - "
+              "refused now, tests/test_step_faults.py"),
     "payload the lab robot cannot carry (lab2 + 1 kg)": (
         lambda: _lab_cfg(lambda r: r.with_payload(1.0), name="fault_stall"), None,
         "stalls at s = 1.79"),

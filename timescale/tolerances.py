@@ -158,6 +158,21 @@ END_SNAP_STEPS: float = 10.0
 #: ``sf``, 2e-5 rad from ``f(sf)``).  A tenth of END_TOLERANCE_Q.
 END_SNAP_Q: float = 1e-4
 
+#: A simulated state beyond this magnitude (any of ``q, q', s, s', x_f``, in the joints'
+#: units), or not finite, has diverged: no robot's joint or speed comes near it (the same
+#: bound ts_set_model puts on a model's numbers), and the metrics' squared distances
+#: stay finite below it (seen: a plant friction too stiff for RK4 at 1 ms reached
+#: 3e291 rad one step before inf).
+DIVERGED_MAGNITUDE: float = 1e12
+
+#: The exported step (``ts_step``) refuses a measurement that moved farther since the last
+#: accepted one than this factor times the joint's velocity bound allows in the time
+#: between (or whose ``|q'|`` exceeds the factor times it): a robot at its velocity limit
+#: moves ``v dt`` per sample, the factor leaves as much again for noise and for a plan a
+#: little faster than the limit; a glitch of 1e4 rad moved lab2's reference to ``sf`` in
+#: one sample (the header's ``TS_JUMP_FACTOR``, which a build may override).
+MEASUREMENT_JUMP_FACTOR: float = 2.0
+
 #: The closed-loop step holds the profile as data in a table padded to a power of two
 #: of cells, at least this many (a plan of 1000 grid cells refines to 1000-2000).
 PROFILE_MIN_CAPACITY: int = 2048

@@ -26,9 +26,14 @@ Algorithm 3's estimator comes with it (:mod:`timescale.export.estimator`)::
 
 ``ts_step`` returns (and writes to ``out->status``) :data:`STATUS`: 0 following,
 1 arrived (the reference rests at ``sf``), 2 the bounds conflicted (no ``s''`` kept
-every torque in its limits; the conflict rule chose one), -1 bad input (a NaN or
-infinite measurement, or ``dt <= 0``, or a step whose numbers overflow: the state is left
-unchanged and ``tau`` is 0).
+every torque in its limits; the conflict rule chose one); and refuses a sample it must not
+follow, leaving the reference as it was with ``tau`` 0: -1 a NaN or infinite measurement
+or ``dt`` not > 0, -2 a state no step leaves (not finite, ``s`` outside ``[s0, sf]``,
+``s' < 0``), -3 a measurement farther from the last accepted one than
+:data:`~timescale.tolerances.MEASUREMENT_JUMP_FACTOR` times the joint's velocity bound
+allows in the time between (:mod:`timescale.export.guards`), -4 a step whose numbers
+overflow.
+``out->tau`` is the controller's command, not clipped to the torque limits.
 """
 
 from __future__ import annotations
@@ -48,11 +53,13 @@ from ..simulation.closed_loop import _law_terms, _settled, _unpack, controller_m
 from ..simulation.loop_config import LoopConfig, _layout, initial_state, loop_parameters
 from ..simulation.loop_data import ProfileData, SplineData
 from .estimator import estimator_c, rls_source, rows_function
+from .guards import guard_terms
 from .replanner import kernel_sources, mvc_function, replanner_c
 from .replanner import rows_function as replan_rows
 
-#: ``ts_step``'s return values.
-STATUS = {"following": 0, "arrived": 1, "conflict": 2, "bad input": -1}
+#: ``ts_step``'s return values (the header's ``TS_FOLLOWING`` ... ``TS_OVERFLOW``).
+STATUS = {"following": 0, "arrived": 1, "conflict": 2, "bad input": -1, "bad state": -2,
+          "jump": -3, "overflow": -4}
 
 
 def online_function(cfg: LoopConfig) -> ca.Function:
@@ -108,12 +115,37 @@ extern "C" {{
 typedef struct {{ double s, sdot, xf; }} ts_state;   /* the reference and Algorithm 2's filter */
 
 typedef struct {{
-  double tau[TS_N];         /* torque command (N m or N) */
+  double tau[TS_N];         /* torque command ({tau_unit}): NOT clipped to the torque
+                               limits - where the bounds conflict (status 2) it may exceed
+                               them; clip it to the actuators' limits or stop */
   double s, sdot, sddot;    /* the reference after the step, and the s'' it took */
   double sddot_min, sddot_max, gamma;
-  int status;               /* 0 following, 1 arrived, 2 bounds conflicted, -1 bad input
-                               (or a step that overflowed) */
+  int status;               /* ts_step's return value, below */
 }} ts_output;
+
+/* ts_step's status.  A negative one refuses the sample: *state (the reference) is left as
+ * it was, out->s and out->sdot are its s and s', out->tau is 0 - no command: hold your
+ * last one or stop, as your machine needs - and the measurement is not remembered. */
+#define TS_FOLLOWING 0      /* following the profile */
+#define TS_ARRIVED 1        /* arrived: the reference rests at TS_SF */
+#define TS_CONFLICT 2       /* the bounds conflicted: no s'' kept every torque within its
+                               limits, the conflict rule chose one (tau may exceed them) */
+#define TS_BAD_INPUT (-1)   /* a NaN or infinite q or q', or dt not a finite number > 0 */
+#define TS_BAD_STATE (-2)   /* *state is none ts_init or ts_step leaves: s, s' or x_f not
+                               finite, s outside [TS_S0, TS_SF], s' < 0 (ts_init again) */
+#define TS_JUMP (-3)        /* the measurement is beyond the joints' speeds: some
+                               |q_i - q_i(last accepted sample)| > TS_JUMP_FACTOR v_i (time
+                               since that sample), or |q'_i| > TS_JUMP_FACTOR v_i */
+#define TS_OVERFLOW (-4)    /* the step's numbers overflowed (NaN or inf torque or
+                               reference): a model or measurement beyond any robot's */
+/* Checked in that order.  v_i ({speed_unit}, per joint; -1: not checked):
+ * {vel_why}.
+ * The first sample after ts_init has no last one to compare with.  A different factor:
+ * compile with -DTS_JUMP_FACTOR=... */
+#define TS_VELOCITY_BOUNDS {{ {vel} }}
+#ifndef TS_JUMP_FACTOR
+#define TS_JUMP_FACTOR {jump}
+#endif
 
 /* At the path's start: s = s0, s' = the plan's start speed (s'_n(s0) = {sd0!r}), x_f = 0;
  * and the exported plan's profile again, if ts_set_profile replaced it.  Not
@@ -121,7 +153,10 @@ typedef struct {{
  * hold one lock around each call. */
 void ts_init(ts_state *state);
 
-/* One sample: measured q, q' (TS_N each), the sample period dt (s) - returns the status. */
+/* One sample: measured q, q' (TS_N each), the sample period dt (s: the time since the last
+ * call) - returns the status (TS_FOLLOWING ... TS_OVERFLOW above).  On the exact model,
+ * the gains keep the tracking error stable (linearised, the torque held over the sample)
+ * for dt up to {dt_stable} s. */
 int ts_step(ts_state *state, const double *q, const double *qd, double dt, ts_output *out);
 
 /* A new velocity profile as data, at any sample (a re-plan from outside: Algorithm 3's
@@ -250,35 +285,55 @@ static casadi_real ts_w[{sz_w}];
 
 static void ts_restore_profile(void);
 
+/* the jump check: per joint its speed bound, the last accepted measurement and the time
+ * since it (the sum of the refused samples' dt) */
+static const double ts_vmax[TS_N] = TS_VELOCITY_BOUNDS;
+static double ts_q_last[TS_N], ts_since = 0.0;
+static int ts_have_last = 0;
+
 void ts_init(ts_state *state) {{
   ts_restore_profile();
+  ts_have_last = 0;
+  ts_since = 0.0;
   state->s = TS_S0;
   state->sdot = {sd0!r};
   state->xf = 0.0;
 }}
 
+static int ts_refuse(ts_output *out, int status, double dt) {{
+  int i;
+  for (i = 0; i < TS_N; ++i) out->tau[i] = 0.0;
+  if (dt > 0.0 && isfinite(dt)) ts_since += dt;
+  out->status = status;
+  return status;
+}}
+
 int ts_step(ts_state *state, const double *q, const double *qd, double dt, ts_output *out) {{
   double x[3], x1[3], sdd, smin, smax, gamma, status;
   int i, bad = !(dt > 0.0) || !isfinite(dt);
-  for (i = 0; i < TS_N; ++i) {{
-    out->tau[i] = 0.0;
-    bad = bad || !isfinite(q[i]) || !isfinite(qd[i]);
-  }}
+  for (i = 0; i < TS_N; ++i) bad = bad || !isfinite(q[i]) || !isfinite(qd[i]);
   out->s = state->s; out->sdot = state->sdot; out->sddot = 0.0;
   out->sddot_min = out->sddot_max = out->gamma = 0.0;
-  if (bad) {{ out->status = -1; return -1; }}
+  if (bad) return ts_refuse(out, TS_BAD_INPUT, dt);
+  if (!(state->s >= TS_S0 && state->s <= TS_SF && state->sdot >= 0.0)
+      || !isfinite(state->sdot) || !isfinite(state->xf))
+    return ts_refuse(out, TS_BAD_STATE, dt);
+  for (i = 0; i < TS_N; ++i)
+    if (ts_vmax[i] >= 0.0 && (fabs(qd[i]) > TS_JUMP_FACTOR * ts_vmax[i]
+        || (ts_have_last && fabs(q[i] - ts_q_last[i])
+            > TS_JUMP_FACTOR * ts_vmax[i] * (ts_since + dt))))
+      return ts_refuse(out, TS_JUMP, dt);
   x[0] = state->s; x[1] = state->sdot; x[2] = state->xf;
   ts_arg[0] = q; ts_arg[1] = qd; ts_arg[2] = x; ts_arg[3] = &dt; ts_arg[4] = TS_P;
   ts_res[0] = x1; ts_res[1] = out->tau; ts_res[2] = &sdd; ts_res[3] = &smin;
   ts_res[4] = &smax; ts_res[5] = &gamma; ts_res[6] = &status;
-  if (ts_online_step(ts_arg, ts_res, ts_iw, ts_w, 0)) {{ out->status = -1; return -1; }}
-  bad = !isfinite(x1[0]) || !isfinite(x1[1]) || !isfinite(x1[2]);
+  bad = ts_online_step(ts_arg, ts_res, ts_iw, ts_w, 0) != 0;
+  bad = bad || !isfinite(x1[0]) || !isfinite(x1[1]) || !isfinite(x1[2]);
   for (i = 0; i < TS_N; ++i) bad = bad || !isfinite(out->tau[i]);
-  if (bad) {{   /* a model that overflows: nothing is followed */
-    for (i = 0; i < TS_N; ++i) out->tau[i] = 0.0;
-    out->status = -1;
-    return -1;
-  }}
+  if (bad) return ts_refuse(out, TS_OVERFLOW, dt);   /* nothing is followed */
+  for (i = 0; i < TS_N; ++i) ts_q_last[i] = q[i];
+  ts_have_last = 1;
+  ts_since = 0.0;
   state->s = x1[0]; state->sdot = x1[1]; state->xf = x1[2];
   out->s = x1[0]; out->sdot = x1[1]; out->sddot = sdd;
   out->sddot_min = smin; out->sddot_max = smax; out->gamma = gamma;
@@ -306,6 +361,7 @@ def export_c(cfg: LoopConfig, out_dir: str | Path,
     if (estimator is not None or replan is not None) and cfg.model_parameters is None:
         raise TimescaleError("export-c: an estimator needs the controller's model as data "
                              "(Algorithm 3: cfg.model_parameters)")
+    terms = guard_terms(cfg)   # (refuses gains that are unstable at cfg.dt)
     out = Path(out_dir)
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -343,8 +399,7 @@ def export_c(cfg: LoopConfig, out_dir: str | Path,
         "-ffast-math: the checks on the inputs for NaN need IEEE comparisons.  One export "
         "per program: its names are not prefixed.", 88, initial_indent="/* ",
         subsequent_indent=" * ")
-    header = _HEADER.format(title=title,
-                            n=cfg.n,
+    header = _HEADER.format(title=title, n=cfg.n, **terms,
                             s0=cfg.path.s0, sf=cfg.path.sf, sd0=sd0,
                             model_api=((_MODEL_API.format(m=m) if model else "") + est_header
                                        + plan_header),

@@ -12,7 +12,9 @@
   :data:`~timescale.tolerances.END_REST_SPEED`);
 * saturation fraction: the fraction of time some joint's commanded torque is at
   or beyond its limit;
-* ``min_gamma``: how far Algorithm 2 scaled the nominal profile down.
+* ``min_gamma``: how far Algorithm 2 scaled the nominal profile down;
+* a run whose state or command becomes NaN or infinite has diverged: it ends there, never
+  as "reached the end" (:func:`diverged_index`).
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ import numpy as np
 
 from ..path.paths import JointPath
 from ..tolerances import (
+    DIVERGED_MAGNITUDE,
     END_REST_SPEED,
     END_TOLERANCE_Q,
     SATURATED_RELATIVE,
@@ -111,8 +114,30 @@ def end_masks(cfg: LoopConfig, rec: RunRecord):
     return gap, arrived, done, rest
 
 
+def diverged_index(rec: RunRecord) -> int | None:
+    """The first recorded state that is not finite or beyond
+    :data:`~timescale.tolerances.DIVERGED_MAGNITUDE` (any of ``q, q', s, s', x_f``), or that
+    follows a step whose torque command or ``s''`` was not finite: the loop diverged there
+    (a step too long for its dynamics; :mod:`timescale.simulation.stability` refuses what
+    it can see beforehand).  None if there is none."""
+    n = rec.n
+    with np.errstate(invalid="ignore"):
+        bad = ~(np.abs(rec.z[:, :2 * n + 3]) <= DIVERGED_MAGNITUDE).all(axis=1)  # NaN too
+    step = ~np.isfinite(rec.y[:, :2 * n + 1]).all(axis=1)   # tau_cmd, tau, s''
+    bad[1:1 + step.size] |= step[:bad.size - 1]
+    return int(np.argmax(bad)) if bad.any() else None
+
+
+def _finite_part(rec: RunRecord, k: int) -> RunRecord:
+    """The record up to state ``k - 1`` (at least the first state)."""
+    k = max(k, 1)
+    return RunRecord(rec.t[:k], rec.z[:k], rec.y[:max(k - 1, 1)], rec.n, rec.info)
+
+
 def run_ended(cfg: LoopConfig, rec: RunRecord) -> bool:
     """Whether ``rec`` already holds the end of the run (see :func:`run_metrics`)."""
+    if diverged_index(rec) is not None:
+        return True
     _, _, done, rest = end_masks(cfg, rec)
     return bool(done.any() or rest.any()) or stall_index(cfg, rec) is not None
 
@@ -122,9 +147,14 @@ def run_metrics(cfg: LoopConfig, rec: RunRecord) -> dict:
 
     ``reached_end``: whether ``s = sf`` with ``|q - f(sf)|_inf <= END_TOLERANCE_Q``
     happened; then ``traversal_time`` is the first such time and the traces
-    stop there; otherwise it is None and ``end_reason`` says why.
+    stop there; otherwise it is None and ``end_reason`` says why: a run whose state became
+    non-finite first (:func:`diverged_index`) has ``diverged`` (its metrics are those of
+    its finite part), never "reached the end".
     """
     path = cfg.path
+    diverged = diverged_index(rec)
+    if diverged is not None:
+        full, rec = rec, _finite_part(rec, diverged)
     gap, arrived, done, rest = end_masks(cfg, rec)
     reached = bool(done.any())
     stall = None if reached or rest.any() else stall_index(cfg, rec)
@@ -149,6 +179,10 @@ def run_metrics(cfg: LoopConfig, rec: RunRecord) -> dict:
     elif rest.any():
         reason = (f"came to rest {gap[k_end]:.3g} from f(sf), outside the end tolerance "
                   f"{END_TOLERANCE_Q:g}: the model error leaves a steady offset")
+    elif diverged is not None:   # (after a stall or a rest the run had ended already)
+        reason = (f"diverged at t = {full.t[diverged]:.6g} s (s = {rec.s[-1]:.6g}): the "
+                  "simulated state or torque command became NaN or infinite - the loop is "
+                  f"unstable at its step dt = {cfg.dt:g} s; a shorter dt or smaller gains")
     elif arrived[-1]:
         reason = (f"time limit {rec.t[-1]:.6g} s reached with the reference at the end and "
                   f"the robot {gap[-1]:.3g} from f(sf) (tolerance {END_TOLERANCE_Q:g})")
@@ -167,6 +201,7 @@ def run_metrics(cfg: LoopConfig, rec: RunRecord) -> dict:
         "saturation_fraction": float(np.sum(dt * sat) / max(np.sum(dt), 1e-300)),
         "min_gamma": float(rec.gamma[:steps].min()),
         "end_reason": reason,
+        "diverged": reason.startswith("diverged"),
         "end_index": k_end,
         "s_of_max_path_error": float(rec.s[int(np.argmax(pe))]),
     }

@@ -21,6 +21,7 @@ from .closed_loop import RunRecord, compiled_step, disturbance_inputs, rollout
 from .loop_config import LoopConfig, initial_state
 from .metrics import run_ended, run_metrics
 from .scenario import Scenario, adaptation_of, build, load_scenario
+from .stability import check_stability
 from .twin import reference_run
 
 #: Length of one rolled-out chunk (s of simulated time).
@@ -103,12 +104,15 @@ def run_config(cfg: LoopConfig, duration: float, seed: int = 0, hold: float = 0.
     run has ended, and returns the config and the state to go on from (Algorithm 3
     estimates and re-plans there; the step's structure must stay the same).  ``twin``:
     the plain-Python step (:func:`timescale.simulation.twin.reference_run`) instead of the
-    generated C."""
+    generated C.  A loop whose linearised tracking error grows at its step is refused
+    (:func:`timescale.simulation.stability.check_stability`); one that diverges anyway ends
+    there, as "diverged" (:func:`timescale.simulation.metrics.diverged_index`)."""
     for what, value in (("duration", duration), ("hold", hold)):
         if not (isinstance(value, (int, float)) and math.isfinite(value)
                 and (value > 0 or (what == "hold" and value == 0))):
             raise TimescaleError(f"{what} {value!r}: expected a finite time "
                                  f"{'>= 0' if what == 'hold' else '> 0'} (s)")
+    check_stability(cfg)   # a loop whose tracking error grows at its step: refused
     total = int(math.ceil(duration / cfg.dt - 1e-9))
     chunk = max(1, int(round(chunk_seconds / cfg.dt)))
     w_all = disturbance_inputs(cfg, total, seed)
