@@ -57,13 +57,13 @@ def test_a_new_plan_compiles_nothing(ur5_plan):
     """Executing a plan of a new path (same robot, plant, controller and loop) loads the
     step compiled for the first: the path and profile are its data."""
     robot = ur5_plan.constraints.dynamics.robot
-    first = execute(ur5_plan, robot, algorithm="alg2")
+    first = execute(ur5_plan, robot, algorithm="alg2", kp=2500, kv=100)
     assert first.metrics["reached_end"]
     waypoints = load_path("ur5-demo").waypoints.copy()
     waypoints[2] += 0.1                                   # another path through the middle
     other = plan(robot, spline_path(waypoints, name="ur5-other"))
     before = stats["compiled"]
-    second = execute(other, robot, algorithm="alg2")
+    second = execute(other, robot, algorithm="alg2", kp=2500, kv=100)
     assert stats["compiled"] == before
     m = second.metrics
     assert m["reached_end"] and m["end_error"] <= 1e-3

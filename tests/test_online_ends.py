@@ -135,7 +135,7 @@ def test_hold_records_the_robot_settling():
     """``execute(..., hold=H)``: the record goes on H seconds after the run ended, so a
     user sees the rest the metrics do not (the run ends within 1e-3 of the end point)."""
     robot, path, p, _ = _planned("ur5")
-    run = execute(p, robot, algorithm="alg1", hold=1.0)
+    run = execute(p, robot, algorithm="alg1", kp=2500, kv=100, hold=1.0)
     end = run.metrics["traversal_time"]
     assert run.record.t[-1] == pytest.approx(end + 1.0, abs=2e-3)
     assert np.abs(run.record.q[-1] - path(path.sf)[0]).max() <= 1e-6

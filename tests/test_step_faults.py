@@ -359,3 +359,38 @@ def test_the_header_says_what_each_status_means_and_that_tau_is_unclipped(tmp_pa
     assert "#define TS_JUMP_FACTOR 2.0" in header and "#define TS_VELOCITY_BOUNDS {" in header
     assert "joint 1 the plan's peak; joint 2 the plan's peak" in header   # lab2: no limits
     assert "(V)" in header and "(V/s, per joint" in header                # lab2's units
+
+
+# -- the gains have no default ------------------------------------------------------
+def test_export_c_without_gains_is_a_clean_error(tmp_path):
+    """export-c's --kp 2500 --kv 100 were the UR5's whatever the robot (on lab2, in nominal
+    execution at 1 ms on the exact model, they commanded 96x its torque limits; lab2's own
+    81, 18: 1.1x); now they are required: without either, exit 2 with one line naming the
+    missing flag and the scenarios' gains as a hint, and no file written."""
+    from timescale import load_path, plan
+
+    plan(load_robot("lab2"), load_path("paper-ellipse")).trajectory.save(tmp_path / "p.npz")
+    base = [sys.executable, "-m", "timescale", "export-c", str(tmp_path / "p.npz"), "--out",
+            str(tmp_path / "out")]
+    for flags, missing in (([], "--kp and --kv"), (["--kp", "81"], "--kv"),
+                           (["--kv", "18"], "--kp")):
+        res = subprocess.run(base + flags, capture_output=True, text=True, timeout=600)
+        assert res.returncode == 2, res.stdout + res.stderr
+        lines = res.stderr.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith(f"error: {missing} not given"), lines
+        assert "hint: " in lines[0] and "kp 81, kv 18 on lab2" in lines[0]
+        assert not (tmp_path / "out").exists()
+    res = subprocess.run(base + ["--kp", "81", "--kv", "18"], capture_output=True, text=True,
+                         timeout=600)
+    assert res.returncode == 0 and (tmp_path / "out" / "timescale_online.c").exists()
+
+
+def test_execute_without_gains_is_a_clean_error():
+    from timescale import load_path, plan
+    from timescale.simulation.run import execute
+
+    robot = load_robot("lab2")
+    p = plan(robot, load_path("paper-ellipse"))
+    with pytest.raises(TimescaleError, match="kp and kv not given") as err:
+        execute(p, robot)
+    assert "kp 81, kv 18 on lab2" in err.value.hint

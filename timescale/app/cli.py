@@ -243,9 +243,9 @@ def _cmd_export_c(args: argparse.Namespace) -> int:
     from ..online.controllers import Gains
     from ..online.scaling import SecondaryLoop
 
-    def numbers(text: str, what: str) -> list[float]:
+    def numbers(text: str | None, what: str) -> list[float] | None:
         try:
-            return [float(v) for v in text.split(",")]
+            return None if text is None else [float(v) for v in text.split(",")]
         except ValueError:
             raise TimescaleError(f"--{what} {text!r}: expected numbers separated by "
                                  "commas") from None
@@ -253,8 +253,8 @@ def _cmd_export_c(args: argparse.Namespace) -> int:
     adaptive = args.algorithm == "alg3"
     loop = SecondaryLoop("alg2" if adaptive else args.algorithm, args.alpha, args.beta, args.k,
                          args.a, args.conflict)
-    cfg = config_from_file(args.plan, args.controller, lambda n: Gains.of(kp, kv, n), loop,
-                           args.dt)
+    cfg = config_from_file(args.plan, args.controller,   # (the plan is read first)
+                           lambda n: Gains.required(kp, kv, n, ("--kp", "--kv")), loop, args.dt)
     keys = {"payload_max": args.payload_max, "payload_radius": args.payload_radius,
             "scales": args.scales, "friction": args.friction, "noise_std": args.noise_std,
             "headroom": args.headroom}

@@ -166,10 +166,11 @@ def _parser() -> argparse.ArgumentParser:
     ex.add_argument("--out", required=True, metavar="DIR", help="folder for the two files")
     ex.add_argument("--controller", choices=["computed-torque", "feedforward-pd"],
                     default="computed-torque")
-    ex.add_argument("--kp", default="2500", metavar="KP[,..]",
-                    help="proportional gain(s), one or one per joint (default 2500)")
-    ex.add_argument("--kv", default="100", metavar="KV[,..]",
-                    help="derivative gain(s) (default 100)")
+    ex.add_argument("--kp", metavar="KP[,..]",
+                    help="proportional gain(s), one or one per joint; required: no default "
+                         "suits every robot (lab2's scenarios use 81, the ur5's 2500)")
+    ex.add_argument("--kv", metavar="KV[,..]",
+                    help="derivative gain(s), required (lab2's scenarios: 18, the ur5's 100)")
     ex.add_argument("--algorithm", choices=["nominal", "alg1", "alg2", "alg3"], default="alg2",
                     help="alg3: Algorithm 2 with the controller's model as data, which "
                          "ts_set_model replaces, and Algorithm 3's estimator and re-planner "

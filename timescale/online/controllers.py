@@ -30,6 +30,15 @@ from ..robot.model import Robot
 CONTROLLERS = ("computed-torque", "feedforward-pd")
 
 
+#: The hint when gains are not given: there is no default, since gains that suit one robot
+#: and sample period command another past its limits (the UR5's kp 2500, kv 100, once
+#: export-c's default for every robot, commanded lab2 96x its torque limits in nominal
+#: execution at 1 ms on the exact model; lab2's own 81, 18: 1.1x).
+GAINS_HINT = ("computed torque's kp = w^2, kv = 2 w (1/s^2, 1/s) put the tracking error's "
+              "poles at -w, with w well below 1/dt; the shipped scenarios use kp 81, kv 18 on "
+              "lab2 (paper-fig5) and kp 2500, kv 100 on the ur5 (ur5-payload)")
+
+
 @dataclass(frozen=True)
 class Gains:
     """Diagonal PD gains, one per joint: ``kp`` (1/s^2) and ``kv`` (1/s) for computed
@@ -53,6 +62,18 @@ class Gains:
                                      + why)
             out.append(arr)
         return cls(*out)
+
+    @classmethod
+    def required(cls, kp, kv, n: int, names: tuple[str, str] = ("kp", "kv")) -> Gains:
+        """:meth:`of`, refusing a gain not given (None): gains have no default
+        (:data:`GAINS_HINT`).  ``names``: what the caller calls them (``--kp``, ...)."""
+        missing = [name for name, v in zip(names, (kp, kv)) if v is None]
+        if missing:
+            raise TimescaleError(f"{' and '.join(missing)} not given: the primary controller's "
+                                 "gains have no default (gains that suit one robot and sample "
+                                 "period command another past its torque limits)",
+                                 hint=GAINS_HINT)
+        return cls.of(kp, kv, n)
 
 
 @dataclass(frozen=True)

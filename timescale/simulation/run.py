@@ -175,8 +175,8 @@ def simulate(scenario: Scenario | str | Path, algorithm: str | None = None) -> S
     return SimulationResult(scenario.name, cfg, plan, record, metrics, log)
 
 
-def execute(plan: Plan, plant, *, algorithm: str = "alg2", kp: float = 2500.0,
-            kv: float = 100.0, controller: str = "computed-torque", alpha: float = 20.0,
+def execute(plan: Plan, plant, *, algorithm: str = "alg2", kp=None, kv=None,
+            controller: str = "computed-torque", alpha: float = 20.0,
             beta: float = 1.0, k: float = 4.0, a: float = 0.05, dt: float = 1e-3,
             duration: float | None = None, conflict: str = "pareto",
             hold: float = 0.0, parametric_plant: bool = False) -> SimulationResult:
@@ -186,7 +186,9 @@ def execute(plan: Plan, plant, *, algorithm: str = "alg2", kp: float = 2500.0,
         plan: the nominal plan (its robot is the controller's model).
         plant: the true robot, e.g. ``robot.with_payload(2.0)``.
         algorithm: ``"nominal"``, ``"alg1"`` or ``"alg2"``; ``alpha, beta, k, a`` its constants.
-        kp, kv: computed-torque gains (1/s^2, 1/s), or torque gains for feedforward-PD.
+        kp, kv: computed-torque gains (1/s^2, 1/s), or torque gains for feedforward-PD;
+            one or one per joint, required (no default suits every robot:
+            :data:`~timescale.online.controllers.GAINS_HINT`).
         duration: time limit (default: three times the plan's traversal time).
         conflict: the ``s''`` where the on-line bounds conflict, ``"pareto"`` or the
             paper's ``"paper"`` (:mod:`timescale.online.scaling`).
@@ -199,7 +201,7 @@ def execute(plan: Plan, plant, *, algorithm: str = "alg2", kp: float = 2500.0,
     from ..online.scaling import SecondaryLoop
 
     dyn = plan.constraints.dynamics
-    cfg = LoopConfig.from_plan(plan, plant, controller, Gains.of(kp, kv, dyn.robot.n),
+    cfg = LoopConfig.from_plan(plan, plant, controller, Gains.required(kp, kv, dyn.robot.n),
                                SecondaryLoop(algorithm, alpha, beta, k, a, conflict), dt=dt,
                                name=f"{dyn.robot.name}_{algorithm}",
                                parametric_plant=parametric_plant)
