@@ -70,11 +70,10 @@ def _rk4_polynomial(m: np.ndarray) -> np.ndarray:
     return out
 
 
-def error_maps(cfg: LoopConfig, dt: float | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """The linearised tracking-error map over one step (module docstring) at the
-    :data:`STABILITY_POINTS` path points, for every plant the loop meets: ``(s, maps)``,
-    ``s`` (P,), ``maps`` (K, P, m, m) with ``m = 2n`` (``4n`` with a delay)."""
-    h = cfg.dt if dt is None else float(dt)
+def linearisation(cfg: LoopConfig) -> tuple[np.ndarray, np.ndarray, list]:
+    """What the error maps are made of, at the :data:`STABILITY_POINTS` path points:
+    ``(s, F, plants)`` with ``s`` (P,), the controller's feedback ``u = -F (e, e')`` (P, n,
+    2n) and per plant the inverse of its inertia and its friction over it (P, n, n) each."""
     n = cfg.n
     s = np.linspace(cfg.path.s0, cfg.path.sf, STABILITY_POINTS)
     qs = np.asarray(cfg.path(s)[0], float).reshape(s.size, n)
@@ -89,26 +88,39 @@ def error_maps(cfg: LoopConfig, dt: float | None = None) -> tuple[np.ndarray, np
         f_e, f_v = h_m @ kp, h_m @ kv - np.diag(d_m)
     else:
         f_e, f_v = np.broadcast_to(kp, h_m.shape), np.broadcast_to(kv, h_m.shape)
-    eye, zero = np.broadcast_to(np.eye(n), h_m.shape), np.zeros(h_m.shape)
-    feedback = np.concatenate([f_e, f_v], axis=2)                     # u = -F x
-    maps = []
+    plants = []
     for plant in _plants(cfg):
         inv = np.linalg.inv(_inertia(plant, plant.tree.inertial_parameters(), plant.damping,
                                      qs))
-        d_p = inv @ np.diag(plant.damping)
+        plants.append((inv, inv @ np.diag(plant.damping)))
+    return s, np.concatenate([f_e, f_v], axis=2), plants
+
+
+def error_maps(cfg: LoopConfig, dt: float | None = None, lin=None) -> tuple[np.ndarray,
+                                                                             np.ndarray]:
+    """The linearised tracking-error map over one step (module docstring) at the
+    :data:`STABILITY_POINTS` path points, for every plant the loop meets: ``(s, maps)``,
+    ``s`` (P,), ``maps`` (K, P, m, m) with ``m = 2n`` (``4n`` with a delay).  ``lin``:
+    :func:`linearisation` of ``cfg`` (computed if not given)."""
+    h = cfg.dt if dt is None else float(dt)
+    n = cfg.n
+    s, feedback, plants = linearisation(cfg) if lin is None else lin
+    f_e, f_v = feedback[..., :n], feedback[..., n:]
+    eye, zero = np.broadcast_to(np.eye(n), f_e.shape), np.zeros(f_e.shape)
+    eye2 = np.broadcast_to(np.eye(2 * n), (s.size, 2 * n, 2 * n))
+    maps = []
+    for inv, d_p in plants:
         if cfg.mode == "continuous":
             a = np.block([[zero, eye], [-inv @ f_e, -inv @ f_v - d_p]])
             maps.append(_rk4_polynomial(h * a))
             continue
-        a_p = np.block([[zero, eye], [zero, -d_p]])
-        b = np.concatenate([zero, inv], axis=1)                       # (P, 2n, n)
         step = h / cfg.substeps
-        m = step * a_p
+        m = step * np.block([[zero, eye], [zero, -d_p]])
         one = _rk4_polynomial(m)
         # the held input's part of one RK4 step: step (I + m/2 + m^2/6 + m^3/24) B
-        eye2 = np.broadcast_to(np.eye(2 * n), m.shape)
-        gain = step * (eye2 + m / 2 + m @ m / 6 + m @ m @ m / 24) @ b
-        phi, gamma = eye2.copy(), np.zeros(b.shape)
+        gain = step * (eye2 + m / 2 + m @ m / 6 + m @ m @ m / 24) @ np.concatenate(
+            [zero, inv], axis=1)
+        phi, gamma = eye2.copy(), np.zeros(gain.shape)
         for _ in range(cfg.substeps):
             phi, gamma = one @ phi, one @ gamma + gain
         if cfg.delay:
@@ -118,9 +130,9 @@ def error_maps(cfg: LoopConfig, dt: float | None = None) -> tuple[np.ndarray, np
     return s, np.array(maps)
 
 
-def spectral_radius(cfg: LoopConfig, dt: float | None = None) -> tuple[float, float]:
+def spectral_radius(cfg: LoopConfig, dt: float | None = None, lin=None) -> tuple[float, float]:
     """The largest spectral radius of :func:`error_maps` over the path, and the ``s`` where."""
-    s, maps = error_maps(cfg, dt)
+    s, maps = error_maps(cfg, dt, lin)
     rho = np.abs(np.linalg.eigvals(maps)).max(axis=-1).max(axis=0)   # (P,)
     k = int(np.argmax(rho))
     return float(rho[k]), float(s[k])
@@ -130,8 +142,10 @@ def largest_stable_step(cfg: LoopConfig) -> float | None:
     """The longest step (s) up to ``cfg.dt`` at which :func:`spectral_radius` is at most 1
     (bisection to 1 %), or None when the loop is unstable at any step (its continuous
     error dynamics are: a negative damping)."""
+    lin = linearisation(cfg)
+
     def stable(h: float) -> bool:
-        return spectral_radius(cfg, h)[0] <= 1 + STABILITY_SLACK
+        return spectral_radius(cfg, h, lin)[0] <= 1 + STABILITY_SLACK
 
     hi = cfg.dt
     if stable(hi):
