@@ -21,6 +21,7 @@ from .closed_loop import RunRecord, compiled_step, disturbance_inputs, rollout
 from .loop_config import LoopConfig, initial_state
 from .metrics import run_ended, run_metrics
 from .scenario import Scenario, adaptation_of, build, load_scenario
+from .stability import check_stability
 from .twin import reference_run
 
 #: Length of one rolled-out chunk (s of simulated time).
@@ -103,12 +104,15 @@ def run_config(cfg: LoopConfig, duration: float, seed: int = 0, hold: float = 0.
     run has ended, and returns the config and the state to go on from (Algorithm 3
     estimates and re-plans there; the step's structure must stay the same).  ``twin``:
     the plain-Python step (:func:`timescale.simulation.twin.reference_run`) instead of the
-    generated C."""
+    generated C.  A loop whose linearised tracking error grows at its step is refused
+    (:func:`timescale.simulation.stability.check_stability`); one that diverges anyway ends
+    there, as "diverged" (:func:`timescale.simulation.metrics.diverged_index`)."""
     for what, value in (("duration", duration), ("hold", hold)):
         if not (isinstance(value, (int, float)) and math.isfinite(value)
                 and (value > 0 or (what == "hold" and value == 0))):
             raise TimescaleError(f"{what} {value!r}: expected a finite time "
                                  f"{'>= 0' if what == 'hold' else '> 0'} (s)")
+    check_stability(cfg)   # a loop whose tracking error grows at its step: refused
     total = int(math.ceil(duration / cfg.dt - 1e-9))
     chunk = max(1, int(round(chunk_seconds / cfg.dt)))
     w_all = disturbance_inputs(cfg, total, seed)
@@ -171,8 +175,8 @@ def simulate(scenario: Scenario | str | Path, algorithm: str | None = None) -> S
     return SimulationResult(scenario.name, cfg, plan, record, metrics, log)
 
 
-def execute(plan: Plan, plant, *, algorithm: str = "alg2", kp: float = 2500.0,
-            kv: float = 100.0, controller: str = "computed-torque", alpha: float = 20.0,
+def execute(plan: Plan, plant, *, algorithm: str = "alg2", kp=None, kv=None,
+            controller: str = "computed-torque", alpha: float = 20.0,
             beta: float = 1.0, k: float = 4.0, a: float = 0.05, dt: float = 1e-3,
             duration: float | None = None, conflict: str = "pareto",
             hold: float = 0.0, parametric_plant: bool = False) -> SimulationResult:
@@ -182,7 +186,9 @@ def execute(plan: Plan, plant, *, algorithm: str = "alg2", kp: float = 2500.0,
         plan: the nominal plan (its robot is the controller's model).
         plant: the true robot, e.g. ``robot.with_payload(2.0)``.
         algorithm: ``"nominal"``, ``"alg1"`` or ``"alg2"``; ``alpha, beta, k, a`` its constants.
-        kp, kv: computed-torque gains (1/s^2, 1/s), or torque gains for feedforward-PD.
+        kp, kv: computed-torque gains (1/s^2, 1/s), or torque gains for feedforward-PD;
+            one or one per joint, required (no default suits every robot:
+            :data:`~timescale.online.controllers.GAINS_HINT`).
         duration: time limit (default: three times the plan's traversal time).
         conflict: the ``s''`` where the on-line bounds conflict, ``"pareto"`` or the
             paper's ``"paper"`` (:mod:`timescale.online.scaling`).
@@ -195,7 +201,7 @@ def execute(plan: Plan, plant, *, algorithm: str = "alg2", kp: float = 2500.0,
     from ..online.scaling import SecondaryLoop
 
     dyn = plan.constraints.dynamics
-    cfg = LoopConfig.from_plan(plan, plant, controller, Gains.of(kp, kv, dyn.robot.n),
+    cfg = LoopConfig.from_plan(plan, plant, controller, Gains.required(kp, kv, dyn.robot.n),
                                SecondaryLoop(algorithm, alpha, beta, k, a, conflict), dt=dt,
                                name=f"{dyn.robot.name}_{algorithm}",
                                parametric_plant=parametric_plant)
