@@ -38,9 +38,13 @@ EXAMPLES = {"lab2": "paper-ellipse", "ur5": "ur5-demo", "panda": "panda-demo"}
 
 def _cli(*argv: str) -> tuple[int, str]:
     """``timescale ARGV`` in this process: its exit status and what it wrote to stderr."""
+    argv = list(argv)
+    if argv[0] == "export-c":   # the gains have no default: small ones, stable at 1 ms
+        argv += [*(("--kp", "81") if "--kp" not in argv else ()),
+                 *(("--kv", "18") if "--kv" not in argv else ())]
     err = io.StringIO()
     with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
-        status = main(list(argv))
+        status = main(argv)
     return status, err.getvalue()
 
 
@@ -280,14 +284,9 @@ def test_the_exported_controller_follows_the_plan_to_its_end(robot, plans, tmp_p
     at the path's end; the torques hold their limits wherever the bounds do not conflict.
     The exported profile is also one that the C's own check (ts_set_profile) accepts.
     The panda plan could not be exported at all before (its URDF was loaded with the
-    fingers unlocked: 'torque limit has shape (7,), expected one value or 9 values').
-
-    Measured (lab2, ur5, panda): arrival 2.0 % early, 0.8 % early, 0.1 % late (the sampled
-    reference advances by explicit Euler over each sample); s(t) within 1.3, 0.7, 0.8 % of
-    the path; the joints within 0.3, 0.4, 0.6 % of their range; at rest to 6e-6, 1e-12,
-    1e-12; torques over their limits only in conflicts (3.6 %, 1.0 %, 0 % of the samples),
-    within 1.3 % (lab2) of the path's length of a singular point."""
-    dt, gains = 0.001, (["--kp", "81", "--kv", "18"] if robot == "lab2" else [])
+    fingers unlocked: 'torque limit has shape (7,), expected one value or 9 values')."""
+    dt, gains = 0.001, (["--kp", "81", "--kv", "18"] if robot == "lab2" else
+                        ["--kp", "2500", "--kv", "100"])
     out = tmp_path / "out"
     status, err = _cli("export-c", str(plans(robot)), "--out", str(out), "--dt", str(dt),
                        *gains)

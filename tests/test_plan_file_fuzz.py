@@ -52,9 +52,13 @@ NOT_JSON_OBJECTS = ["[1, 2]", "5", "\"plan\"", "null", "true", "{", "", "NaN",
 
 
 def _cli(*argv: str) -> tuple[int, str]:
+    argv = list(argv)
+    if argv[0] == "export-c":   # the gains have no default: small ones, stable at 1 ms
+        argv += [*(("--kp", "81") if "--kp" not in argv else ()),
+                 *(("--kv", "18") if "--kv" not in argv else ())]
     err = io.StringIO()
     with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
-        status = main(list(argv))
+        status = main(argv)
     return status, err.getvalue()
 
 
