@@ -18,11 +18,38 @@ def run(*args, check=False):
     return res
 
 
+#: every subcommand, written out here (not read from the parser): the parser must have
+#: exactly these, ``timescale --help`` must list each with its one-line help, and
+#: README.md's command table must name each
+COMMANDS = ("paper", "plan", "simulate", "robots", "project", "export-c", "sweep")
+
+
 def test_help_names_every_command():
+    from timescale.app.parser import _parser
+
+    parser = _parser()
+    subcommands = parser._subparsers._group_actions[0].choices
+    assert sorted(subcommands) == sorted(COMMANDS)
     out = run("--help", check=True).stdout
-    for cmd in ("robots", "plan", "project"):
-        assert cmd in out
-    assert "example" in run("plan", "--help", check=True).stdout
+    listed = {line.split()[0] for line in out.splitlines()
+              if line.startswith("    ") and len(line.split()) > 1}
+    assert set(COMMANDS) <= listed, (set(COMMANDS) - listed, out)
+    for cmd in COMMANDS:
+        res = run(cmd, "--help", check=True)
+        assert res.stdout.startswith(f"usage: timescale {cmd} "), (cmd, res.stdout[:80])
+        assert "example" in res.stdout, cmd
+
+
+def test_readme_table_names_every_command():
+    """The README's table of commands (its first column) is COMMANDS, in full."""
+    import re
+    from pathlib import Path
+
+    readme = Path(__file__).resolve().parents[1] / "README.md"
+    if not readme.is_file():
+        pytest.skip("README.md is not beside the tests (an installed copy of the tests)")
+    rows = re.findall(r"^\| `timescale ([a-z-]+)[ `]", readme.read_text(), flags=re.M)
+    assert sorted(rows) == sorted(COMMANDS), rows
 
 
 def test_plan_json_and_outputs(tmp_path):
@@ -35,7 +62,9 @@ def test_plan_json_and_outputs(tmp_path):
         assert key in report
     assert report["method"] == "phase-plane" and report["max_torque_ratio"] <= 1 + 1e-6
     assert {"s", "sdot", "kind"} <= set(report["switch_points"][0])
-    assert csv.read_text().startswith("t,s,sdot,sddot,q1,q2,qd1,qd2,qdd1,qdd2,tau1,tau2\n")
+    assert csv.read_text().startswith("t,s,sdot,sddot,q[joint1],q[joint2],qd[joint1],"
+                                      "qd[joint2],qdd[joint1],qdd[joint2],tau[joint1],"
+                                      "tau[joint2]\n")
     assert png.stat().st_size > 10_000
 
 
@@ -128,7 +157,8 @@ def test_simulate_json_keys_exact(tmp_path):
     assert list(report) == ["reached_end", "end_reason", "traversal_time",
                             "reference_arrival_time", "plan_traversal_time", "end_error",
                             "max_path_error", "rms_path_error", "max_tracking_error",
-                            "saturation_fraction", "min_gamma"]
+                            "saturation_fraction", "min_gamma", "files"]
+    assert report["files"] == [str(out)]  # the files it wrote (none of them stdout)
     assert report["reached_end"] is True and report["end_reason"] == "reached the end"
     assert report["end_error"] <= 1e-3 and out.stat().st_size > 1000
     # the traces by name, with units; the final state is where the metrics say
