@@ -12,7 +12,7 @@ free or given end speeds (a natural spline, where ``f' != 0`` at the ends; speed
   joint limits between its waypoints; no NaN anywhere;
 * every refusal is justified by :func:`independent_verdict`, a check that shares nothing
   with the planner but the path ``f(s)``: Pinocchio's ``rnea`` and
-  ``computeGeneralizedGravity`` on ``f(s)`` at 2001 points, the URDF limits, and the
+  ``computeGeneralizedGravity`` on ``f(s)`` at 1001 points, the URDF limits, and the
   discrete controllable sets of the end speeds.  A refusal is justified when that check
   finds no motion even with every limit :data:`JUSTIFY_TIGHTER` of what the planner
   had (at rest no ``s''`` holds gravity within the torque limits somewhere on the path;
@@ -76,15 +76,15 @@ REGRESSIONS = Path(__file__).parent / "data" / "planner_regressions.json"
 DENSE = 1 + 1e-6
 #: a refusal is justified when the independent check finds no motion with every limit
 #: (torque, velocity, acceleration) scaled by this: 2 % covers the two discretisations
-#: (the planner's 100 or 1000 cells, the check's 2000 cells of 500 speeds each)
+#: (the planner's 100 or 1000 cells, the check's 1000 cells, each end of its sets to 1e-6)
 JUSTIFY_TIGHTER = 0.98
 #: a planned case must be feasible for the independent check with the limits x this
 AGREE_LOOSER = 1.02
 #: the largest fraction of a run's examples that may be refused (the ci profile refuses
-#: 3 of its 18, the long one about a fifth; a planner that refuses more than this leaves
+#: none of its 18, 100 random examples 23; a planner that refuses more than this leaves
 #: the properties checked on too few plans)
 MAX_REFUSED_FRACTION = 0.4
-#: the independent check's grid: cells along the path, speeds per cell
+#: the independent check's grid: cells along the path, speeds per cell (then refined)
 CHECK_CELLS, CHECK_SPEEDS = 1000, 64
 
 
@@ -195,8 +195,9 @@ def independent_verdict(robot, path, limits: Limits, factor: float = 1.0) -> str
     why not - without the planner: Pinocchio's dynamics on ``f(s)``
     (:func:`_pinocchio_rows`), the admissible speed at each point by bisection, and the
     end speeds through the discrete controllable sets (``s''`` constant over each of
-    CHECK_CELLS cells, ``x = s'^2`` stepping by ``2 h s''``, CHECK_SPEEDS speeds per
-    cell and more where the next cell's set lands)."""
+    CHECK_CELLS cells, ``x = s'^2`` stepping by ``2 h s''``; each point's set from
+    CHECK_SPEEDS speeds and as many where the next point's set lands, its ends refined
+    by :func:`_edge`)."""
     s, rows, hi, eps, cap, g = _pinocchio_rows(robot, path, limits, factor)
     held = _sddot_range(rows, hi, eps, np.zeros(s.size))[2]
     if not held.all():
