@@ -1,7 +1,8 @@
 """Figures (matplotlib, imported only when a plot is made).
 
 * :func:`plot_plan` - the paper's Figure 3: left, the ``s``-``s'`` diagram with
-  the admissible-region boundary (MVC), the switch points and the profile;
+  the admissible-region boundary, each kind of limit's own curve (torque MVC, joint
+  velocity, acceleration, tool speed), the switch points and the profile;
   right, the joint torques along ``s`` with their limits.
 * :func:`plot_run` - the paper's panels of a closed-loop run.
 * :func:`plot_adaptation` - Algorithm 2 against Algorithm 3 on one plant: the phase
@@ -47,26 +48,68 @@ def _path_error_axis(ax, t: np.ndarray, error: np.ndarray, unit: str, **kw) -> n
     return error
 
 
+#: the legend of each kind of limit's curve in the phase plane (a kind of your own: its
+#: ``kind``)
+LIMIT_LABELS = {"torque": "torque limits (MVC)", "velocity": "joint velocity limits",
+                "acceleration": "joint acceleration limits", "tool speed": "tool speed limit"}
+
+
+def limit_curves(plan: Any, s: np.ndarray) -> list[tuple[str, np.ndarray]]:
+    """Per kind of limit of ``plan`` (torques, joint velocities, accelerations, a tool
+    speed, ...), the highest path speed ``s'`` (1/s) it admits on its own at ``s`` (N,):
+    for a kind of rows, the maximum velocity curve of its rows alone; for a bound on the
+    speed, ``min_k v_k / |w_k(s)|``.  NaN where even ``s' = 0`` is not admissible, inf
+    where the kind does not bound ``s'``.  Returns ``(legend label, s')`` pairs."""
+    from ..planning.constraints import ConstraintRows
+    from ..planning.phase_sweeps import max_velocity_curve
+
+    cons = plan.constraints
+    sample = cons.dynamics.sample(s)
+    eps, row = cons.zero_inertia_eps, 0
+    curves = []
+    for kind in cons.kinds:
+        if kind.form == "rows":
+            b = kind.rows(sample)
+            k = b.A.shape[1]
+            rows = ConstraintRows(s, b.A, b.B, b.C, b.D, b.lo, b.hi, np.full(s.size, np.inf))
+            x = max_velocity_curve(rows, eps[row:row + k])
+            row += k
+        else:
+            b = kind.speeds(sample)
+            if b is None:
+                continue
+            with np.errstate(divide="ignore"):
+                x = np.where(b.g > 0, b.v**2 / np.where(b.g > 0, b.g, 1.0), np.inf).min(axis=1)
+        curves.append((LIMIT_LABELS.get(kind.kind, f"{kind.kind} limits"),
+                       np.where(x >= 0, np.sqrt(np.maximum(x, 0.0)), np.nan)))
+    return curves
+
+
 def plot_plan(plan: Any, file: str | Path | None = None, title: str | None = None):
     """Figure 3 for a :class:`~timescale.planning.planner.Plan`; saved to ``file`` if given.
 
-    Returns the matplotlib figure.
+    Left, the phase plane: the admissible region's boundary (every limit at once, the
+    planner's MVC), each kind of limit's own curve (:func:`limit_curves`: torques,
+    joint velocities, accelerations, a tool speed), the profile and its switch points;
+    right, the torques over their limits.  Returns the matplotlib figure.
     """
     plt = _pyplot()
     prof = plan.profile
     dyn = plan.constraints.dynamics
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.8))
     if prof.mvc_s is not None:
-        ax1.plot(prof.mvc_s, np.sqrt(np.maximum(prof.mvc_x, 0)), color="0.45", lw=1.2,
-                 label="admissible-region boundary (MVC)")
+        ax1.plot(prof.mvc_s, np.sqrt(np.maximum(prof.mvc_x, 0)), color="0.8", lw=4.0,
+                 label="admissible-region boundary (all limits)", zorder=1)
     s = np.linspace(prof.s0, prof.sf, 2000)
+    for i, (label, curve) in enumerate(limit_curves(plan, s)):
+        ax1.plot(s, curve, color=f"C{i + 1}", lw=1.0, ls="--", label=label, zorder=2)
     sd = prof.sdot(s)
-    ax1.plot(s, sd, color="C0", lw=1.8, label=f"{plan.method} profile")
+    ax1.plot(s, sd, color="C0", lw=1.8, label=f"{plan.method} profile", zorder=3)
     for p in prof.switch_points:
-        ax1.plot(p.s, p.sdot, "o", color="C3", ms=5)
+        ax1.plot(p.s, p.sdot, "o", color="k", ms=4, zorder=4)
     if prof.switch_points:
-        ax1.plot([], [], "o", color="C3", ms=5, label="switch points")
-    top = np.nanmax(sd) * 1.15 if np.isfinite(np.nanmax(sd)) else 1.0
+        ax1.plot([], [], "o", color="k", ms=4, label="switch points")
+    top = np.nanmax(sd) * 1.5 if np.isfinite(np.nanmax(sd)) else 1.0  # the curves near it
     ax1.set_ylim(0, top)
     ax1.set_xlim(prof.s0, prof.sf)
     ax1.set_xlabel("s  [path parameter, 1]")
