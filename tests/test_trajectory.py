@@ -111,8 +111,8 @@ def test_csv_rows_every_dt(lab2_plan, tmp_path):
     file = tmp_path / "plan.csv"
     lab2_plan.trajectory.save(file, dt=0.01)
     header = file.read_text().splitlines()[0].split(",")
-    assert header == ["t", "s", "sdot", "sddot", "q1", "q2", "qd1", "qd2", "qdd1", "qdd2",
-                      "tau1", "tau2"]
+    assert header == ["t", "s", "sdot", "sddot"] + [f"{p}[joint{i}]" for p in
+                                                    ("q", "qd", "qdd", "tau") for i in (1, 2)]
     data = np.loadtxt(file, delimiter=",", skiprows=1)
     np.testing.assert_allclose(np.diff(data[:-1, 0]), 0.01, atol=1e-9)
     assert data[-1, 0] == pytest.approx(lab2_plan.traversal_time, abs=1e-9)

@@ -10,34 +10,11 @@ failed (:mod:`timescale.errors`).
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from collections.abc import Sequence
 
 from .parser import _parser
-
-
-def _write_json(obj, target: str) -> None:
-    from ..errors import TimescaleError
-
-    text = json.dumps(obj, indent=2)
-    if target == "-":
-        print(text)
-        return
-    try:
-        with open(target, "w") as fh:
-            fh.write(text + "\n")
-    except OSError as exc:
-        raise TimescaleError(f"--json {target!r}: cannot write: {exc.strerror}") from exc
-
-
-def _report(args: argparse.Namespace, summary: dict, lines: list[str]) -> int:
-    """Write ``--json`` if asked; print the human-readable lines unless JSON goes to stdout."""
-    if args.json:
-        _write_json(summary, args.json)
-    if args.json != "-":
-        print("\n".join(lines))
-    return 0
+from .tables import _report, _write_json, project_lines, simulate_lines
 
 
 def _cmd_robots(args: argparse.Namespace) -> int:
@@ -73,8 +50,11 @@ def _cmd_project(args: argparse.Namespace) -> int:
     sample = proj.sample(path.grid(args.grid))
     n = robot.n
     if args.out:
-        cols = ["s"] + [f"{name}{i + 1}" for name in ("q", "dq", "ddq", "a1_", "a2_", "a3_", "a4_")
-                        for i in range(n)]
+        from ..planning.trajectory import csv_header_name
+
+        joints = [csv_header_name(j) for j in robot.joint_names]
+        cols = ["s"] + [f"{name}[{j}]" for name in ("q", "dq", "ddq", "a1", "a2", "a3", "a4")
+                        for j in joints]
         data = np.column_stack([sample.s, sample.q, sample.dq, sample.ddq, sample.a1,
                                 sample.a2, sample.a3, sample.a4])
         try:
@@ -84,21 +64,14 @@ def _cmd_project(args: argparse.Namespace) -> int:
     summary = {
         "robot": robot.name, "path": path.name, "dof": n, "grid": args.grid,
         "s0": path.s0, "sf": path.sf, "joints": list(robot.joint_names),
+        "joint_units": list(robot.joint_units),
         "torque_limits": robot.torque_limits.tolist(),
-        "max_abs_a1": np.abs(sample.a1).max(axis=0).tolist(),
-        "max_abs_a4": np.abs(sample.a4).max(axis=0).tolist(),
+        **{f"max_abs_{a}": np.abs(getattr(sample, a)).max(axis=0).tolist()
+           for a in ("a1", "a2", "a3", "a4")},
         "static_torque_ratio": float(np.max(np.abs(sample.a4) / robot.torque_limits)),
     }
-    if args.json:
-        _write_json(summary, args.json)
-    else:
-        print(f"{robot.name} along {path.name}: {n} joints, s in [{path.s0:g}, {path.sf:g}]")
-        print(f"{'s':>9} " + " ".join(f"{'a1_' + str(i + 1):>10}" for i in range(n)))
-        for k in range(sample.s.size):
-            print(f"{sample.s[k]:9.4f} " + " ".join(f"{x:10.4g}" for x in sample.a1[k]))
-        print(f"largest gravity torque / limit along the path: "
-              f"{summary['static_torque_ratio']:.3f}")
-    return 0
+    lines = project_lines(robot, path, sample, summary["static_torque_ratio"])
+    return _report(args, summary, lines, [args.out] if args.out else [])
 
 
 def _check_outputs(args: argparse.Namespace, out_suffixes: tuple[str, ...]) -> None:
@@ -187,12 +160,12 @@ def _cmd_plan(args: argparse.Namespace) -> int:
         extra.append(ToolSpeed(robot, args.tool_speed, joint=args.tool_joint, offset=offset))
     result = plan(robot, path, limits, method=args.method, grid=args.grid,
                   extra_constraints=extra)
-    if args.out:
-        result.trajectory.save(args.out, dt=args.dt)
+    files = result.trajectory.save(args.out, dt=args.dt) if args.out else []
     if args.plot:
         from .plotting import plot_plan
 
         plot_plan(result, args.plot)
+        files.append(args.plot)
     lines = [f"{robot.name} along {path.name} ({result.method}, {result.grid} cells): "
              f"traversal time {result.traversal_time:.6f} s, planned in "
              f"{result.solve_time * 1e3:.1f} ms ({result.total_time * 1e3:.1f} ms with "
@@ -212,7 +185,9 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     lines += [f"  switch point s = {p.s:.6g}, sdot = {p.sdot:.6g} ({p.kind})"
               for p in result.profile.switch_points]
     lines += [f"warning: {w}" for w in result.warnings]
-    return _report(args, result.summary(), lines)
+    summary = {**result.summary(), "joints": list(robot.joint_names),
+               "joint_units": list(robot.joint_units)}
+    return _report(args, summary, lines, files)
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
@@ -221,19 +196,20 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
     _check_outputs(args, (".npz",))
     result = simulate(load_scenario(args.scenario), args.algorithm)
+    files = []
     if args.out:
         result.save(args.out)
+        files.append(args.out)
     if args.plot:
         from .plotting import plot_run
 
         plot_run(result, args.plot)
+        files.append(args.plot)
     summary, m = result.summary(), result.metrics
     for warning in m.get("adaptation", {}).get("warnings", []):
         print(f"warning: {warning}", file=sys.stderr)
-    lines = [f"{result.scenario} ({m.get('algorithm', result.config.loop.kind)}): "
-             f"{m['end_reason']}"]
-    lines += [f"  {key:<20} {summary[key]}" for key in summary]
-    return _report(args, summary, lines)
+    lines = simulate_lines(result, summary, args.json)
+    return _report(args, summary, lines, files)
 
 
 def _cmd_export_c(args: argparse.Namespace) -> int:
@@ -291,7 +267,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from ..errors import TimescaleError
-    from ..sweeps.campaign import run_sweep
+    from ..sweeps.campaign import META_FILE, results_dir, run_sweep
     from ..sweeps.report import write_report
     from ..sweeps.spec import load_sweep_spec
 
@@ -315,11 +291,11 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     summary = {"spec": spec.name, "out": str(outcome.out), "cases": outcome.total,
                "ran": outcome.ran, "skipped": outcome.skipped,
                "unfinished": outcome.unfinished, "workers": outcome.workers,
-               "wall_time": outcome.wall_time, "files": [str(f) for f in files]}
+               "wall_time": outcome.wall_time}
     lines = [f"sweep {spec.name}: {outcome.ran} cases run, {outcome.skipped} already done, "
-             f"{outcome.workers} workers, {outcome.wall_time:.1f} s -> {outcome.out}/results/",
-             text, *(f"wrote {f}" for f in files)]
-    return _report(args, summary, lines)
+             f"{outcome.workers} workers, {outcome.wall_time:.1f} s", text]
+    return _report(args, summary, lines, [results_dir(outcome.out),
+                                          Path(outcome.out) / META_FILE, *files])
 
 
 def _cmd_paper(args: argparse.Namespace) -> int:
@@ -327,7 +303,8 @@ def _cmd_paper(args: argparse.Namespace) -> int:
 
     summary = run_paper(args.out)
     print(format_table(summary))
-    print(f"figures and summary.json written to {args.out}/ in {summary['wall_time']:.1f} s")
+    print(f"done in {summary['wall_time']:.1f} s")
+    print("\n".join(f"wrote {f}" for f in summary["files"]))
     return 0
 
 

@@ -65,6 +65,7 @@ def run_paper(out: str | Path = "paper-results", stream=None) -> dict[str, Any]:
     nominal = plan(lab, path)
     plot_plan(nominal, folder / "fig3_minimum_time.png",
               title=f"Figure 3: minimum-time trajectory, T = {nominal.traversal_time:.4f} s")
+    files = [folder / "fig3_minimum_time.png"]
     runs, rows, true_plans = {}, [], {}
     jobs = [("paper-fig2", None, "fig2_algorithm1.png"),
             ("paper-fig4", None, "fig4_nominal_execution.png"),
@@ -75,6 +76,7 @@ def run_paper(out: str | Path = "paper-results", stream=None) -> dict[str, Any]:
         progress.advance(1, label)
         result = simulate(load_scenario(name), algorithm)
         plot_run(result, folder / png)
+        files.append(folder / png)
         key = name if algorithm is None else f"{name}-{algorithm}"
         runs[key] = result
         true_time = None
@@ -96,6 +98,7 @@ def run_paper(out: str | Path = "paper-results", stream=None) -> dict[str, Any]:
         "scenarios": rows,
         "fig5_vs_fig4_path_error_ratio": fig4["max_path_error"] / fig5["max_path_error"],
         "wall_time": time.perf_counter() - t0,
+        "files": [str(f) for f in [*files, folder / "summary.json"]],
     }
     with open(folder / "summary.json", "w") as fh:
         json.dump(summary, fh, indent=2)

@@ -53,6 +53,19 @@ class _Parser(argparse.ArgumentParser):
                   f"error: {message}{hint}; hint: see 'timescale --help'\n")
 
 
+def installed_version() -> str:
+    """The installed distribution's version (``importlib.metadata``), or the package's own
+    ``__version__`` when it runs from a source tree that was never installed."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("timescale")
+    except PackageNotFoundError:
+        from .. import __version__
+
+        return __version__
+
+
 def _parser() -> argparse.ArgumentParser:
     p = _Parser(
         prog="timescale",
@@ -61,6 +74,8 @@ def _parser() -> argparse.ArgumentParser:
         epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--debug", action="store_true",
                    help="on an error, print the traceback as well")
+    p.add_argument("--version", action="version", version=f"timescale {installed_version()}",
+                   help="print the installed version and exit")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
     pa = sub.add_parser(
         "paper", help="reproduce the paper's case end to end (figures, summary table)",

@@ -34,6 +34,11 @@ JOINT_TABLE_PER_CELL = 4
 CSV_FORMAT = "%.17g"
 
 
+def csv_header_name(name: str) -> str:
+    """A joint name as a CSV header cell: no comma, quote or line break."""
+    return "".join("_" if c in ',"\r\n' else c for c in name)
+
+
 @dataclass(frozen=True)
 class TrajectorySample:
     """The trajectory at N points: ``t, s, sdot, sddot`` (N,); ``q, qd, qdd, tau`` (N, n)."""
@@ -155,10 +160,22 @@ class NominalTrajectory:
         return TrajectorySample(t, s, sd, sdd, *vals)
 
     # -- files ---------------------------------------------------------------------
-    def save(self, file: str | Path, dt: float = 0.001) -> None:
+    def joint_names(self) -> list[str]:
+        """The joints' names: the robot's, else the loaded metadata's ``joints``, else
+        ``1..n`` (a table saved without them)."""
+        if self.dynamics is not None:
+            return list(self.dynamics.robot.joint_names)
+        if isinstance(self.metadata.get("joints"), list):
+            return [str(j) for j in self.metadata["joints"]]
+        n = None if self.joint_table is None else (self.joint_table.shape[1] - 1) // 4
+        return [str(i + 1) for i in range(n or 0)]
+
+    def save(self, file: str | Path, dt: float = 0.001) -> list[Path]:
         """Write ``.npz`` (profile + joint table + metadata) or ``.csv`` (one row every
-        ``dt`` seconds, header ``t,s,sdot,sddot,q1..qn,qd1..qdn,qdd1..qddn,tau1..taun``,
-        and the metadata beside it in ``FILE.csv.json``)."""
+        ``dt`` seconds, header ``t,s,sdot,sddot,q[j]..,qd[j]..,qdd[j]..,tau[j]..`` for the
+        joints ``j`` by name, and the metadata beside it in ``FILE.csv.json``); the
+        metadata holds the joints' names and units (``joints``, ``joint_units``).
+        Returns the files written."""
         file = Path(file)
         if file.suffix not in (".npz", ".csv"):
             raise TimescaleError(f"output file {str(file)!r}: expected a .npz or .csv name")
@@ -167,6 +184,9 @@ class NominalTrajectory:
         if self.profile is None:
             raise TimescaleError("a trajectory loaded from a CSV table cannot be saved again")
         meta = dict(self.metadata)
+        if self.dynamics is not None:
+            meta["joints"] = self.joint_names()
+            meta["joint_units"] = list(self.dynamics.robot.joint_units)
         try:
             if file.suffix == ".npz":
                 arrays = self.profile.arrays()
@@ -179,20 +199,22 @@ class NominalTrajectory:
                 elif self.joint_table is not None:
                     arrays["joint_table"] = self.joint_table
                 np.savez(file, metadata=json.dumps(meta), **arrays)
+                return [file]
             else:
                 t = np.arange(0.0, self.duration, dt)
                 t = np.append(t, self.duration) if t[-1] < self.duration else t
                 smp = self.sample(t)
-                n = smp.q.shape[1]
-                header = ["t", "s", "sdot", "sddot"] + [f"{p}{i + 1}" for p in
+                names = [csv_header_name(j) for j in self.joint_names()]
+                header = ["t", "s", "sdot", "sddot"] + [f"{p}[{j}]" for p in
                                                         ("q", "qd", "qdd", "tau")
-                                                        for i in range(n)]
+                                                        for j in names]
                 data = np.column_stack([t, smp.s, smp.sdot, smp.sddot, smp.q, smp.qd,
                                         smp.qdd, smp.tau])
                 np.savetxt(file, data, delimiter=",", header=",".join(header), comments="",
                            fmt=CSV_FORMAT)
                 with open(f"{file}.json", "w") as fh:  # the metadata beside the table
                     json.dump(meta, fh, indent=2)
+                return [file, Path(f"{file}.json")]
         except OSError as exc:
             raise TimescaleError(f"cannot write {str(file)!r}: {exc.strerror}") from exc
 
@@ -225,7 +247,7 @@ class NominalTrajectory:
                                  f"{exc}") from exc
         if header[:4] != ["t", "s", "sdot", "sddot"] or (len(header) - 4) % 4:
             raise TimescaleError(f"{str(file)!r}: header {header[:5]}... is not "
-                                 "t,s,sdot,sddot,q1..,qd1..,qdd1..,tau1..")
+                                 "t,s,sdot,sddot,q[j]..,qd[j]..,qdd[j]..,tau[j]..")
         meta_file = Path(f"{file}.json")
         meta = json.loads(meta_file.read_text()) if meta_file.is_file() else {}
         return cls(dynamics, None, metadata=meta,

@@ -20,9 +20,20 @@ from .spec import AXES
 PLOT_BINS = 15
 MIN_PER_BIN = 8
 
-SUMMARY_HEAD = ("algorithm", "cases", "errors", "arrived", "reached end",
-                "path error median (rad)", "path error max (rad)",
-                "arrival / min. time, median", "arrival / min. time, max")
+def summary_head(unit: str) -> tuple[str, ...]:
+    """The summary table's columns, the path error in ``unit`` (:func:`path_error_unit`)."""
+    return ("algorithm", "cases", "errors", "arrived", "reached end",
+            f"path error median ({unit})", f"path error max ({unit})",
+            "arrival / min. time, median", "arrival / min. time, max")
+
+
+def path_error_unit(spec: Any) -> str:
+    """The unit of a sweep's path errors: its robot's joint coordinates' (rad, m, or the
+    lab robot's V; ``" or "`` between the kinds of a mixed robot)."""
+    from ..robot.load import load_robot
+
+    robot = load_robot(spec.scenario.spec["robot"]["name"])
+    return " or ".join(dict.fromkeys(robot.joint_units))
 
 
 def _algorithms(columns: dict[str, list], default: str) -> list[str]:
@@ -42,7 +53,8 @@ def _num(values: list) -> np.ndarray:
 def summary_rows(table, default_algorithm: str) -> list[list[str]]:
     """One row per algorithm: cases, failed cases, the fraction whose reference arrived at
     ``sf`` and the fraction that reached the end (the robot within the end tolerance),
-    median and max of the max path error (rad) and of the reference's arrival time over
+    median and max of the max path error (the robot's joint unit, :func:`path_error_unit`)
+    and of the reference's arrival time over
     the plant's own minimum time (the rows' ``reference_time_ratio``, over the cases that
     arrived; ``time_ratio`` is the robot's traversal time, within the end tolerance,
     over the same)."""
@@ -105,6 +117,7 @@ def plot_axes(table, spec: Any, out: str | Path) -> list[Path]:
     default = spec.scenario.spec["loop"]["algorithm"]
     algs = np.array(_algorithms(cols, default))
     pe, ratio = _num(cols["max_path_error"]), _num(cols["reference_time_ratio"])
+    error_unit = path_error_unit(spec)
     files = []
     for axis in spec.axes:
         if AXES[axis][0] != "number":
@@ -119,7 +132,7 @@ def plot_axes(table, spec: Any, out: str | Path) -> list[Path]:
                 if spec.mode == "random":  # the samples behind the binned medians
                     target.plot(x[m], y[m], ".", ms=2, alpha=0.35, color=line.get_color())
         unit = " (kg)" if axis == "payload_mass" else ""
-        ax1.set(xlabel=f"{axis}{unit}", ylabel="max path error (rad)", yscale="log",
+        ax1.set(xlabel=f"{axis}{unit}", ylabel=f"max path error ({error_unit})", yscale="log",
                 title="path error (median over the other axes)")
         ax2.set(xlabel=f"{axis}{unit}", ylabel="arrival time / plant's minimum time",
                 title="time ratio (median, runs whose reference arrived)")
@@ -142,8 +155,8 @@ def write_report(spec: Any, out: str | Path,
     from .campaign import read_results
 
     table = read_results(out)
-    text = format_table(SUMMARY_HEAD, summary_rows(table, spec.scenario.spec["loop"][
-        "algorithm"]))
+    text = format_table(summary_head(path_error_unit(spec)),
+                        summary_rows(table, spec.scenario.spec["loop"]["algorithm"]))
     file = Path(out) / "summary.md"
     file.write_text(f"# sweep {spec.name}: {table.num_rows} cases\n\n{text}\n\n"
                     "arrival / min. time: the reference's arrival at the path's end over "
