@@ -269,6 +269,9 @@ def test_every_file_written_is_named(tmp_path, command):
     assert named == {p.resolve() for p in _files_under(tmp_path)}, res.stdout
     if command == "plan":  # the metadata beside a CSV is named too
         assert (tmp_path / "p.csv.json").resolve() in named
+    if command != "paper":  # and the JSON report lists the same files, itself included
+        report = json.loads((tmp_path / args[-1]).read_text())
+        assert report["files"] == [str(p) for p in _wrote(res.stdout)]
 
 
 def test_json_names_the_files_when_it_goes_to_stdout(tmp_path):

@@ -46,11 +46,11 @@ def _report(args: argparse.Namespace, summary: dict, lines: list[str],
             files: Sequence = ()) -> int:
     """Write ``--json`` if asked; print the human-readable lines unless JSON goes to
     stdout, and a ``wrote FILE`` line for every file written (``files``, then the
-    ``--json`` file); with ``files`` the JSON names them too (key ``files``)."""
+    ``--json`` file); the JSON names them too (key ``files``, where any were written)."""
     written = [str(f) for f in files]
     if args.json not in (None, "-"):
         written.append(args.json)
-    if files:
+    if written:
         summary = {**summary, "files": written}
     if args.json:
         _write_json(summary, args.json)
