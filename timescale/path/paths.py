@@ -22,11 +22,12 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from ..bounds import CSV_CELL_MAX_CHARS, CSV_MAX_COLUMNS, CSV_MAX_ROWS, WAYPOINT_MAX
 from ..codegen.batch import BatchFunction, dense_function
 from ..codegen.compile import c_identifier as _c_name
 from ..codegen.compile import compile_function
-from ..data import models_dir
-from ..errors import PathError
+from ..data import models_dir, read_text
+from ..errors import PathError, TimescaleError
 from ..tolerances import (
     COMPILE_PATH_ABOVE_POINTS,
     DUPLICATE_WAYPOINT_DISTANCE,
@@ -234,6 +235,13 @@ def spline_path(
         knots = np.linspace(0.0, 1.0, K)
     else:
         raise PathError(f"parameterization {parameterization!r}: expected 'chord' or 'uniform'")
+    same = np.flatnonzero(np.diff(knots) <= 0)
+    if same.size:  # a step lost in the sum of far larger ones: no interval to spline over
+        k = same[0]
+        raise PathError(f"path {name!r}: waypoints {k + 1} and {k + 2} are {step[k]:.3g} apart "
+                        f"on a path {step.sum():.3g} long: too close to get an interval of "
+                        "their own on s in [0, 1]; expected steps of more than 1e-16 of the "
+                        "path's length", hint="remove one of the two waypoints")
     if end_condition not in ("clamped", "natural"):
         raise PathError(f"end_condition {end_condition!r}: expected 'clamped' or 'natural'")
     for what, d in (("start_derivative", start_derivative), ("end_derivative", end_derivative)):
@@ -278,6 +286,12 @@ def _checked_waypoints(waypoints: Any, name: str) -> np.ndarray:
         k, j = np.argwhere(bad)[0]
         raise PathError(f"path {name!r}: waypoint {k + 1}, joint {j + 1} is {wp[k, j]}, "
                         "expected a finite number")
+    big = np.abs(wp) > WAYPOINT_MAX
+    if big.any():
+        k, j = np.argwhere(big)[0]
+        raise PathError(f"path {name!r}: waypoint {k + 1}, joint {j + 1} is {wp[k, j]:g}, "
+                        f"expected at most {WAYPOINT_MAX:g} in size (timescale.bounds."
+                        "WAYPOINT_MAX)")
     step = np.linalg.norm(np.diff(wp, axis=0), axis=1)
     dup = np.flatnonzero(step <= DUPLICATE_WAYPOINT_DISTANCE)
     if dup.size:
@@ -293,35 +307,68 @@ def read_waypoints_csv(path: str | pathlib.Path) -> np.ndarray:
     A first row is a header when none of its cells is a number (column names such
     as ``q1,q2``); any other row that is not numeric is an error naming the row and
     the cell (a typo in the first waypoint is not silently dropped as a header).
-    Empty lines and lines starting with ``#`` are skipped.
+    Empty lines and lines starting with ``#`` are skipped.  The file is UTF-8 text
+    (:func:`timescale.data.read_text`) of at most :data:`~timescale.bounds.CSV_MAX_ROWS`
+    waypoints, :data:`~timescale.bounds.CSV_MAX_COLUMNS` columns and
+    :data:`~timescale.bounds.CSV_CELL_MAX_CHARS` characters a cell, checked before any
+    cell is parsed.
+
+    Returns:
+        the waypoints (K, n).
     """
     path = pathlib.Path(path)
     try:
-        text = path.read_text()
-    except OSError as exc:
-        raise PathError(f"waypoint file {str(path)!r} cannot be read: {exc.strerror}") from exc
-    rows = [(line, r) for line, r in enumerate(csv.reader(text.splitlines()), start=1)
-            if r and any(c.strip() for c in r) and not r[0].lstrip().startswith("#")]
+        text = read_text(path, "waypoint file")
+    except TimescaleError as exc:
+        raise PathError(str(exc), hint=exc.hint or None) from None
+    lines = [(k, ln) for k, ln in enumerate(text.splitlines(), start=1)
+             if ln.strip() and not ln.lstrip().startswith("#")]
+    if len(lines) > CSV_MAX_ROWS + 1:  # + a header
+        raise PathError(f"waypoint file {path.name} has {len(lines)} rows, more than "
+                        f"{CSV_MAX_ROWS} waypoints (timescale.bounds.CSV_MAX_ROWS)",
+                        hint="thin the waypoints out: the spline passes through each")
+    rows = []
+    for line, text_line in lines:
+        pieces = text_line.split(",")  # bounds first, on the raw cells (numbers hold no comma)
+        if len(pieces) > CSV_MAX_COLUMNS:
+            raise PathError(f"waypoint file {path.name}: line {line} has {len(pieces)} columns, "
+                            f"more than {CSV_MAX_COLUMNS} (timescale.bounds.CSV_MAX_COLUMNS)")
+        long = next((c for c in pieces if len(c) > CSV_CELL_MAX_CHARS), None)
+        if long is not None:
+            raise PathError(f"waypoint file {path.name}: line {line} has a cell of "
+                            f"{len(long)} characters ({long[:20]!r}...), more than "
+                            f"{CSV_CELL_MAX_CHARS} (timescale.bounds.CSV_CELL_MAX_CHARS)")
+        try:
+            row = next(csv.reader([text_line]), [])
+        except csv.Error as exc:
+            raise PathError(f"waypoint file {path.name}: line {line} is not CSV: {exc}") from None
+        if any(c.strip() for c in row):
+            rows.append((line, row))
     header = bool(rows) and _header_row(rows[0][1])
     if header:
         rows = rows[1:]
-    values, lines = [], []
+    values, lines_of = [], []
     for i, (line, row) in enumerate(rows):
         bad = [c for c in row if not _is_number(c)]
         if bad:
             kind = ("mixes numbers and text (a header holds column names only)"
                     if i == 0 and not header else "is not numeric")
-            raise PathError(f"waypoint file {path.name}: line {line} {row} {kind}: "
+            shown = row if len(row) <= 12 else row[:12] + ["..."]
+            raise PathError(f"waypoint file {path.name}: line {line} {shown} {kind}: "
                             f"{bad[0].strip()!r} is not a number")
         values.append([float(c) for c in row])
-        lines.append(line)
+        lines_of.append(line)
     if len({len(r) for r in values}) > 1:
         widths = [len(r) for r in values]
         k = next(i for i, w in enumerate(widths) if w != widths[0])
-        raise PathError(f"waypoint file {path.name}: line {lines[k]} has {widths[k]} columns, "
-                        f"line {lines[0]} has {widths[0]}")
+        raise PathError(f"waypoint file {path.name}: line {lines_of[k]} has {widths[k]} "
+                        f"columns, line {lines_of[0]} has {widths[0]}")
     if not values:
         raise PathError(f"waypoint file {path.name} has no waypoints")
+    if len(values) > CSV_MAX_ROWS:
+        raise PathError(f"waypoint file {path.name} has {len(values)} waypoints, more than "
+                        f"{CSV_MAX_ROWS} (timescale.bounds.CSV_MAX_ROWS)",
+                        hint="thin the waypoints out: the spline passes through each")
     return np.array(values)
 
 

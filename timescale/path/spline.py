@@ -20,6 +20,35 @@ def piece(c0, c1, c2, c3, h):
             2 * c2 + 6 * h * c3)
 
 
+def solve_tridiagonal(sub: np.ndarray, diag: np.ndarray, sup: np.ndarray,
+                      rhs: np.ndarray) -> np.ndarray:
+    """Solve ``A x = rhs`` for a tridiagonal ``A`` by elimination without pivoting (the
+    Thomas algorithm), stable for the diagonally dominant systems of a spline.
+
+    Args:
+        sub: ``A[k, k-1]`` at ``k`` (K,; ``sub[0]`` unused).
+        diag: ``A[k, k]`` (K,).
+        sup: ``A[k, k+1]`` at ``k`` (K,; ``sup[-1]`` unused).
+        rhs: the right-hand sides (K, n).
+
+    Returns:
+        ``x`` (K, n).
+    """
+    K = diag.size
+    c = np.zeros(K)
+    d = np.array(rhs, dtype=float)
+    beta = diag[0]
+    c[0] = sup[0] / beta
+    d[0] /= beta
+    for k in range(1, K):
+        beta = diag[k] - sub[k] * c[k - 1]
+        c[k] = sup[k] / beta if k < K - 1 else 0.0
+        d[k] = (d[k] - sub[k] * d[k - 1]) / beta
+    for k in range(K - 2, -1, -1):
+        d[k] -= c[k] * d[k + 1]
+    return d
+
+
 def cubic_coefficients(
     knots: np.ndarray,
     values: np.ndarray,
@@ -41,27 +70,25 @@ def cubic_coefficients(
     y = np.asarray(values, dtype=float)
     K, n = y.shape
     h = np.diff(t)
-    # Unknowns: second derivatives m_k at the knots; standard tridiagonal system.
-    A = np.zeros((K, K))
+    # Unknowns: second derivatives m_k at the knots; a tridiagonal system (sub-, main and
+    # super-diagonal), solved in O(K) memory and time: no dense K x K matrix.
+    sub, diag, sup = np.zeros(K), np.zeros(K), np.zeros(K)
     rhs = np.zeros((K, n))
     slope = np.diff(y, axis=0) / h[:, None]
-    for k in range(1, K - 1):
-        A[k, k - 1] = h[k - 1]
-        A[k, k] = 2.0 * (h[k - 1] + h[k])
-        A[k, k + 1] = h[k]
-        rhs[k] = 6.0 * (slope[k] - slope[k - 1])
+    sub[1:-1], diag[1:-1], sup[1:-1] = h[:-1], 2.0 * (h[:-1] + h[1:]), h[1:]
+    rhs[1:-1] = 6.0 * (slope[1:] - slope[:-1])
     if end_condition == "natural":
-        A[0, 0] = A[-1, -1] = 1.0
+        diag[0] = diag[-1] = 1.0
     elif end_condition == "clamped":
         d0 = np.zeros(n) if start_derivative is None else np.asarray(start_derivative, float)
         d1 = np.zeros(n) if end_derivative is None else np.asarray(end_derivative, float)
-        A[0, 0], A[0, 1] = 2.0 * h[0], h[0]
+        diag[0], sup[0] = 2.0 * h[0], h[0]
         rhs[0] = 6.0 * (slope[0] - d0)
-        A[-1, -2], A[-1, -1] = h[-1], 2.0 * h[-1]
+        sub[-1], diag[-1] = h[-1], 2.0 * h[-1]
         rhs[-1] = 6.0 * (d1 - slope[-1])
     else:
         raise ValueError(f"end_condition {end_condition!r}: expected 'clamped' or 'natural'")
-    m = np.linalg.solve(A, rhs)
+    m = solve_tridiagonal(sub, diag, sup, rhs)
     c = np.empty((K - 1, 4, n))
     c[:, 0] = y[:-1]
     c[:, 1] = slope - h[:, None] * (2.0 * m[:-1] + m[1:]) / 6.0
