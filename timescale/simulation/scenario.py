@@ -8,54 +8,103 @@ is a :class:`ScenarioError` naming the table and the key.  See
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from ..bounds import MAX_GRID, SCENARIO_NUMBER_MAX, SIMULATION_MAX_STEPS, SUBSTEPS_MAX
 from ..data import models_dir, read_toml
 from ..errors import ScenarioError, TimescaleError
+from ..tolerances import ROUND_OFF_RELATIVE
 
-NUM = (int, float)
+#: What a key holds: ``(shape, domain)``.  Shapes: ``str``, ``bool``, ``table``, ``int``,
+#: ``number`` (finite, at most SCENARIO_NUMBER_MAX in size), ``joints`` (one number or a
+#: flat list of them, one per joint), ``vector3`` (3 numbers), ``list`` (a flat list of
+#: numbers).  Domains: ``None`` (any), ``">0"``, ``">=0"``.
+STR, BOOL, TABLE = ("str", None), ("bool", None), ("table", None)
+NUMBER, POSITIVE, NON_NEGATIVE = ("number", None), ("number", ">0"), ("number", ">=0")
 
-#: table -> key -> (accepted types, required, default)
+#: table -> key -> (what it holds, required, default)
 SCHEMA: dict[str, dict[str, tuple[tuple, bool, Any]]] = {
-    "": {"name": ((str,), True, None), "description": ((str,), False, ""),
-         "robot": ((dict,), True, None), "plant": ((dict,), False, {}),
-         "path": ((dict,), True, None), "limits": ((dict,), False, {}),
-         "planner": ((dict,), False, {}), "profile": ((dict,), False, None),
-         "controller": ((dict,), True, None), "loop": ((dict,), True, None),
-         "adaptation": ((dict,), False, {}), "simulation": ((dict,), True, None)},
-    "robot": {"name": ((str,), True, None), "damping": ((list, *NUM), False, None),
-              "torque_limits": ((list, *NUM), False, None)},
-    "plant": {"inertia_scale": ((list, *NUM), False, 1.0), "payload_mass": (NUM, False, 0.0),
-              "payload_com": ((list,), False, [0.0, 0.0, 0.0]),
-              "damping": ((list, *NUM), False, None), "model_error": ((str,), False, "")},
-    "path": {"name": ((str,), True, None)},
-    "limits": {"torque_scale": (NUM, False, 1.0), "velocity": ((bool,), False, True),
-               "acceleration": ((list,), False, None)},
-    "planner": {"method": ((str,), False, "phase-plane"), "grid": ((int,), False, 1000)},
-    "profile": {"kind": ((str,), True, None), "s": ((list,), True, None),
-                "sdot": ((list,), True, None)},
-    "controller": {"kind": ((str,), True, None), "kp": ((list, *NUM), True, None),
-                   "kv": ((list, *NUM), True, None)},
-    "loop": {"algorithm": ((str,), True, None), "alpha": (NUM, False, 20.0),
-             "beta": (NUM, False, 1.0), "k": (NUM, False, 4.0), "a": (NUM, False, 0.05),
-             "conflict": ((str,), False, "pareto")},
+    "": {"name": (STR, True, None), "description": (STR, False, ""),
+         "robot": (TABLE, True, None), "plant": (TABLE, False, {}),
+         "path": (TABLE, True, None), "limits": (TABLE, False, {}),
+         "planner": (TABLE, False, {}), "profile": (TABLE, False, None),
+         "controller": (TABLE, True, None), "loop": (TABLE, True, None),
+         "adaptation": (TABLE, False, {}), "simulation": (TABLE, True, None)},
+    "robot": {"name": (STR, True, None), "damping": (("joints", ">=0"), False, None),
+              "torque_limits": (("joints", ">0"), False, None)},
+    "plant": {"inertia_scale": (("joints", ">0"), False, 1.0),
+              "payload_mass": (NON_NEGATIVE, False, 0.0),
+              "payload_com": (("vector3", None), False, [0.0, 0.0, 0.0]),
+              "damping": (("joints", ">=0"), False, None), "model_error": (STR, False, "")},
+    "path": {"name": (STR, True, None)},
+    "limits": {"torque_scale": (POSITIVE, False, 1.0), "velocity": (BOOL, False, True),
+               "acceleration": (("list", ">0"), False, None)},
+    "planner": {"method": (STR, False, "phase-plane"), "grid": (("int", ">=4"), False, 1000)},
+    "profile": {"kind": (STR, True, None), "s": (("list", None), True, None),
+                "sdot": (("list", ">=0"), True, None)},
+    "controller": {"kind": (STR, True, None), "kp": (("joints", ">0"), True, None),
+                   "kv": (("joints", ">=0"), True, None)},
+    "loop": {"algorithm": (STR, True, None), "alpha": (NON_NEGATIVE, False, 20.0),
+             "beta": (NON_NEGATIVE, False, 1.0), "k": (NON_NEGATIVE, False, 4.0),
+             "a": (NON_NEGATIVE, False, 0.05), "conflict": (STR, False, "pareto")},
     # Algorithm 3 (timescale.simulation.adaptive.Adaptation): read when [loop] algorithm = "alg3"
-    "adaptation": {"period": (NUM, False, 0.05), "headroom": (NUM, False, 0.995),
-                   "scales": ((bool,), False, True), "payload_max": (NUM, False, 0.0),
-                   "payload_radius": (NUM, False, 0.2), "friction": ((bool,), False, True),
-                   "noise_std": (NUM, False, 0.05), "replan_change": (NUM, False, 1e-3),
-                   "filter_hz": (NUM, False, None), "torque_jump": (NUM, False, 0.1)},
-    "simulation": {"mode": ((str,), False, "continuous"), "dt": (NUM, True, None),
-                   "substeps": ((int,), False, 4), "duration": (NUM, True, None),
-                   "delay": ((bool,), False, False), "noise_q": (NUM, False, 0.0),
-                   "noise_qd": (NUM, False, 0.0), "disturbance": ((list, *NUM), False, None),
-                   "disturbance_from": (NUM, False, 0.0),
-                   "seed": ((int,), False, 0)},
+    "adaptation": {"period": (NUMBER, False, 0.05), "headroom": (NUMBER, False, 0.995),
+                   "scales": (BOOL, False, True), "payload_max": (NUMBER, False, 0.0),
+                   "payload_radius": (NUMBER, False, 0.2), "friction": (BOOL, False, True),
+                   "noise_std": (NUMBER, False, 0.05), "replan_change": (NUMBER, False, 1e-3),
+                   "filter_hz": (NUMBER, False, None), "torque_jump": (NUMBER, False, 0.1)},
+    "simulation": {"mode": (STR, False, "continuous"), "dt": (POSITIVE, True, None),
+                   "substeps": (("int", ">=1"), False, 4), "duration": (POSITIVE, True, None),
+                   "delay": (BOOL, False, False), "noise_q": (NON_NEGATIVE, False, 0.0),
+                   "noise_qd": (NON_NEGATIVE, False, 0.0),
+                   "disturbance": (("joints", None), False, None),
+                   "disturbance_from": (NON_NEGATIVE, False, 0.0),
+                   "seed": (("int", ">=0"), False, 0)},
 }
+
+_SHAPES = {"str": "a string", "bool": "true or false", "table": "a table",
+           "int": "an integer", "number": "a finite number",
+           "joints": "a finite number or a list of them (one per joint)",
+           "vector3": "3 finite numbers (m)", "list": "a list of finite numbers"}
+_DOMAINS = {None: "", ">0": " > 0", ">=0": " >= 0", ">=1": " >= 1", ">=4": " >= 4"}
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _value_error(what: tuple, value: Any) -> str | None:
+    """Why ``value`` is not what ``what`` (a SCHEMA entry's shape and domain) holds, or
+    None when it is."""
+    shape, domain = what
+    expected = _SHAPES[shape] + _DOMAINS[domain]
+    if shape in ("str", "bool", "table"):
+        ok = isinstance(value, {"str": str, "bool": bool, "table": dict}[shape])
+        return None if ok else expected
+    if shape == "int":
+        low = int(domain.removeprefix(">="))
+        return None if isinstance(value, int) and not isinstance(value, bool) \
+            and value >= low else expected
+    if shape == "number" or (shape == "joints" and not isinstance(value, list)):
+        items = [value]
+    else:
+        items = value if isinstance(value, list) else None
+        if items is None or (shape == "vector3" and len(items) != 3) or not items:
+            return expected
+    for v in items:
+        if not (_is_number(v) and math.isfinite(v)):
+            return expected
+        if abs(v) > SCENARIO_NUMBER_MAX:
+            return (f"{expected}, at most {SCENARIO_NUMBER_MAX:g} in size "
+                    "(timescale.bounds.SCENARIO_NUMBER_MAX)")
+        if (domain == ">0" and not v > 0) or (domain == ">=0" and not v >= 0):
+            return expected
+    return None
 
 
 #: Keys an older scenario may hold, and why they are gone.
@@ -76,6 +125,12 @@ class Scenario:
         return self.spec[name]
 
 
+def _shown(value: Any) -> str:
+    """``repr(value)``, cut to 80 characters (a value can be a long list)."""
+    text = repr(value)
+    return text if len(text) <= 80 else text[:77] + "..."
+
+
 def _check_table(where: str, table: dict, schema: dict, file: str) -> dict:
     label = f"[{where}]" if where else "top level"
     out = {}
@@ -92,10 +147,10 @@ def _check_table(where: str, table: dict, schema: dict, file: str) -> dict:
             out[key] = default
             continue
         value = table[key]
-        bad_bool = isinstance(value, bool) and bool not in types
-        if not isinstance(value, types) or bad_bool:
-            names = "/".join(t.__name__ for t in types)
-            raise ScenarioError(f"{file}: {label} key {key!r} is {value!r}, expected {names}")
+        why = _value_error(types, value)
+        if why is not None:
+            raise ScenarioError(f"{file}: {label} key {key!r} is {_shown(value)}, expected "
+                                f"{why}")
         out[key] = value
     return out
 
@@ -111,7 +166,12 @@ def load_scenario(name_or_file: str | Path) -> Scenario:
         else:
             raise ScenarioError(f"scenario {key!r} not found: expected a TOML file or one of "
                                 f"{', '.join(scenario_names())}")
-    raw = read_toml(file)
+    try:
+        raw = read_toml(file, "scenario")
+    except ScenarioError:
+        raise
+    except TimescaleError as exc:  # not UTF-8, not TOML, nested too deep
+        raise ScenarioError(str(exc), hint=exc.hint or None) from None
     top = _check_table("", raw, SCHEMA[""], file.name)
     spec = {}
     for table, schema in SCHEMA.items():
@@ -124,11 +184,64 @@ def load_scenario(name_or_file: str | Path) -> Scenario:
                 continue
             value = {}
         spec[table] = _check_table(table, value, schema, file.name)
-    if spec["profile"] is not None and spec["profile"]["kind"] != "piecewise-linear":
-        raise ScenarioError(f"{file.name}: [profile] kind {spec['profile']['kind']!r}: "
-                            "expected 'piecewise-linear'")
+    _check_together(spec, file.name)
     spec["name"], spec["description"] = top["name"], top["description"]
     return Scenario(top["name"], str(file), spec)
+
+
+def _check_together(spec: dict[str, Any], file: str) -> None:
+    """The checks of keys that go together: the profile's lists, the planner's grid for
+    its method, the simulation's mode, step and length (every size bounded before any
+    work: :mod:`timescale.bounds`)."""
+    prof = spec["profile"]
+    if prof is not None:
+        if prof["kind"] != "piecewise-linear":
+            raise ScenarioError(f"{file}: [profile] kind {prof['kind']!r}: expected "
+                                "'piecewise-linear'")
+        s, sdot = prof["s"], prof["sdot"]
+        if len(s) != len(sdot) or len(s) < 2:
+            raise ScenarioError(f"{file}: [profile] s has {len(s)} values and sdot "
+                                f"{len(sdot)}: expected lists of one length >= 2")
+        back = next((k for k in range(1, len(s)) if s[k] < s[k - 1]), None)
+        if back is not None:
+            raise ScenarioError(f"{file}: [profile] s decreases from {s[back - 1]!r} to "
+                                f"{s[back]!r} (values {back} and {back + 1}): expected "
+                                "non-decreasing values")
+    pl = spec["planner"]
+    if pl["method"] not in MAX_GRID:
+        raise ScenarioError(f"{file}: [planner] method {pl['method']!r}: expected one of "
+                            f"{', '.join(MAX_GRID)}")
+    if pl["grid"] > MAX_GRID[pl["method"]]:
+        raise ScenarioError(f"{file}: [planner] grid {pl['grid']} is more than "
+                            f"{MAX_GRID[pl['method']]} cells for {pl['method']} "
+                            f"(timescale.bounds.MAX_GRID[{pl['method']!r}])")
+    sim = spec["simulation"]
+    if sim["mode"] not in ("continuous", "sampled"):
+        raise ScenarioError(f"{file}: [simulation] mode {sim['mode']!r}: expected "
+                            "'continuous' or 'sampled'")
+    if sim["mode"] == "continuous":
+        given = [f"{k} = {sim[k]!r}" for k in ("noise_q", "noise_qd") if sim[k]]
+        given += ["delay = true"] if sim["delay"] else []
+        if given:
+            raise ScenarioError(f"{file}: [simulation] {', '.join(given)}: noise and delay "
+                                "are read in sampled mode only, and mode is 'continuous'",
+                                hint="set [simulation] mode = \"sampled\" (with substeps), "
+                                     "or remove the key")
+    elif sim["substeps"] > SUBSTEPS_MAX:
+        raise ScenarioError(f"{file}: [simulation] substeps {sim['substeps']} is more than "
+                            f"{SUBSTEPS_MAX} (timescale.bounds.SUBSTEPS_MAX)")
+    dt, duration = float(sim["dt"]), float(sim["duration"])
+    if dt > duration:
+        raise ScenarioError(f"{file}: [simulation] dt {sim['dt']!r} is longer than duration "
+                            f"{sim['duration']!r}: expected a step shorter than the run (s)")
+    per_sample = sim["substeps"] if sim["mode"] == "sampled" else 1
+    steps = duration / dt * per_sample
+    if steps > SIMULATION_MAX_STEPS:
+        times = f" x substeps {per_sample}" if per_sample > 1 else ""
+        raise ScenarioError(f"{file}: [simulation] duration {sim['duration']!r} / dt "
+                            f"{sim['dt']!r}{times} is {steps:.3g} RK4 steps, more than "
+                            f"{SIMULATION_MAX_STEPS} (timescale.bounds.SIMULATION_MAX_STEPS)",
+                            hint="a shorter duration or a longer dt")
 
 
 def scenario_names() -> list[str]:
@@ -137,12 +250,23 @@ def scenario_names() -> list[str]:
 
 
 def _per_joint(value, n, what, file):
+    """One value per joint (n,) of a validated ``joints`` key (a number or a flat list)."""
     arr = np.asarray(value, dtype=float).reshape(-1)
     if arr.size == 1:
         arr = np.full(n, float(arr[0]))
     if arr.shape != (n,):
         raise ScenarioError(f"{file}: {what} has {arr.size} values, expected 1 or {n}")
     return arr
+
+
+def _check_covers(s: list, path, file: str) -> None:
+    """A hand-made profile's ``s`` runs from the path's ``s0`` to its ``sf`` (equal within
+    :data:`~timescale.tolerances.ROUND_OFF_RELATIVE` of the path's length)."""
+    tol = ROUND_OFF_RELATIVE * (path.sf - path.s0)
+    if abs(s[0] - path.s0) > tol or abs(s[-1] - path.sf) > tol:
+        raise ScenarioError(f"{file}: [profile] s runs from {s[0]!r} to {s[-1]!r}: expected "
+                            f"the interval of path {path.name!r}, from {path.s0!r} to "
+                            f"{path.sf!r}", hint="start s at the path's s0 and end it at its sf")
 
 
 def plant_of(table: dict[str, Any], model, file: str = "scenario"):
@@ -206,6 +330,7 @@ def build(scenario: Scenario, algorithm: str | None = None):
     path = load_path(spec["path"]["name"])
     result = None
     if spec["profile"] is not None:
+        _check_covers(spec["profile"]["s"], path, file)
         profile = ReferenceProfile.piecewise_linear(spec["profile"]["s"],
                                                     spec["profile"]["sdot"])
     else:
