@@ -39,6 +39,7 @@ from typing import Any
 
 import numpy as np
 
+from ..bounds import SCENARIO_NUMBER_MAX, SWEEP_MAX_CASES
 from ..data import read_toml
 from ..errors import SweepSpecError, TimescaleError
 from ..online.scaling import RUN_ALGORITHMS
@@ -81,7 +82,7 @@ SAMPLED_ONLY = ("noise_q", "noise_qd", "delay")
 TOP_KEYS = ("name", "description", "scenario", "batch", "sample", "axes")
 SAMPLE_KEYS = {"grid": ("mode",), "random": ("mode", "count", "seed", "cross")}
 DEFAULT_BATCH = 25
-MAX_CASES = 10**6
+MAX_CASES = SWEEP_MAX_CASES  # the former name
 
 
 @dataclass(frozen=True)
@@ -126,6 +127,9 @@ def _check_value(file: str, axis: str, value: Any) -> Any:
         if isinstance(value, bool) or not isinstance(value, (int, float)) \
                 or not math.isfinite(value):
             raise _fail(file, where, f"has value {value!r}, expected a finite number")
+        if abs(value) > SCENARIO_NUMBER_MAX:
+            raise _fail(file, where, f"has value {value!r}, expected at most "
+                        f"{SCENARIO_NUMBER_MAX:g} in size (timescale.bounds.SCENARIO_NUMBER_MAX)")
         if not domain(value):
             raise _fail(file, where, f"has value {value!r}, expected a number "
                         f"{'> 0' if domain is _positive else '>= 0'}")
@@ -141,7 +145,7 @@ def _check_value(file: str, axis: str, value: Any) -> Any:
         return value
     ok = (isinstance(value, list) and len(value) == 3
           and all(isinstance(v, (int, float)) and not isinstance(v, bool)
-                  and math.isfinite(v) for v in value))
+                  and math.isfinite(v) and abs(v) <= SCENARIO_NUMBER_MAX for v in value))
     if not ok:
         raise _fail(file, where, f"has value {value!r}, expected 3 finite numbers (m)")
     return [float(v) for v in value]
@@ -157,12 +161,13 @@ def _axis(file: str, axis: str, raw: Any, mode: str) -> dict[str, Any]:
         if kind == "vector3" and not isinstance(raw[0], list):
             raw = [raw]  # one com, written as a single 3-vector
         values = [_check_value(file, axis, v) for v in raw]
-        seen: list[Any] = []
+        seen: set[Any] = set()
         for v in values:
-            if v in seen:
+            key = tuple(v) if isinstance(v, list) else v
+            if key in seen:
                 raise _fail(file, where, f"lists {v!r} twice: expected distinct values "
                             "(each case is run once)")
-            seen.append(v)
+            seen.add(key)
         return {"values": values}
     if isinstance(raw, dict):
         if kind != "number":
@@ -233,7 +238,7 @@ def load_sweep_spec(file: str | Path) -> SweepSpec:
         path = shipped
     name = path.name
     try:
-        raw = read_toml(path)
+        raw = read_toml(path, "sweep spec")
     except TimescaleError as exc:
         raise SweepSpecError(str(exc)) from exc
     for key in raw:
@@ -253,7 +258,7 @@ def load_sweep_spec(file: str | Path) -> SweepSpec:
     if not isinstance(sample, dict):
         raise _fail(name, "[sample]", f"is {sample!r}, expected a table")
     mode = sample.get("mode", "grid")
-    if mode not in SAMPLE_KEYS:
+    if not isinstance(mode, str) or mode not in SAMPLE_KEYS:
         raise _fail(name, "[sample] mode", f"is {mode!r}, expected 'grid' or 'random'")
     for key in sample:
         if key not in SAMPLE_KEYS[mode]:
@@ -279,18 +284,19 @@ def load_sweep_spec(file: str | Path) -> SweepSpec:
         if axis in SAMPLED_ONLY and sim_mode != "sampled":
             raise _fail(name, f"[axes] {axis}", f"needs a sampled base scenario; "
                         f"{scenario.name!r} runs in {sim_mode} mode")
-    if mode == "grid":
-        sizes = [len(_grid_values(ax)) for ax in axes.values()]
+    if mode == "grid":  # counted from the axes' sizes: no value is built before
+        sizes = [len(ax["values"]) if "values" in ax else ax["num"] for ax in axes.values()]
         total = math.prod(sizes)
         if total > MAX_CASES:
-            raise _fail(name, "[axes]", f"make {total} cases, more than {MAX_CASES}")
+            raise _fail(name, "[axes]", f"make {total} cases, more than {MAX_CASES} "
+                        "(timescale.bounds.SWEEP_MAX_CASES)")
         cases = [dict(zip(axes, combo))
                  for combo in itertools.product(*(_grid_values(ax) for ax in axes.values()))]
     else:
         count, seed = sample.get("count"), sample.get("seed", 0)
         if isinstance(count, bool) or not isinstance(count, int) or not 1 <= count <= MAX_CASES:
             raise _fail(name, "[sample] count", f"is {count!r}, expected an integer in "
-                        f"1..{MAX_CASES}")
+                        f"1..{MAX_CASES} (timescale.bounds.SWEEP_MAX_CASES)")
         if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
             raise _fail(name, "[sample] seed", f"is {seed!r}, expected an integer >= 0")
         cross = sample.get("cross", [])
@@ -300,11 +306,12 @@ def load_sweep_spec(file: str | Path) -> SweepSpec:
             if c not in axes or "values" not in axes[c]:
                 raise _fail(name, "[sample] cross", f"names {c!r}: expected an axis of "
                             "[axes] given as a list of values")
+        total = count * math.prod(len(axes[c]["values"]) for c in cross)
+        if total > MAX_CASES:
+            raise _fail(name, "[sample] cross", f"makes {total} cases, more "
+                        f"than {MAX_CASES} (timescale.bounds.SWEEP_MAX_CASES)")
         drawn = _random_cases({k: v for k, v in axes.items() if k not in cross}, count, seed)
         combos = list(itertools.product(*(axes[c]["values"] for c in cross)))
-        if count * len(combos) > MAX_CASES:
-            raise _fail(name, "[sample] cross", f"makes {count * len(combos)} cases, more "
-                        f"than {MAX_CASES}")
         cases = [{**d, **dict(zip(cross, combo))} for d in drawn for combo in combos]
         draws = [i for i in range(count) for _ in combos]
         return SweepSpec(raw["name"], raw.get("description", ""), str(path), scenario, axes,
