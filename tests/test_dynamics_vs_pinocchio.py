@@ -12,7 +12,7 @@ import pinocchio as pin
 import pytest
 from conftest import random_states
 
-from timescale import load_robot
+from timescale import RobotModelError, load_robot
 
 ARMS = ["ur5", "panda", "kinova", "talos_arm", "xarm7"]
 N_STATES = 50
@@ -50,7 +50,12 @@ def test_continuous_joints_are_angles():
 def test_locked_fingers():
     panda = load_robot("panda")
     assert panda.n == 7 and not any("finger" in j for j in panda.joint_names)
-    assert load_robot("panda", locked={}).n == 9
+    # finger 2 mimics finger 1 in the URDF: kept moving, it is refused (timescale's joints
+    # are independent); locked, finger 1 moves alone
+    with pytest.raises(RobotModelError, match="'panda_finger_joint2' mimics joint "
+                                              "'panda_finger_joint1'"):
+        load_robot("panda", locked={})
+    assert load_robot("panda", locked={"panda_finger_joint2": 0.0}).n == 8
 
 
 @pytest.mark.parametrize("path_kind", ["compiled batch", "symbolic function"])
@@ -139,7 +144,8 @@ def test_unaligned_axes_against_pinocchio(tmp_path, rng):
 
 
 def test_panda_with_fingers_unaligned_prismatic(rng):
-    panda = load_robot("panda", locked={}, velocity_limits={"panda_finger_joint1": 0.2})
+    panda = load_robot("panda", locked={"panda_finger_joint2": 0.0},
+                       velocity_limits={"panda_finger_joint1": 0.2})
     q, v, a, tau = random_states(panda, rng, N_STATES)
     rnea, crba, aba, _, _ = _pinocchio(panda, q, v, a, tau)
     assert np.abs(panda.inverse_dynamics(q, v, a) - rnea).max() <= TOL

@@ -17,11 +17,14 @@ from collections.abc import Mapping, Sequence
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
+from xml.etree import ElementTree
 
 import numpy as np
 import pinocchio as pin
 
-from ..errors import RobotModelError
+from ..bounds import URDF_NUMBER_MAX
+from ..data import read_text
+from ..errors import RobotModelError, TimescaleError
 from .model import JointLimits, Robot, per_joint
 
 #: Arms of example-robot-data known to timescale: name -> (URDF path below the
@@ -120,17 +123,13 @@ def load_urdf(
     if not path.is_file():
         raise RobotModelError(f"URDF file {str(path)!r} does not exist")
     try:
-        with _stderr_captured() as said:   # urdfdom writes its own lines to stderr
-            model = pin.buildModelFromUrdf(str(path))
-        if said().strip():                 # (warnings of a file that parsed: pass them on)
-            sys.stderr.write(said())
-    except Exception as exc:  # Pinocchio raises plain exceptions on parse errors
-        reasons = [ln.strip() for ln in (said() + "\n" + str(exc)).splitlines() if ln.strip()]
-        first = reasons[0] if reasons else type(exc).__name__
-        raise RobotModelError(f"URDF file {str(path)!r} could not be parsed: {first}") from exc
-    if model.nv == 0:
-        raise RobotModelError(f"URDF file {str(path)!r} has no movable joints")
+        text = read_text(path, "URDF file")
+    except TimescaleError as exc:  # too large, not UTF-8, binary
+        raise RobotModelError(str(exc), hint=exc.hint or None) from None
+    model = _parse(text, path)
+    mimics = _mimic_joints(text, path)
     model = _lock(model, dict(locked or {}), name)
+    _check_parsed(model, mimics, path)
     if gravity is not None:
         model.gravity = pin.Motion(np.asarray(gravity, dtype=float), np.zeros(3))
     names = [model.names[i] for i in range(1, model.njoints)]
@@ -155,6 +154,83 @@ def load_urdf(
             f"robot {name!r}: URDF {path.name} has no positive effort limit for joint(s) "
             f"{', '.join(bad)}; pass torque_limits=... to set them")
     return Robot(name, model, limits, damp, description=f"URDF {path.name}", source=str(path))
+
+
+def _parse(text: str, path: Path) -> pin.Model:
+    """Pinocchio's model of a URDF text.  urdfdom reports some errors only as lines on
+    stderr and goes on (an inertia element that is not a number leaves the link with
+    zero inertia): any line of its starting with ``Error`` refuses the file."""
+    try:
+        with _stderr_captured() as said:   # urdfdom writes its own lines to stderr
+            model = pin.buildModelFromXML(text)
+    except Exception as exc:  # Pinocchio raises plain exceptions on parse errors
+        reasons = [ln.strip() for ln in (said() + "\n" + str(exc)).splitlines() if ln.strip()]
+        first = reasons[0] if reasons else type(exc).__name__
+        raise RobotModelError(f"URDF file {str(path)!r} could not be parsed: {first}") from exc
+    errors = [ln.strip() for ln in said().splitlines() if ln.strip().startswith("Error")]
+    if errors:
+        raise RobotModelError(f"URDF file {str(path)!r} could not be parsed: "
+                              f"{' '.join(errors[0].split())}")
+    if said().strip():                 # (warnings of a file that parsed: pass them on)
+        sys.stderr.write(said())
+    if model.nv == 0:
+        raise RobotModelError(f"URDF file {str(path)!r} has no movable joints")
+    return model
+
+
+def _mimic_joints(text: str, path: Path) -> dict[str, str]:
+    """Moving joints of a URDF that mimic another: name -> the joint they follow.  A
+    moving joint's ``<axis xyz>`` must not be zero (Pinocchio takes it, and its
+    direction is then 0/0)."""
+    try:
+        root = ElementTree.fromstring(text)
+    except ElementTree.ParseError as exc:
+        raise RobotModelError(f"URDF file {str(path)!r} is not well-formed XML: {exc}") from None
+    out = {}
+    for joint in root.findall("joint"):
+        if joint.get("type") in ("fixed", "floating", "planar", None):
+            continue
+        mimic, axis = joint.find("mimic"), joint.find("axis")
+        if mimic is not None:
+            out[joint.get("name", "")] = mimic.get("joint", "?")
+        xyz = (axis.get("xyz", "1 0 0") if axis is not None else "1 0 0").split()
+        try:
+            zero = not any(float(v) for v in xyz)
+        except ValueError:  # urdfdom has refused it already
+            zero = False
+        if zero:
+            raise RobotModelError(f"URDF file {str(path)!r}: joint {joint.get('name')!r} has "
+                                  f"axis xyz = {' '.join(xyz)!r}: expected a nonzero vector")
+    return out
+
+
+def _check_parsed(model: pin.Model, mimics: dict[str, str], path: Path) -> None:
+    """Refuse what Pinocchio parses but timescale would plan wrongly: a moving joint that
+    mimics another (timescale's joints are independent), position limits with
+    ``lower > upper``, and inertias or placements that are not finite numbers of at most
+    :data:`~timescale.bounds.URDF_NUMBER_MAX`."""
+    where = f"URDF file {str(path)!r}"
+    for i in range(1, model.njoints):
+        joint = model.names[i]
+        if joint in mimics:
+            raise RobotModelError(
+                f"{where}: joint {joint!r} mimics joint {mimics[joint]!r}; timescale plans "
+                "independent joints only",
+                hint=f"lock it (locked={{{joint!r}: value}}) or remove its <mimic> element")
+        jm = model.joints[i]
+        if jm.nq == 1:
+            lo, hi = model.lowerPositionLimit[jm.idx_q], model.upperPositionLimit[jm.idx_q]
+            if lo > hi:
+                raise RobotModelError(f"{where}: joint {joint!r} has lower limit {lo:g} above "
+                                      f"its upper limit {hi:g}: expected lower <= upper")
+        inertia, placement = model.inertias[i], model.jointPlacements[i]
+        lever = inertia.lever if inertia.mass > 0 else []  # (a mass <= 0: Robot refuses it)
+        numbers = np.concatenate([[inertia.mass], lever, inertia.inertia.ravel(),
+                                  placement.translation, placement.rotation.ravel()])
+        if not (np.all(np.isfinite(numbers)) and np.abs(numbers).max() <= URDF_NUMBER_MAX):
+            raise RobotModelError(f"{where}: joint {joint!r} or its link has a mass, inertia "
+                                  f"or origin that is not a finite number of at most "
+                                  f"{URDF_NUMBER_MAX:g} (timescale.bounds.URDF_NUMBER_MAX)")
 
 
 def _lock(model: pin.Model, locked: dict[str, float], robot: str) -> pin.Model:
@@ -185,7 +261,7 @@ def _position_limits(model: pin.Model) -> tuple[np.ndarray, np.ndarray]:
             upper.append(np.inf)
             continue
         lo, hi = model.lowerPositionLimit[jm.idx_q], model.upperPositionLimit[jm.idx_q]
-        if not lo < hi:  # URDF without limits gives lo == hi (or huge values)
+        if not lo < hi:  # URDF without limits gives lo == hi (lo > hi: _check_parsed)
             lo, hi = -np.inf, np.inf
         lower.append(lo)
         upper.append(hi)
