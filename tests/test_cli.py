@@ -150,7 +150,7 @@ def test_simulate_json_keys_exact(tmp_path):
 
 
 @pytest.mark.parametrize("text,message", [
-    ("name = 'x'\nrobot = 3\n", "top level key 'robot' is 3, expected dict"),
+    ("name = 'x'\nrobot = 3\n", "top level key 'robot' is 3, expected a table"),
     ("name = 'x'\n[robot]\nname = 'lab3'\n[path]\nname = 'paper-ellipse'\n[controller]\n"
      "kind = 'computed-torque'\nkp = 1\nkv = 1\n[loop]\nalgorithm = 'alg2'\n[simulation]\n"
      "dt = 0.001\nduration = 1.0\n", "unknown robot 'lab3'"),

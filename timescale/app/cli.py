@@ -60,13 +60,15 @@ def _cmd_robots(args: argparse.Namespace) -> int:
 def _cmd_project(args: argparse.Namespace) -> int:
     import numpy as np
 
+    from ..bounds import PROJECT_MAX_POINTS
     from ..errors import TimescaleError
     from ..path.paths import load_path
     from ..projection import project
     from ..robot.load import load_robot
 
-    if args.grid < 2:
-        raise TimescaleError(f"--grid {args.grid}: expected an integer >= 2")
+    if not 2 <= args.grid <= PROJECT_MAX_POINTS:
+        raise TimescaleError(f"--grid {args.grid}: expected an integer from 2 to "
+                             f"{PROJECT_MAX_POINTS} (timescale.bounds.PROJECT_MAX_POINTS)")
     _check_outputs(args, (".csv",))
     robot, path = load_robot(args.robot), load_path(args.path)
     proj = project(robot, path)
@@ -160,6 +162,9 @@ def _parse_floats(text: str, what: str) -> list[float]:
 
 
 def _cmd_plan(args: argparse.Namespace) -> int:
+    import math
+
+    from ..bounds import MAX_GRID, TRAJECTORY_CSV_MAX_ROWS
     from ..errors import TimescaleError
     from ..path.paths import load_path
     from ..planning.constraints import Limits
@@ -169,10 +174,12 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     acc = None
     if args.acceleration_limits is not None:
         acc = _parse_floats(args.acceleration_limits, "--acceleration-limits")
-    if args.grid is not None and args.grid < 4:
-        raise TimescaleError(f"--grid {args.grid}: expected an integer >= 4")
-    if not (args.dt > 0):
-        raise TimescaleError(f"--dt {args.dt}: expected a time step > 0 (s)")
+    if args.grid is not None and not 4 <= args.grid <= MAX_GRID[args.method]:
+        raise TimescaleError(f"--grid {args.grid}: expected an integer from 4 to "
+                             f"{MAX_GRID[args.method]} for --method {args.method} "
+                             f"(timescale.bounds.MAX_GRID[{args.method!r}])")
+    if not (math.isfinite(args.dt) and args.dt > 0):
+        raise TimescaleError(f"--dt {args.dt}: expected a finite time step > 0 (s)")
     _check_outputs(args, (".npz", ".csv"))
     robot, path = load_robot(args.robot), load_path(args.path)
     limits = Limits(torque_scale=args.torque_scale, velocity=args.velocity, acceleration=acc)
@@ -187,6 +194,12 @@ def _cmd_plan(args: argparse.Namespace) -> int:
         extra.append(ToolSpeed(robot, args.tool_speed, joint=args.tool_joint, offset=offset))
     result = plan(robot, path, limits, method=args.method, grid=args.grid,
                   extra_constraints=extra)
+    rows = result.traversal_time / args.dt
+    if args.out and args.out.lower().endswith(".csv") and rows > TRAJECTORY_CSV_MAX_ROWS:
+        raise TimescaleError(f"--dt {args.dt:g}: the plan's {result.traversal_time:.4g} s "
+                             f"make {rows:.3g} rows of --out {args.out!r}, more than "
+                             f"{TRAJECTORY_CSV_MAX_ROWS} (timescale.bounds."
+                             "TRAJECTORY_CSV_MAX_ROWS)", hint="a longer --dt, or --out FILE.npz")
     if args.out:
         result.trajectory.save(args.out, dt=args.dt)
     if args.plot:
