@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import argparse
 
+from ..bounds import MAX_GRID, PROJECT_MAX_POINTS, TRAJECTORY_CSV_MAX_ROWS
+
 EPILOG = """examples:
   timescale paper --out paper-results
   timescale robots
@@ -85,7 +87,9 @@ def _parser() -> argparse.ArgumentParser:
     pl.add_argument("--path", required=True, help="built-in path name or CSV of waypoints")
     pl.add_argument("--method", choices=["phase-plane", "collocation"], default="phase-plane")
     pl.add_argument("--grid", type=int, help="number of cells (default 1000 phase-plane, "
-                                             "400 collocation)")
+                                             "400 collocation; at most "
+                                             f"{MAX_GRID['phase-plane']} and "
+                                             f"{MAX_GRID['collocation']})")
     pl.add_argument("--torque-scale", type=float, default=1.0,
                     help="factor on the torque limits (default 1)")
     pl.add_argument("--velocity-limits", dest="velocity", action="store_true", default=True,
@@ -102,7 +106,8 @@ def _parser() -> argparse.ArgumentParser:
                     help="the tool point in that frame, m (default 0,0,0)")
     pl.add_argument("--out", metavar="FILE.npz|FILE.csv", help="write the trajectory")
     pl.add_argument("--dt", type=float, default=0.001,
-                    help="time step of --out FILE.csv rows, s (default 0.001)")
+                    help="time step of --out FILE.csv rows, s (default 0.001; at most "
+                         f"{TRAJECTORY_CSV_MAX_ROWS} rows)")
     pl.add_argument("--plot", metavar="FILE.png", help="write Figure 3 (phase plane, torques)")
     pl.add_argument("--json", metavar="FILE|-", help="write the report as JSON ('-': stdout)")
     sm = sub.add_parser(
@@ -128,7 +133,8 @@ def _parser() -> argparse.ArgumentParser:
     pr.add_argument("--robot", required=True, help="built-in name (lab2, ur5, ...) or URDF file")
     pr.add_argument("--path", required=True,
                     help="built-in path name (paper-ellipse, ur5-demo, ...) or CSV of waypoints")
-    pr.add_argument("--grid", type=int, default=11, help="number of grid points (default 11)")
+    pr.add_argument("--grid", type=int, default=11, help="number of grid points (default 11, "
+                                                         f"at most {PROJECT_MAX_POINTS})")
     pr.add_argument("--out", metavar="FILE.csv",
                     help="write s, q, dq, ddq, a1..a4 per grid point as CSV")
     pr.add_argument("--json", metavar="FILE|-", help="write a summary as JSON ('-': stdout)")
