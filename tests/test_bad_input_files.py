@@ -280,6 +280,22 @@ def test_sampled_steps_count_the_substeps(tmp_path, capfd):
             "100.0 / dt 0.017 x substeps 500 is 2.94e+06 RK4 steps, more than 1000000")
 
 
+def test_adaptation_rounds_bounded(tmp_path, capfd):
+    """Algorithm 3 re-plans once a period (once a sample at most): 100 s at a 1 ms period
+    are 10^5 re-plans (lab2 took 36 s for 3000), refused; also when --algorithm alg3
+    overrides the scenario's loop."""
+    message = ("[simulation] duration 100.0 / [adaptation] period 0.001 is 1e+05 re-plans of "
+               f"Algorithm 3, more than {bounds.ADAPTATION_MAX_ROUNDS} (timescale.bounds."
+               "ADAPTATION_MAX_ROUNDS)")
+    data = scenario("paper-alg3")
+    data["simulation"]["duration"], data["adaptation"]["period"] = 100.0, 0.001
+    refused(capfd, ["simulate", write(tmp_path, "a.toml", data)], message)
+    data = scenario("paper-fig5")
+    data["simulation"]["duration"], data["adaptation"] = 100.0, {"period": 0.001}
+    refused(capfd, ["simulate", write(tmp_path, "b.toml", data), "--algorithm", "alg3"],
+            message)
+
+
 def test_shipped_scenarios_and_specs_pass_the_checks():
     """The new checks refuse none of the shipped files (they are what the checks admit)."""
     from timescale.simulation.scenario import load_scenario, scenario_names

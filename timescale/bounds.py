@@ -88,6 +88,11 @@ SUBSTEPS_MAX = 1_000
 #: arm (the run stops at the end of the path; ``duration`` is the most it may take).
 SIMULATION_MAX_STEPS = 1_000_000
 
+#: Algorithm 3's estimate-and-re-plan rounds in one run: ``duration / period`` (one a
+#: sample at most).  The shipped runs make 160 (8 s at 50 ms) and 300; a round costs
+#: milliseconds (lab2 at one a sample: 36 s for a 3 s run), so 10^4 is a few minutes.
+ADAPTATION_MAX_ROUNDS = 10_000
+
 # -- plan files and the exported C ----------------------------------------------------
 
 # -- closed-loop runs and sweeps -------------------------------------------------------

@@ -15,7 +15,13 @@ from typing import Any
 
 import numpy as np
 
-from ..bounds import MAX_GRID, SCENARIO_NUMBER_MAX, SIMULATION_MAX_STEPS, SUBSTEPS_MAX
+from ..bounds import (
+    ADAPTATION_MAX_ROUNDS,
+    MAX_GRID,
+    SCENARIO_NUMBER_MAX,
+    SIMULATION_MAX_STEPS,
+    SUBSTEPS_MAX,
+)
 from ..data import models_dir, read_toml
 from ..errors import ScenarioError, TimescaleError
 from ..tolerances import ROUND_OFF_RELATIVE
@@ -234,6 +240,8 @@ def _check_together(spec: dict[str, Any], file: str) -> None:
     if dt > duration:
         raise ScenarioError(f"{file}: [simulation] dt {sim['dt']!r} is longer than duration "
                             f"{sim['duration']!r}: expected a step shorter than the run (s)")
+    if spec["loop"]["algorithm"] == "alg3":
+        _check_rounds(spec, file)
     per_sample = sim["substeps"] if sim["mode"] == "sampled" else 1
     steps = duration / dt * per_sample
     if steps > SIMULATION_MAX_STEPS:
@@ -290,12 +298,25 @@ def adaptation_of(scenario: Scenario, algorithm: str | None = None):
 
     if (algorithm or scenario.spec["loop"]["algorithm"]) != "alg3":
         return None
-    a = scenario.spec["adaptation"]
+    a, file = scenario.spec["adaptation"], Path(scenario.source).name
+    _check_rounds(scenario.spec, file)
     try:
         return Adaptation(**{k: (float(v) if isinstance(v, (int, float))
                                  and not isinstance(v, bool) else v) for k, v in a.items()})
     except TimescaleError as exc:
-        raise ScenarioError(f"{Path(scenario.source).name}: [adaptation] {exc}") from exc
+        raise ScenarioError(f"{file}: [adaptation] {exc}") from exc
+
+
+def _check_rounds(spec: dict[str, Any], file: str) -> None:
+    """Algorithm 3 estimates and re-plans once a ``period`` (once a sample at most): at
+    most :data:`~timescale.bounds.ADAPTATION_MAX_ROUNDS` rounds in ``duration``."""
+    sim, period = spec["simulation"], spec["adaptation"]["period"]
+    rounds = float(sim["duration"]) / max(float(period), float(sim["dt"]))
+    if rounds > ADAPTATION_MAX_ROUNDS:
+        raise ScenarioError(f"{file}: [simulation] duration {sim['duration']!r} / "
+                            f"[adaptation] period {period!r} is {rounds:.3g} re-plans of "
+                            f"Algorithm 3, more than {ADAPTATION_MAX_ROUNDS} (timescale."
+                            "bounds.ADAPTATION_MAX_ROUNDS)", hint="a longer period")
 
 
 def limits_of(spec: dict[str, Any]):
