@@ -1,5 +1,6 @@
-"""Shared fixtures.  The compiled-function cache goes to a fresh folder per test session,
-so every run exercises code generation and compilation from scratch; the notice a
+"""Shared fixtures.  The compiled-function cache goes to a fresh folder per test run
+(shared by the workers of ``pytest -n N``), so every run exercises code generation and
+compilation from scratch; the notice a
 compilation prints on stderr is off (TIMESCALE_COMPILE_NOTICE=0: the checks of one-line
 errors must not depend on what an earlier test compiled; tests/test_cache_faults.py turns
 it on where it checks it)."""
@@ -19,7 +20,14 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 
 @pytest.fixture(scope="session", autouse=True)
 def _fresh_cache(tmp_path_factory):
-    folder = tmp_path_factory.mktemp("timescale-cache")
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        # pytest -n N: the workers share one fresh folder (the run's own temporary
+        # folder), as concurrent processes of users do; the cache's lock builds each
+        # library once
+        folder = tmp_path_factory.getbasetemp().parent / "timescale-cache"
+        folder.mkdir(mode=0o700, exist_ok=True)
+    else:
+        folder = tmp_path_factory.mktemp("timescale-cache")
     old = os.environ.get("TIMESCALE_CACHE_DIR")
     os.environ["TIMESCALE_CACHE_DIR"] = str(folder)
     os.environ.setdefault("TIMESCALE_COMPILE_NOTICE", "0")

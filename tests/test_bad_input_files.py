@@ -343,12 +343,12 @@ def test_many_distinct_axis_values_are_checked_fast(tmp_path):
 # -- command-line sizes ----------------------------------------------------------------------
 @pytest.mark.parametrize("args,message", [
     (["plan", "--robot", "lab2", "--path", "paper-ellipse", "--grid", "10000000"],
-     "--grid 10000000: expected an integer from 4 to 100000 for --method phase-plane "
+     "--grid 10000000: expected an integer from 4 to 100000 for method phase-plane "
      "(timescale.bounds.MAX_GRID['phase-plane'])"),
     (["plan", "--robot", "lab2", "--path", "paper-ellipse", "--grid", str(2**63)],
      "--grid 9223372036854775808: expected an integer from 4 to 100000"),
     (["plan", "--robot", "lab2", "--path", "paper-ellipse", "--method", "collocation",
-      "--grid", "100000"], "--grid 100000: expected an integer from 4 to 5000 for --method "
+      "--grid", "100000"], "--grid 100000: expected an integer from 4 to 5000 for method "
      "collocation (timescale.bounds.MAX_GRID['collocation'])"),
     (["plan", "--robot", "lab2", "--path", "paper-ellipse", "--dt", "nan"],
      "--dt nan: expected a finite time step > 0 (s)"),
@@ -368,10 +368,31 @@ def test_csv_trajectory_rows_bounded(tmp_path, capfd):
     """3e9 rows at --dt 1e-9 are refused after the plan and before any row is made."""
     out = tmp_path / "x.csv"
     refused(capfd, ["plan", "--robot", "lab2", "--path", "paper-ellipse", "--dt", "1e-9",
-                    "--out", out], "--dt 1e-09: the plan's 3.054 s make 3.05e+09 rows of "
-            f"--out '{out}', more than {bounds.TRAJECTORY_CSV_MAX_ROWS} (timescale.bounds."
-            "TRAJECTORY_CSV_MAX_ROWS)", "hint: a longer --dt, or --out FILE.npz")
+                    "--out", out], "dt 1e-09 s: the trajectory's 3.054 s make 3.05e+09 rows "
+            f"of '{out}', more than {bounds.TRAJECTORY_CSV_MAX_ROWS} (timescale.bounds."
+            "TRAJECTORY_CSV_MAX_ROWS)", "hint: a longer --dt, or a .npz file")
     assert not out.exists() and not Path(f"{out}.json").exists()
+
+
+def test_the_api_bounds_the_grid_and_the_csv_rows_too(tmp_path):
+    """plan(grid=...) and Trajectory.save(dt=...) hold the same bounds as the CLI: a
+    library user's 10^7 cells are refused before anything is projected (the CLI checked
+    its --grid, the API did not: a 10^7 grid reached 23 GB), and 3e9 CSV rows before any
+    is made."""
+    from timescale import TimescaleError, load_path, load_robot, plan
+
+    robot, path = load_robot("lab2"), load_path("paper-ellipse")
+    start = time.perf_counter()
+    for method, grid in (("phase-plane", 10**7), ("collocation", 100_000),
+                         ("phase-plane", 3), ("phase-plane", 1.5e3), ("phase-plane", True)):
+        with pytest.raises(TimescaleError, match=rf"grid {grid!r}: expected an integer from "
+                           rf"4 to {bounds.MAX_GRID[method]} for method {method}"):
+            plan(robot, path, method=method, grid=grid)
+    assert time.perf_counter() - start < 5
+    traj = plan(robot, path, grid=100).trajectory
+    with pytest.raises(TimescaleError, match=r"dt 1e-09 s: .* rows"):
+        traj.save(tmp_path / "x.csv", dt=1e-9)
+    assert not (tmp_path / "x.csv").exists()
 
 
 # -- URDF ----------------------------------------------------------------------------------

@@ -173,7 +173,7 @@ def test_bad_planner_options():
     from timescale import TimescaleError
 
     proj = project(load_robot("lab2"), load_path("paper-ellipse"))
-    with pytest.raises(TimescaleError, match=r"grid 2: expected an integer >= 4"):
+    with pytest.raises(TimescaleError, match=r"grid 2: expected an integer from 4 to 100000"):
         plan(proj, grid=2)
     with pytest.raises(TimescaleError, match=r"method 'fast'"):
         plan(proj, method="fast")

@@ -137,20 +137,16 @@ def _parse_floats(text: str, what: str) -> list[float]:
 def _cmd_plan(args: argparse.Namespace) -> int:
     import math
 
-    from ..bounds import MAX_GRID, TRAJECTORY_CSV_MAX_ROWS
     from ..errors import TimescaleError
     from ..path.paths import load_path
     from ..planning.constraints import Limits
-    from ..planning.planner import plan
+    from ..planning.planner import checked_grid, plan
     from ..robot.load import load_robot
 
     acc = None
     if args.acceleration_limits is not None:
         acc = _parse_floats(args.acceleration_limits, "--acceleration-limits")
-    if args.grid is not None and not 4 <= args.grid <= MAX_GRID[args.method]:
-        raise TimescaleError(f"--grid {args.grid}: expected an integer from 4 to "
-                             f"{MAX_GRID[args.method]} for --method {args.method} "
-                             f"(timescale.bounds.MAX_GRID[{args.method!r}])")
+    checked_grid(args.method, args.grid, "--grid")     # before anything is loaded
     if not (math.isfinite(args.dt) and args.dt > 0):
         raise TimescaleError(f"--dt {args.dt}: expected a finite time step > 0 (s)")
     _check_outputs(args, (".npz", ".csv"))
@@ -167,12 +163,6 @@ def _cmd_plan(args: argparse.Namespace) -> int:
         extra.append(ToolSpeed(robot, args.tool_speed, joint=args.tool_joint, offset=offset))
     result = plan(robot, path, limits, method=args.method, grid=args.grid,
                   extra_constraints=extra)
-    rows = result.traversal_time / args.dt
-    if args.out and args.out.lower().endswith(".csv") and rows > TRAJECTORY_CSV_MAX_ROWS:
-        raise TimescaleError(f"--dt {args.dt:g}: the plan's {result.traversal_time:.4g} s "
-                             f"make {rows:.3g} rows of --out {args.out!r}, more than "
-                             f"{TRAJECTORY_CSV_MAX_ROWS} (timescale.bounds."
-                             "TRAJECTORY_CSV_MAX_ROWS)", hint="a longer --dt, or --out FILE.npz")
     files = result.trajectory.save(args.out, dt=args.dt) if args.out else []
     if args.plot:
         from .plotting import plot_plan

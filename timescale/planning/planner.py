@@ -19,6 +19,9 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
+
+from ..bounds import MAX_GRID
 from ..errors import TimescaleError
 from ..path.paths import JointPath
 from ..projection import ProjectedDynamics, project
@@ -34,6 +37,22 @@ from .trajectory import NominalTrajectory, versions
 
 METHODS = ("phase-plane", "collocation")
 DEFAULT_GRID = {"phase-plane": 1000, "collocation": 400}
+
+
+def checked_grid(method: str, grid: int | None, name: str = "grid") -> int:
+    """``grid`` (None: the method's default) if it is an integer from 4 to the method's
+    bound (:data:`timescale.bounds.MAX_GRID`); else a :class:`TimescaleError` naming it as
+    ``name`` (the CLI passes ``"--grid"``), before anything is allocated."""
+    if method not in METHODS:
+        raise TimescaleError(f"method {method!r}: expected one of {', '.join(METHODS)}")
+    if grid is None:
+        return DEFAULT_GRID[method]
+    top = MAX_GRID[method]
+    if isinstance(grid, bool) or not isinstance(grid, (int, np.integer)) \
+            or not 4 <= grid <= top:
+        raise TimescaleError(f"{name} {grid!r}: expected an integer from 4 to {top} for "
+                             f"method {method} (timescale.bounds.MAX_GRID[{method!r}])")
+    return int(grid)
 
 
 @dataclass
@@ -122,8 +141,7 @@ def plan(
             when no trajectory exists.
     """
     t_enter = time.perf_counter()
-    if method not in METHODS:
-        raise TimescaleError(f"method {method!r}: expected one of {', '.join(METHODS)}")
+    grid = checked_grid(method, grid)
     if check not in DYNAMICS:
         raise TimescaleError(f"check {check!r}: expected one of {', '.join(DYNAMICS)}")
     dynamics = robot if isinstance(robot, ProjectedDynamics) else None
@@ -132,7 +150,6 @@ def plan(
             raise TimescaleError("plan(robot, path): a path is required")
         dynamics = project(robot, path, parametric=parametric)
     limits = limits or Limits()
-    grid = DEFAULT_GRID[method] if grid is None else grid
     constraints = PathConstraints(dynamics, limits, extra_constraints)
     t0 = time.perf_counter()
     if method == "phase-plane":

@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from ..bounds import TRAJECTORY_CSV_MAX_ROWS
 from ..errors import TimescaleError
 from ..projection import ProjectedDynamics
 from ..tolerances import PLAN_FILE_TOLERANCE
@@ -182,6 +183,13 @@ class NominalTrajectory:
             raise TimescaleError(f"output file {str(file)!r}: expected a .npz or .csv name")
         if not (np.isfinite(dt) and dt > 0):
             raise TimescaleError(f"dt {dt!r}: expected a time step > 0 (s)")
+        rows = self.duration / dt
+        if file.suffix == ".csv" and rows > TRAJECTORY_CSV_MAX_ROWS:
+            raise TimescaleError(f"dt {dt:g} s: the trajectory's {self.duration:.4g} s make "
+                                 f"{rows:.3g} rows of {str(file)!r}, more than "
+                                 f"{TRAJECTORY_CSV_MAX_ROWS} (timescale.bounds."
+                                 "TRAJECTORY_CSV_MAX_ROWS)",
+                                 hint="a longer --dt, or a .npz file (the profile itself)")
         if self.profile is None:
             raise TimescaleError("a trajectory loaded from a CSV table cannot be saved again")
         meta = dict(self.metadata)
