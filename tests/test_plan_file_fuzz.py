@@ -28,6 +28,7 @@ from __future__ import annotations
 import contextlib
 import io
 import json
+import os
 import tempfile
 import time
 from datetime import timedelta
@@ -250,7 +251,13 @@ def _meta_mutations(base):
 cases = bases_.flatmap(lambda b: st.one_of(_array_mutations(b), _meta_mutations(b)))
 
 
-@settings(max_examples=200, deadline=timedelta(seconds=TIME_BOUND),
+#: the examples are the same every run (CI is stable); TIMESCALE_FUZZ_EXAMPLES=N runs N
+#: random ones instead, to look for new cases (freeze each as an @example)
+_N = os.environ.get("TIMESCALE_FUZZ_EXAMPLES")
+
+
+@settings(max_examples=int(_N) if _N else 200, deadline=timedelta(seconds=TIME_BOUND),
+          derandomize=not _N, database=None,
           suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 @given(cases)
 # the audit's cases (each exited 1, or 0 with broken C), frozen
