@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from timescale import load_path, load_robot, plan
+from timescale import Limits, load_path, load_robot, plan
 from timescale.errors import InfeasiblePathError
 from timescale.export.plan_file import config_from_file, replan_from_file
 from timescale.export.step import export_c
@@ -31,14 +31,24 @@ CASES = {
     "ur5 + 5 kg (spline, velocity limits)": (lambda: load_robot("ur5", damping=0.5), "ur5-demo",
                                              (2500.0, 100.0),
                                              lambda r: r.with_payload(5.0, [0, 0.05, 0])),
+    # a free end (Limits(end_speed="max")): the re-plans arrive on the limit curve too
+    "lab2 x1.5 mass, free end": (lambda: load_robot("lab2"), "paper-ellipse", (81.0, 18.0),
+                                 lambda r: r.with_scaled_inertia([1.5, 1.5])),
 }
+#: the limits each case is planned under (default: at rest at both ends)
+LIMITS = {"lab2 x1.5 mass, free end": Limits(end_speed="max")}
+#: slopes to this fraction of the largest (default 1e-10): a free end arrives on stiff
+#: forward cells (an implicit step solved by Illinois iterations at each of the last
+#: graded cells), where the C export (gcc -O2) and the in-process kernel (-O3
+#: -march=native) differ by round-off that the solve carries to 1.2e-9 (measured)
+SLOPE_TOLERANCE = {"lab2 x1.5 mass, free end": 5e-9}
 HEADROOM = 0.995
 
 
 def _export(tmp_path: Path, case: str):
     make, path_name, (kp, kv), plant = CASES[case]
     robot = make()
-    p = plan(robot, load_path(path_name))
+    p = plan(robot, load_path(path_name), LIMITS.get(case))
     file = tmp_path / "plan.npz"
     p.trajectory.save(file)
     cfg = config_from_file(file, "computed-torque", Gains.of([kp], [kv], robot.n),
@@ -99,8 +109,8 @@ def test_exported_replanner_equals_the_python_replanner(tmp_path, case):
         top = np.abs(ref.xa).max()
         assert np.abs(XA - ref.xa).max() <= 1e-10 * top and np.abs(XB - ref.xb).max() <= 1e-10 * top
         slope = max(np.abs(ref.da).max(), np.abs(ref.db).max())
-        assert np.abs(DA - ref.da).max() <= 1e-10 * slope
-        assert np.abs(DB - ref.db).max() <= 1e-10 * slope
+        assert np.abs(DA - ref.da).max() <= SLOPE_TOLERANCE.get(case, 1e-10) * slope
+        assert np.abs(DB - ref.db).max() <= SLOPE_TOLERANCE.get(case, 1e-10) * slope
         crossings += sum(k.endswith(">") for k in ref.info["cell_kind"])
     assert crossings > 0                                   # crossing nodes were inserted
 

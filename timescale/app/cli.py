@@ -134,6 +134,25 @@ def _parse_floats(text: str, what: str) -> list[float]:
     return values
 
 
+def _parse_speed(text: str, what: str) -> float | str:
+    """A path speed option: ``max`` or a finite number >= 0 (1/s)."""
+    import math
+
+    from ..errors import TimescaleError
+    from ..planning.constraints import FREE_SPEED
+
+    if text.strip().lower() == FREE_SPEED:
+        return FREE_SPEED
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value >= 0):
+        raise TimescaleError(f"{what} {text!r}: expected a path speed >= 0 (1/s) or "
+                             f"{FREE_SPEED!r} (as fast as the limits allow)")
+    return value
+
+
 def _cmd_plan(args: argparse.Namespace) -> int:
     import math
 
@@ -151,7 +170,10 @@ def _cmd_plan(args: argparse.Namespace) -> int:
         raise TimescaleError(f"--dt {args.dt}: expected a finite time step > 0 (s)")
     _check_outputs(args, (".npz", ".csv"))
     robot, path = load_robot(args.robot), load_path(args.path)
-    limits = Limits(torque_scale=args.torque_scale, velocity=args.velocity, acceleration=acc)
+    speeds = {what: _parse_speed(getattr(args, what), "--" + what.replace("_", "-"))
+              for what in ("start_speed", "end_speed")}
+    limits = Limits(torque_scale=args.torque_scale, velocity=args.velocity, acceleration=acc,
+                    **speeds)
     extra = []
     if args.tool_speed is None and (args.tool_joint or args.tool_offset):
         raise TimescaleError("--tool-joint and --tool-offset place the point whose speed "

@@ -113,6 +113,12 @@ def _parser() -> argparse.ArgumentParser:
                     help="ignore the joint velocity limits")
     pl.add_argument("--acceleration-limits", metavar="A1,...,An",
                     help="joint acceleration limits, one per joint (rad/s^2 or m/s^2)")
+    pl.add_argument("--start-speed", metavar="SD|max", default="0",
+                    help="path speed s' at the start, 1/s, or 'max': as fast as the limits "
+                         "allow (default 0, at rest)")
+    pl.add_argument("--end-speed", metavar="SD|max", default="0",
+                    help="path speed s' at the end, 1/s, or 'max': a free end, arriving as "
+                         "fast as the limits allow (default 0, at rest)")
     pl.add_argument("--tool-speed", type=float, metavar="V",
                     help="also limit the Cartesian speed of a tool point to V m/s "
                          "(the last joint's frame origin, or --tool-joint/--tool-offset)")

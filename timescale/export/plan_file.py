@@ -272,7 +272,7 @@ def _limits(value: Any, n: int) -> dict[str, Any]:
     :class:`~timescale.planning.constraints.Limits` takes (``n``: the joint count)."""
     import dataclasses
 
-    from ..planning.constraints import Limits
+    from ..planning.constraints import FREE_SPEED, Limits
 
     keys = [f.name for f in dataclasses.fields(Limits)]
     if not isinstance(value, dict) or not set(value) <= set(keys):
@@ -285,10 +285,14 @@ def _limits(value: Any, n: int) -> dict[str, Any]:
         elif key == "acceleration":
             ok = v is None or (isinstance(v, list) and len(v) == n and all(
                 isinstance(a, number) and not isinstance(a, bool) and a > 0 for a in v))
+        elif key in ("start_speed", "end_speed"):
+            ok = v == FREE_SPEED or (isinstance(v, number) and not isinstance(v, bool))
         else:
             ok = isinstance(v, number) and not isinstance(v, bool)
         if not ok:
             raise TimescaleError(f"metadata limits {key} = {short_repr(v)}: expected "
                                  + {"velocity": "true or false", "acceleration":
-                                    f"null or {n} numbers > 0"}.get(key, "a number"))
+                                    f"null or {n} numbers > 0", "start_speed":
+                                    f"a number or {FREE_SPEED!r}", "end_speed":
+                                    f"a number or {FREE_SPEED!r}"}.get(key, "a number"))
     return value

@@ -121,7 +121,7 @@ int ts_replan_profile(const ts_state* state, int* cells, double* s_out, double* 
   top = TR_MVC_ZERO * (xmax > 1.0 ? xmax : 1.0);
   for (k = 1; k + 1 < N; ++k)
     if (tr_mvc[k] <= top) return -1;
-  free1 = tr_free_end(N - 1);
+  free1 = tr_free_end(N - 1) || TR_X_END < 0;          /* f'(sf) = 0, or asked free */
   x_start = sd > 0 ? sd * sd : 0.0;
   x_end = free1 ? tr_mvc[N - 1] : TR_X_END;
   if (x_start > tr_mvc[0]) x_start = tr_mvc[0];            /* clamp_start */

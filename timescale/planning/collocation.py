@@ -62,8 +62,9 @@ def plan_collocation(constraints: PathConstraints, grid: int = 400,
             ubg.append(np.full(N, rows.hi[r]))
     T = ca.sum1(2 * ca.DM(h) / (c[:-1] + c[1:] + 1e-300))
     eps = constraints.zero_inertia_eps
-    free = [bool(np.all(np.abs(rows.A[k]) <= eps)) for k in (0, -1)]
     lim = constraints.limits
+    free = [asked or bool(np.all(np.abs(rows.A[k]) <= eps))
+            for asked, k in zip(lim.free, (0, -1))]
     c_hi = np.sqrt(np.minimum(rows.x_velocity, 1e12))
     c_lo = np.zeros(N + 1)
     # Given end speeds are equality constraints, not fixed bounds: IPOPT would take a

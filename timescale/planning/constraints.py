@@ -28,6 +28,9 @@ from ..projection import PathSample, ProjectedDynamics
 from ..tolerances import PATH_LIMIT_CHECK_POINTS, ROUND_OFF_RELATIVE, ZERO_INERTIA_RELATIVE
 from .constraint_kinds import Constraint, JointAcceleration, JointTorque, JointVelocity
 
+#: The start or end speed that asks for a free end (:class:`Limits`).
+FREE_SPEED = "max"
+
 
 @dataclass(frozen=True)
 class Limits:
@@ -37,26 +40,49 @@ class Limits:
         torque_scale: factor on the robot's torque limits (1 = as loaded).
         velocity: use the robot's joint velocity limits (where finite).
         acceleration: joint acceleration limits (n,), rad/s^2 or m/s^2; None for none.
-        start_speed, end_speed: path speed ``s'`` at ``s0`` and ``sf`` (1/s), >= 0.  Where
-            the path has ``f'(s) = 0`` at that end (a clamped spline: the joints start and
-            stop at rest whatever ``s'`` is) it does not constrain the motion, and the
-            planner leaves or arrives as fast as the limits allow there (``plan()`` says so
-            in its warnings when a speed other than 0 was asked for).
+        start_speed, end_speed: path speed ``s'`` at ``s0`` and ``sf`` (1/s), >= 0, or
+            ``"max"``: a free end, as fast as the limits allow (toppra's free end: the
+            start on the largest speed from which the end can still be reached, the end
+            wherever the fastest motion arrives, at most on the limit curve).  Where the
+            path has ``f'(s) = 0`` at that end (a clamped spline: the joints start and
+            stop at rest whatever ``s'`` is) every end is free: the planner leaves or
+            arrives as fast as the limits allow there (``plan()`` says so in its
+            warnings when a number other than 0 was asked for).
     """
 
     torque_scale: float = 1.0
     velocity: bool = True
     acceleration: Sequence[float] | None = None
-    start_speed: float = 0.0
-    end_speed: float = 0.0
+    start_speed: float | str = 0.0
+    end_speed: float | str = 0.0
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.torque_scale) and self.torque_scale > 0):
             raise TimescaleError(f"torque scale {self.torque_scale!r}: expected a number > 0")
         for what in ("start_speed", "end_speed"):
             value = getattr(self, what)
-            if not (np.isfinite(value) and value >= 0):
-                raise TimescaleError(f"{what} {value!r}: expected a finite path speed >= 0")
+            if value == FREE_SPEED and isinstance(value, str):
+                continue
+            if isinstance(value, (str, bool)) or not isinstance(value, (int, float, np.number)) \
+                    or not (np.isfinite(value) and value >= 0):
+                raise TimescaleError(f"{what} {value!r}: expected a finite path speed >= 0 "
+                                     f"(1/s) or {FREE_SPEED!r} (as fast as the limits allow)")
+
+    @property
+    def free(self) -> tuple[bool, bool]:
+        """Whether the start and the end speed are free (``"max"``)."""
+        return (self.start_speed == FREE_SPEED, self.end_speed == FREE_SPEED)
+
+    def x_ends(self) -> tuple[float, float]:
+        """``s'^2`` asked for at the start and the end (1/s^2; 0 where free: the planner
+        sets a free end from the limits)."""
+        return tuple(0.0 if free else float(v) ** 2 for free, v in
+                     zip(self.free, (self.start_speed, self.end_speed)))
+
+    def speed_text(self, which: int) -> str:
+        """The start (0) or end (1) speed as a message says it: ``1.5 1/s`` or ``max``."""
+        value = (self.start_speed, self.end_speed)[which]
+        return FREE_SPEED if self.free[which] else f"{float(value):.6g} 1/s"
 
     def as_dict(self) -> dict:
         return {"torque_scale": self.torque_scale, "velocity": self.velocity,

@@ -316,11 +316,13 @@ def _solve(sub: SubGrid, rows_all: ConstraintRows, eps: np.ndarray,
             f"the maximum velocity curve reaches zero at {_intervals(s, zero)}: the path "
             f"cannot be traversed there ({_mvc_label(rows, x_mvc, k)} at its limit)")
     lim = constraints.limits
-    x_start, x_end = lim.start_speed**2, lim.end_speed**2
+    x_start, x_end = lim.x_ends()
     # Where f'(s) = 0 at an end (a clamped spline), q' = f' s' = 0 whatever s' is:
     # the end speed does not constrain the path speed there, and the fastest
-    # profile leaves (or arrives) at the limit given by the rows at that end.
-    free_ends = [bool(np.all(np.abs(rows.A[k]) <= eps)) for k in (0, -1)]
+    # profile leaves (or arrives) at the limit given by the rows at that end; the same
+    # where the user asks for it (a speed "max").
+    free_ends = [asked or bool(np.all(np.abs(rows.A[k]) <= eps))
+                 for asked, k in zip(lim.free, (0, -1))]
     if free_ends[1]:
         x_end = x_mvc[-1]
     if clamp_start:
@@ -346,7 +348,7 @@ def _solve(sub: SubGrid, rows_all: ConstraintRows, eps: np.ndarray,
         raise InfeasiblePathError(
             f"start speed {np.sqrt(x_start):.6g} 1/s is too high: from s = {s[0]:.6g} the "
             f"limits allow at most {np.sqrt(K[0]):.6g} 1/s and still reach the end at "
-            f"{lim.end_speed:.6g} 1/s")
+            f"{lim.speed_text(1)}")
     if free_ends[0] and not clamp_start:
         x_start = K[0]
     x_next, x_free, stiff_f = memo.scan("forward", x_start, coef_f, rows, eps, h,
@@ -354,7 +356,7 @@ def _solve(sub: SubGrid, rows_all: ConstraintRows, eps: np.ndarray,
     x = np.concatenate([[x_start], x_next])
     if not free_ends[1] and x[-1] < x_end * (1 - ON_CURVE_RELATIVE):
         raise InfeasiblePathError(
-            f"end speed {lim.end_speed:.6g} 1/s cannot be reached: from s = {s[0]:.6g} at "
+            f"end speed {lim.speed_text(1)} cannot be reached: from s = {s[0]:.6g} at "
             f"{np.sqrt(x_start):.6g} 1/s the limits allow at most {np.sqrt(x[-1]):.6g} 1/s at "
             f"s = {s[-1]:.6g}")
     _check_no_standstill(s, x, rows, constraints)

@@ -29,7 +29,7 @@ from ..robot.model import Robot
 from ..tolerances import DENSE_CHECK_TOLERANCE
 from .collocation import plan_collocation
 from .constraint_kinds import Constraint
-from .constraints import Limits, PathConstraints
+from .constraints import FREE_SPEED, Limits, PathConstraints
 from .phase_plane import plan_phase_plane
 from .profile import PathProfile
 from .recheck import DYNAMICS, DenseCheck, dense_check
@@ -176,7 +176,7 @@ def plan(
     free = profile.info.get("free_ends", (False, False))
     for what, asked, is_free in (("start_speed", limits.start_speed, free[0]),
                                  ("end_speed", limits.end_speed, free[1])):
-        if asked > 0 and is_free:
+        if asked != FREE_SPEED and asked > 0 and is_free:
             warnings.append(f"{what} {asked:g} 1/s has no effect: the path's f'(s) is 0 at "
                             "that end, so the joints are at rest there whatever s' is, and the "
                             "plan moves as fast as the limits allow")
