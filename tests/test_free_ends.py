@@ -94,3 +94,20 @@ def test_the_command_line_takes_max_and_saves_it(tmp_path, capsys):
                      f"--start-speed={bad}"]) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and err[0].startswith(f"error: --start-speed {bad!r}: expected")
+
+
+def test_executing_a_plan_that_arrives_moving_says_so(lab2):
+    """execute() runs a plan to rest at the path's end: a free end arrives at speed, and
+    the robot's braking after it is not part of the plan; one warning says so (and none
+    for a plan that arrives at rest)."""
+    from timescale import execute
+
+    robot, path = lab2
+    free = plan(robot, path, Limits(end_speed="max"))
+    with pytest.warns(RuntimeWarning, match="arrives with the joints moving"):
+        execute(free, robot, algorithm="nominal", kp=81, kv=18)
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        execute(plan(robot, path), robot, algorithm="nominal", kp=81, kv=18)

@@ -9,6 +9,7 @@ so a run that ends early does not pay for the whole horizon.
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -17,6 +18,7 @@ import numpy as np
 
 from ..errors import TimescaleError
 from ..planning.planner import Plan
+from ..tolerances import END_REST_SPEED
 from .closed_loop import RunRecord, compiled_step, disturbance_inputs, rollout
 from .loop_config import LoopConfig, initial_state
 from .metrics import run_ended, run_metrics
@@ -201,6 +203,11 @@ def execute(plan: Plan, plant, *, algorithm: str = "alg2", kp=None, kv=None,
     from ..online.scaling import SecondaryLoop
 
     dyn = plan.constraints.dynamics
+    arrival = np.abs(plan.trajectory.sample(np.array([plan.traversal_time])).qd).max()
+    if arrival > END_REST_SPEED:
+        warnings.warn(f"the plan arrives with the joints moving (up to {arrival:.3g} per s: "
+                      "its end speed is not 0): the reference stops at the path's end, and the "
+                      "robot brakes there off the plan", RuntimeWarning, stacklevel=2)
     cfg = LoopConfig.from_plan(plan, plant, controller, Gains.required(kp, kv, dyn.robot.n),
                                SecondaryLoop(algorithm, alpha, beta, k, a, conflict), dt=dt,
                                name=f"{dyn.robot.name}_{algorithm}",
