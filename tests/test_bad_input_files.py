@@ -116,6 +116,10 @@ def test_csv_with_a_byte_order_mark_is_read(tmp_path, capfd):
     ("nested below Python's recursion limit", ((MODELS / "paper-fig5.toml").read_text()
                                                + "x = " + "[" * 40 + "]" * 40 + "\n").encode(),
      "TOML_MAX_NESTING"),
+    # dotted keys: the parser builds 10^5 nested tables without recursing, and the depth
+    # check itself recursed (RecursionError, exit 1: the outside audit of this issue)
+    ("dotted keys 10^5 deep", ((MODELS / "paper-fig5.toml").read_text() + "[" + ".".join(
+        ["x"] * 100_000) + "]\ny = 1\n").encode(), "deeper than 16 levels"),
 ])
 def test_scenario_not_utf8_or_nested(tmp_path, capfd, kind, data, message):
     refused(capfd, ["simulate", write(tmp_path, "s.toml", data)], message)

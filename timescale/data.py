@@ -74,13 +74,19 @@ def read_text(path: Path, what: str = "file") -> str:
     return text.removeprefix("\ufeff")
 
 
-def _depth(value: Any) -> int:
-    """Nesting depth of parsed TOML: 0 for a scalar, 1 + the deepest member otherwise."""
-    if isinstance(value, dict):
-        return 1 + max(map(_depth, value.values()), default=0)
-    if isinstance(value, list):
-        return 1 + max(map(_depth, value), default=0)
-    return 0
+def _deeper_than(value: Any, limit: int) -> bool:
+    """Whether parsed TOML nests tables and arrays deeper than ``limit`` levels (a scalar
+    is 0, a table or array 1 + its deepest member); iterative, so that a file of dotted
+    keys 10^5 deep (which the parser builds without recursing) is no RecursionError."""
+    stack = [(value, 0)]
+    while stack:
+        item, depth = stack.pop()
+        if isinstance(item, (dict, list)):
+            if depth + 1 > limit:
+                return True
+            stack.extend((v, depth + 1) for v in (item.values() if isinstance(item, dict)
+                                                    else item))
+    return False
 
 
 def read_toml(path: Path, what: str = "file") -> dict[str, Any]:
@@ -96,6 +102,6 @@ def read_toml(path: Path, what: str = "file") -> dict[str, Any]:
         raise TimescaleError(f"{what} {str(path)!r} is not valid TOML: {exc}") from exc
     except RecursionError:  # the parser recurses once per level: far beyond the bound
         raise TimescaleError(deep) from None
-    if _depth(data) > TOML_MAX_NESTING:
+    if _deeper_than(data, TOML_MAX_NESTING):
         raise TimescaleError(deep)
     return data
