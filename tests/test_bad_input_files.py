@@ -462,3 +462,13 @@ def test_urdf_lower_equal_upper_still_means_no_limit(tmp_path):
 
     robot = load_robot(urdf(tmp_path, lower="0", upper="0"))
     assert np.isinf(robot.limits.lower[0]) and np.isinf(robot.limits.upper[0])
+
+
+def test_sweep_workers_bounded(tmp_path, capfd):
+    """--workers beyond a few per core is refused before a cluster starts (a billion
+    workers hung the command: the outside audit)."""
+    start = time.perf_counter()
+    refused(capfd, ["sweep", "paper-mass", "--out", tmp_path / "w", "--workers",
+                    "1000000000"], "--workers 1000000000: expected an integer from 1 to",
+            "SWEEP_MAX_WORKERS_PER_CORE")
+    assert time.perf_counter() - start < 10 and not (tmp_path / "w").exists()

@@ -124,3 +124,8 @@ EXPORT_MAX_GRID: int = 2**17
 #: times its crossed values), counted before any case is built.  The shipped sweeps have
 #: 144 and 180; 10^6 cases of a second each are 6 days on 2 workers.
 SWEEP_MAX_CASES = 1_000_000
+
+#: Worker processes of a local Dask cluster (``sweep --workers``), per core of this
+#: machine: each is a Python process with the compiled loop (about 150-300 MB); more than
+#: a few per core only queue for the cores (a billion workers hung the command).
+SWEEP_MAX_WORKERS_PER_CORE = 4

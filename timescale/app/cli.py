@@ -293,15 +293,21 @@ def _cmd_export_c(args: argparse.Namespace) -> int:
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
+    import os
     from pathlib import Path
 
+    from ..bounds import SWEEP_MAX_WORKERS_PER_CORE
     from ..errors import TimescaleError
     from ..sweeps.campaign import META_FILE, results_dir, run_sweep
     from ..sweeps.report import write_report
     from ..sweeps.spec import load_sweep_spec
 
-    if args.workers is not None and args.workers < 1:
-        raise TimescaleError(f"--workers {args.workers}: expected an integer >= 1")
+    cores = os.cpu_count() or 1
+    if args.workers is not None and not 1 <= args.workers <= SWEEP_MAX_WORKERS_PER_CORE * cores:
+        raise TimescaleError(f"--workers {args.workers}: expected an integer from 1 to "
+                             f"{SWEEP_MAX_WORKERS_PER_CORE * cores} ({cores} cores here, at "
+                             "most timescale.bounds.SWEEP_MAX_WORKERS_PER_CORE each)",
+                             hint="a cluster of many machines: --scheduler ADDRESS")
     if args.workers is not None and args.scheduler:
         raise TimescaleError("--workers sizes the local cluster: with --scheduler the "
                              "cluster's own workers run the sweep")
