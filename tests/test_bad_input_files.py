@@ -472,3 +472,14 @@ def test_sweep_workers_bounded(tmp_path, capfd):
                     "1000000000"], "--workers 1000000000: expected an integer from 1 to",
             "SWEEP_MAX_WORKERS_PER_CORE")
     assert time.perf_counter() - start < 10 and not (tmp_path / "w").exists()
+
+
+@pytest.mark.parametrize("flags", [["--json", "{d}/x.npz", "--out", "{d}/x.npz"],
+                                   ["--out", "{d}/x.csv", "--json", "{d}/x.csv.json"],
+                                   ["--plot", "{d}/x.png", "--json", "{d}/x.png"]])
+def test_one_command_writes_distinct_files(tmp_path, capfd, flags):
+    """Two outputs of one command naming the same file are refused before any work (the
+    report was written over the trajectory: the outside audit)."""
+    refused(capfd, ["plan", "--robot", "lab2", "--path", "paper-ellipse",
+                    *(f.format(d=tmp_path) for f in flags)], "expected a file of its own")
+    assert not list(tmp_path.iterdir())

@@ -88,6 +88,30 @@ def _check_outputs(args: argparse.Namespace, out_suffixes: tuple[str, ...]) -> N
             raise TimescaleError(f"{option} {target!r}: expected a file name ending in "
                                  f"{' or '.join(suffixes)}")
     _check_json(args)
+    _check_distinct(args)
+
+
+def _check_distinct(args: argparse.Namespace) -> None:
+    """The files one command writes are distinct (``--json F --out F`` wrote the report
+    over the trajectory): checked before any work."""
+    import os
+
+    from ..errors import TimescaleError
+
+    out = getattr(args, "out", None)
+    targets = [("--out", out), ("--plot", getattr(args, "plot", None)),
+               ("--json", None if getattr(args, "json", None) == "-" else args.json)]
+    if out is not None and out.lower().endswith(".csv"):
+        targets.append(("--out's metadata", f"{out}.json"))
+    seen: dict[str, str] = {}
+    for option, target in targets:
+        if target is None:
+            continue
+        key = os.path.realpath(target)
+        if key in seen:
+            raise TimescaleError(f"{option} {target!r} is the file {seen[key]} writes too: "
+                                 "expected a file of its own")
+        seen[key] = option
 
 
 def _check_json(args: argparse.Namespace) -> None:
