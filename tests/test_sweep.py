@@ -295,12 +295,26 @@ def test_cli_sweep_writes_results_summary_and_plots(tmp_path):
     outcome, the Parquet rows, summary.md and the plot."""
     import json
 
+    import socket
+
     file = _spec(tmp_path, num=2)
     out = tmp_path / "cli"
-    r = subprocess.run([sys.executable, "-m", "timescale", "sweep", str(file), "--out",
-                        str(out), "--workers", "1", "--json", "-"],
-                       capture_output=True, text=True, timeout=300)
+    # another cluster's dashboard on Dask's default port: distributed then warned on three
+    # lines ("Perhaps you already have a cluster running?") though we ask no dashboard
+    holder = socket.socket()
+    try:
+        holder.bind(("", 8787))
+        holder.listen()
+    except OSError:        # held already, by something else: the same test
+        pass
+    try:
+        r = subprocess.run([sys.executable, "-m", "timescale", "sweep", str(file), "--out",
+                            str(out), "--workers", "1", "--json", "-"],
+                           capture_output=True, text=True, timeout=300)
+    finally:
+        holder.close()
     assert r.returncode == 0, r.stderr
+    assert r.stderr == "", r.stderr   # success: nothing on stderr (no notice, no progress)
     outcome = json.loads(r.stdout)
     assert (outcome["cases"], outcome["ran"], outcome["workers"]) == (4, 4, 1)
     assert read_results(out).num_rows == 4

@@ -382,7 +382,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     import warnings
 
     def one_line(message, category, filename, lineno, line=None):
-        return f"warning: {message}\n"
+        return "warning: " + " ".join(str(message).split()) + "\n"  # a library's lines joined
     warnings.formatwarning = one_line   # a warning is one line too, as an error is
     try:
         return COMMANDS[args.command](args)

@@ -237,8 +237,10 @@ def _client(scheduler: str | None, workers: int | None):
                              hint="an address is tcp://HOST:PORT, as 'dask scheduler' "
                              "prints it") from exc
     n = workers or os.cpu_count() or 1
+    # the scheduler serves HTTP whatever dashboard_address says (None binds the default
+    # 8787 and warns when another cluster holds it): any free port, on this machine only
     cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                           dashboard_address=None, silence_logs=logging.ERROR)
+                           dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR)
     return Client(cluster), cluster
 
 
