@@ -7,6 +7,8 @@
   the TOML and CSV models), and every file name the package's code opens by a literal
   name: ``timescale export-c --algorithm alg3`` once failed for every user because
   ``export/replan.c`` was not in the package data.
+* The wheel and the installed package hold the planner core, the shared library built
+  from ``planning/core.h`` at install (``setup.py``), where the loader finds it.
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ import shutil
 import subprocess
 import sys
 import zipfile
-from importlib import metadata
+from importlib import machinery, metadata
 from pathlib import Path
 
 import pytest
@@ -89,7 +91,7 @@ def wheel_names(tmp_path_factory) -> set[str]:
     # as pyproject's build-system does), so no download is needed
     tree = out / "src"
     tree.mkdir()
-    for name in ("pyproject.toml", "README.md"):
+    for name in ("pyproject.toml", "README.md", "setup.py"):
         shutil.copy(REPO / name, tree / name)
     for name in SOURCE_TO_WHEEL:
         shutil.copytree(REPO / name, tree / name,
@@ -108,6 +110,33 @@ def test_the_wheel_holds_every_runtime_file_of_the_source_tree(wheel_names):
     assert "timescale/export/replan.c" in expected       # the one that went missing
     missing = sorted(expected - wheel_names)
     assert not missing, f"files of the source tree missing from the wheel: {missing}"
+
+
+def _core_library(names) -> list[str]:
+    """The planner core's library among ``names`` (its name: the loader's, with one of
+    Python's extension suffixes, as setuptools builds it)."""
+    from timescale.planning import core
+
+    wanted = {f"timescale/planning/{core.LIBRARY}{s}" for s in machinery.EXTENSION_SUFFIXES}
+    return sorted(wanted & set(names))
+
+
+def test_the_wheel_holds_the_built_planner_core(wheel_names):
+    assert _core_library(wheel_names), (
+        "the wheel has no planner core library (timescale/planning/_core*.so): setup.py's "
+        "extension was not built")
+
+
+def test_the_installed_package_holds_the_planner_core_the_loader_loads():
+    from timescale.planning import core
+
+    site = REPO if _editable() else _site()     # (an editable install builds in place)
+    names = [p.relative_to(site).as_posix()
+             for p in (site / "timescale" / "planning").glob(f"{core.LIBRARY}*")]
+    found = _core_library(names)
+    assert found, f"the installed package has no planner core library in {site}"
+    assert core.library_path() == (site / found[0]).resolve()
+    assert core.library().ts_mvc is not None
 
 
 def test_every_file_the_code_names_is_in_the_wheel(wheel_names):

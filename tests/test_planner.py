@@ -194,19 +194,6 @@ def test_cross_check_report():
     assert 0 < report.where_s < 2 * np.pi
 
 
-@pytest.mark.parametrize("case", ["lab2", "planar2", "panda"])
-def test_mvc_generated_c_equals_numpy(case):
-    """The maximum velocity curve in generated C against its numpy twin (same formulas)."""
-    from timescale.planning.phase_sweeps import max_velocity_curve, max_velocity_curve_c
-
-    name, options, path_name, limits = CASES[case]
-    c = PathConstraints(project(load_robot(name, **options), load_path(path_name)), limits)
-    rows = c.rows(c.dynamics.path.grid(801))
-    a = max_velocity_curve(rows, c.zero_inertia_eps)
-    b = max_velocity_curve_c(rows, c.zero_inertia_eps)
-    np.testing.assert_allclose(b, a, rtol=1e-12, atol=0)
-
-
 # Found by a random sweep: a planar2 spline whose acceleration-row zero-inertia point
 # puts a corner of the MVC at a node, where a cell's cubic cut above the MVC and
 # exceeded the acceleration limit by 0.36 %.  Waypoints logged with .tolist().
@@ -291,7 +278,8 @@ def test_end_speed_exactly_on_the_limit_curve(which):
 def test_parabola_peak_bound_used_to_skip_groups(equal):
     """Certification skips the parabola through a group of points whose highest value plus
     ``_PEAK_BOUND`` times their spread stays under 1: hold the bound to the parabolas
-    themselves, evaluated densely on each interval (independent of ``_parabola_peaks``)."""
+    themselves, evaluated densely on each interval (independent of the certification's own
+    peaks, ``certify_kernel.c``)."""
     from timescale.planning.admissibility import _PEAK_BOUND, EXTRA_TAU
 
     tau = np.linspace(0.0, 1.0, 9) if equal else EXTRA_TAU
@@ -328,27 +316,6 @@ def test_compiled_dense_check_equals_pinocchio():
         plan(robot, load_path("ur5-demo"), check="fast")
 
 
-def test_certification_kernel_equals_its_numpy_twin(monkeypatch):
-    """The certification's C kernel (certify_kernel.c) and the numpy code it stands in for
-    (run where there is no C compiler) give the same plan, bit for bit: a ur5 spline with
-    torque, velocity and acceleration limits, whose rounds refine and back off."""
-    from timescale import spline_path
-    from timescale.planning import admissibility
-
-    robot = load_robot("ur5", damping=0.0)
-    rng = np.random.default_rng(3)
-    path = spline_path(rng.uniform(-1.5, 1.5, (5, 6)), name="random")
-    constraints = PathConstraints(project(robot, path), Limits(acceleration=[12] * 6))
-    assert admissibility._kernel() is not None
-    fast = plan_phase_plane(constraints, 1000)
-    assert fast.info["backoff"]["rounds"] >= 2
-    monkeypatch.setattr(admissibility, "_KERNEL", [None])
-    slow = plan_phase_plane(constraints, 1000)
-    for what in ("s", "xa", "xb", "da", "db"):
-        np.testing.assert_array_equal(getattr(fast, what), getattr(slow, what))
-    assert fast.info["certified_ratio"] == slow.info["certified_ratio"]
-
-
 def test_no_limit_no_ratio():
     """A limit that was not asked for has no ratio (None, null in the JSON), not 0."""
     import json
@@ -374,87 +341,3 @@ def test_an_end_speed_on_a_clamped_spline_is_said_to_have_no_effect():
     assert asked.traversal_time == base.traversal_time
     assert sum("has no effect" in w for w in asked.warnings) == 2
     assert not any("has no effect" in w for w in base.warnings)
-
-
-def test_sweep_kernel_equals_the_generated_step(monkeypatch):
-    """The hand-written C sweep (sweep_kernel.c) and the generated step it stands in for
-    give the same sweeps - every step of every round of two plans (a ur5 with friction, so
-    that the viscous term and the stiff steps near zero-inertia points are exercised) to
-    1e-13 relative, the same stiff flags - and the same plan."""
-    from timescale import spline_path
-    from timescale.planning import phase_sweeps as sweeps
-
-    robot = load_robot("ur5", damping=2.0)
-    rng = np.random.default_rng(4)
-    constraints = PathConstraints(project(robot, spline_path(rng.uniform(-1.5, 1.5, (5, 6)))),
-                                  Limits(acceleration=[12] * 6))
-    calls = []
-    scan = sweeps._scan
-
-    def record(*args):
-        calls.append(args)
-        return scan(*args)
-    monkeypatch.setattr(sweeps, "_scan", record)
-    fast = plan_phase_plane(constraints, 1000)
-    monkeypatch.setattr(sweeps, "_scan", scan)
-    stiff = 0
-    for args in calls:
-        monkeypatch.setattr(sweeps, "USE_SWEEP_KERNEL", True)
-        a = scan(*args)
-        monkeypatch.setattr(sweeps, "USE_SWEEP_KERNEL", False)
-        b = scan(*args)
-        np.testing.assert_allclose(a[0], b[0], rtol=1e-13, atol=1e-300)
-        np.testing.assert_array_equal(a[2], b[2])
-        stiff += int(b[2].sum())
-    assert len(calls) >= 4 and stiff > 0
-    slow = plan_phase_plane(constraints, 1000)
-    assert fast.traversal_time == pytest.approx(slow.traversal_time, rel=1e-12)
-
-
-def test_assembly_kernel_equals_its_numpy_twin(monkeypatch):
-    """The assembly's numeric core in C (assemble_kernel.c) and in numpy (run where there
-    is no C compiler) give the same bits at every round of three plans - the lab robot
-    (zero-inertia points, switch points), a ur5 with friction and its velocity limits
-    (slides on the velocity curve), a panda with acceleration limits - with every kind of
-    cell exercised (crossings into and out of the MVC, stiff and degenerate cells), and
-    the same plans."""
-    from timescale import spline_path
-    from timescale.planning import assembly
-
-    assert assembly._kernel() is not None
-    rng = np.random.default_rng(8)
-    panda = load_robot("panda", damping=0.0)
-    mid = 0.5 * (panda.limits.lower + panda.limits.upper)
-    span = panda.limits.upper - panda.limits.lower
-    cases = [PathConstraints(project(load_robot("lab2"), load_path("paper-ellipse")),
-                             Limits()),
-             PathConstraints(project(load_robot("ur5", damping=2.0),
-                                     spline_path(rng.uniform(-1.5, 1.5, (5, 6)))),
-                             Limits(acceleration=[12] * 6)),
-             PathConstraints(project(panda, spline_path(
-                 mid + 0.25 * span * rng.uniform(-1.0, 1.0, (6, 7)))),
-                 Limits(acceleration=[10] * 7))]
-    calls = []
-    core_c = assembly._core_c
-
-    def record(*args):
-        calls.append(args)
-        return core_c(*args)
-    monkeypatch.setattr(assembly, "_core_c", record)
-    fast = [plan_phase_plane(c, 1000) for c in cases]
-    monkeypatch.setattr(assembly, "_core_c", core_c)
-    kinds = set()
-    for lib, *args in calls:
-        a, b = core_c(lib, *args), assembly._core_numpy(*args)
-        for field in a.__dataclass_fields__:
-            np.testing.assert_array_equal(getattr(a, field), getattr(b, field), err_msg=field)
-        kinds |= set(assembly._KIND_LABELS[a.kind])
-    base = {k.rstrip("sd") for k in kinds}
-    assert {"F", "B", "S", "X", "MX", "XM"} <= base, kinds
-    assert any("s" in k[1:] for k in kinds) and any(k.endswith("d") for k in kinds), kinds
-    monkeypatch.setattr(assembly, "USE_KERNEL", False)
-    for c, f in zip(cases, fast):
-        slow = plan_phase_plane(c, 1000)
-        for what in ("s", "xa", "xb", "da", "db"):
-            np.testing.assert_array_equal(getattr(f, what), getattr(slow, what))
-        assert f.info["cell_kind"] == slow.info["cell_kind"] and f.binding == slow.binding

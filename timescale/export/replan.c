@@ -3,10 +3,10 @@
    the minimum-time profile of the controller's model (as ts_set_model last set it) from
    the reference's (s, s') to the end, on the plan's own grid from s on, at TR_HEADROOM x
    the torque limits - the rows from the generated ts_replan_rows, the maximum velocity
-   curve from the generated ts_replan_mvc, the sweeps of sweep_kernel.c, the cells of
-   assemble_kernel.c, the crossing nodes inserted as the Python assembly does.
+   curve of mvc_kernel.c, the sweeps of sweep_kernel.c, the cells of assemble_kernel.c
+   (the planner core, core.h), the crossing nodes inserted as the Python assembly does.
 
-   Compiled after the step, the estimator and the two kernels, with these defined by the
+   Compiled after the step, the estimator and the core's sources, with these defined by the
    export: TR_R (rows), TR_NODES (the plan's grid nodes, tr_nodes), TR_VEL (speed columns:
    joints with a velocity limit), tr_lo, tr_hi, tr_eps (TR_R), tr_vmax2 (TR_VEL, the
    limits squared), tr_vel_joint (TR_VEL), TR_MIN_CELL, TR_X_END (the end speed squared),
@@ -51,14 +51,12 @@ static int tr_rows(double s, double* A, double* B, double* C, double* D, double*
   return 0;
 }
 
-/* the generated MVC at node k */
+/* the MVC at node k (mvc_kernel.c) */
 static double tr_mvc_at(ts_int k) {
   double out;
-  tr_arg[0] = tr_A + k * TR_R; tr_arg[1] = tr_B + k * TR_R; tr_arg[2] = tr_C + k * TR_R;
-  tr_arg[3] = tr_D + k * TR_R; tr_arg[4] = tr_lo; tr_arg[5] = tr_hi; tr_arg[6] = tr_eps;
-  tr_arg[7] = &tr_xv[k];
-  tr_res[0] = &out;
-  if (ts_replan_mvc(tr_arg, tr_res, tr_iw, tr_w, 0)) return -1.0;
+  ts_rows rows = {1, TR_R, tr_A + k * TR_R, tr_B + k * TR_R, tr_C + k * TR_R,
+                  tr_D + k * TR_R, tr_lo, tr_hi, tr_eps, &tr_xv[k]};
+  ts_mvc(&rows, TR_MVC_X_CAP, TR_ROUND_OFF, &out);
   return out;
 }
 

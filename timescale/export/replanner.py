@@ -7,9 +7,10 @@ the reference's ``(s, s')`` to the end, handed to the step as :func:`ts_set_prof
 :meth:`timescale.simulation.adaptive.Replanner.profile` in C: the plan's grid nodes from
 ``s`` on, the rows of the torque limits (times the headroom), the joint-velocity and the
 joint-acceleration limits generated as CasADi code over the step's own path data and
-model parameters, the maximum velocity curve (the planner's generated MVC), the sweeps
-of ``sweep_kernel.c``, the cells of ``assemble_kernel.c`` and the crossing nodes inserted
-as :func:`timescale.planning.assembly.assemble` does (``replan.c``).
+model parameters; the maximum velocity curve, the sweeps and the cells of the planner
+core (:mod:`timescale.planning.core`: ``core.h``, ``mvc_kernel.c``, ``sweep_kernel.c``,
+``assemble_kernel.c``, the same files) and the crossing nodes inserted as
+:func:`timescale.planning.assembly.assemble` does (``replan.c``).
 
 Limits beyond the joints' (a tool speed, a constraint of your own) are not exported:
 :func:`replanner_c` refuses them.  ``tests/test_export_replanner.py`` holds the C to the
@@ -26,7 +27,8 @@ import numpy as np
 from ..errors import TimescaleError
 from ..planning.constraint_kinds import JointAcceleration, JointTorque, JointVelocity
 from ..planning.constraints import PathConstraints
-from ..planning.sweep_code import _mvc_graph
+from ..planning.core import HEADER
+from ..planning.core import HERE as CORE_DIR
 from ..simulation.adaptive import Replanner
 from ..simulation.closed_loop import _unpack
 from ..simulation.loop_config import LoopConfig, loop_parameters
@@ -34,6 +36,7 @@ from ..tolerances import (
     CROSSING_STEPS,
     IMPLICIT_SOLVE_STEPS,
     MVC_TOUCH_RELATIVE,
+    MVC_X_CAP,
     MVC_ZERO_RELATIVE,
     ON_CURVE_RELATIVE,
     ROUND_OFF_RELATIVE,
@@ -105,15 +108,6 @@ def rows_function(cfg: LoopConfig, constraints) -> ca.Function:
                        ["A", "B", "C", "D", "g", "dg"])
 
 
-def mvc_function(R: int) -> ca.Function:
-    """The planner's generated MVC (:func:`timescale.planning.sweep_code._mvc_graph`)
-    under the name the re-planner calls."""
-    graph = _mvc_graph(R)
-    args = graph.sx_in()
-    return ca.Function("ts_replan_mvc", args, graph.call(args), graph.name_in(),
-                       graph.name_out())
-
-
 def _array(name: str, values, ctype: str = "double") -> str:
     values = np.ravel(values)
     if values.size == 0:
@@ -123,11 +117,11 @@ def _array(name: str, values, ctype: str = "double") -> str:
 
 
 def replanner_c(cfg: LoopConfig, constraints, grid: int, headroom: float,
-                functions: tuple[ca.Function, ca.Function]) -> tuple[str, str]:
+                rows_fn: ca.Function) -> tuple[str, str]:
     """``(header, source)`` of the re-planner (module doc) for the nominal plan's
-    ``constraints`` and ``grid`` and the re-plans' ``headroom``; ``functions``
-    (:func:`rows_function`, :func:`mvc_function`) must already be in the same CasADi code
-    generator, and the source goes after the step, the estimator and the two kernels."""
+    ``constraints`` and ``grid`` and the re-plans' ``headroom``; ``rows_fn``
+    (:func:`rows_function`) must already be in the same CasADi code generator, and the
+    source goes after the step, the estimator and :func:`kernel_sources`."""
     replanner = Replanner(constraints, grid, headroom)
     _, velocity = _kinds(constraints)
     limits = replanner.limits
@@ -137,9 +131,7 @@ def replanner_c(cfg: LoopConfig, constraints, grid: int, headroom: float,
     R = sample.n_rows
     joints = [] if velocity is None else list(velocity.joints)
     vmax2 = (np.asarray(velocity.limits)[joints] ** 2) if joints else np.zeros(1)
-    rows_fn, mvc_fn = functions
-    sz = {k: max(getattr(rows_fn, f"sz_{k}")(), getattr(mvc_fn, f"sz_{k}")(), 1)
-          for k in ("arg", "res", "iw", "w")}
+    sz = {k: max(getattr(rows_fn, f"sz_{k}")(), 1) for k in ("arg", "res", "iw", "w")}
     nodes = np.asarray(replanner.nodes, float)
     defines = "\n".join([
         "/* ---- Algorithm 3's re-planner: its data, then replan.c ---- */",
@@ -148,6 +140,7 @@ def replanner_c(cfg: LoopConfig, constraints, grid: int, headroom: float,
         # s'^2 at the end; -1 for a free end ("max": on the limit curve, as plan())
         f"#define TR_X_END {-1.0 if limits.free[1] else limits.x_ends()[1]!r}",
         f"#define TR_MVC_ZERO {MVC_ZERO_RELATIVE!r}",
+        f"#define TR_MVC_X_CAP {MVC_X_CAP!r}",
         f"#define TR_ROUND_OFF {ROUND_OFF_RELATIVE!r}",
         f"#define TR_ON_CURVE {ON_CURVE_RELATIVE!r}",
         f"#define TR_MVC_TOUCH {MVC_TOUCH_RELATIVE!r}",
@@ -165,7 +158,10 @@ def replanner_c(cfg: LoopConfig, constraints, grid: int, headroom: float,
 
 
 def kernel_sources() -> str:
-    """``sweep_kernel.c`` and ``assemble_kernel.c``, as the re-planner calls them."""
-    here = Path(__file__).parents[1] / "planning"
-    return "".join((here / name).read_text() + "\n"
-                   for name in ("sweep_kernel.c", "assemble_kernel.c"))
+    """The planner core's header and the sources the re-planner calls (the MVC, the sweeps,
+    the cells), as one text: the header once, in place of their ``#include "core.h"``."""
+    header = (CORE_DIR / HEADER).read_text()
+    include = f'#include "{HEADER}"'
+    return header + "\n" + "".join(
+        (CORE_DIR / name).read_text().replace(include, "") + "\n"
+        for name in ("mvc_kernel.c", "sweep_kernel.c", "assemble_kernel.c"))

@@ -55,7 +55,7 @@ from ..simulation.loop_data import ProfileData, SplineData
 from .c_file import check_estimate, checked_text, write_all
 from .estimator import estimator_c, rls_source, rows_function
 from .guards import guard_terms
-from .replanner import kernel_sources, mvc_function, replanner_c
+from .replanner import kernel_sources, replanner_c
 from .replanner import rows_function as replan_rows
 
 #: ``ts_step``'s return values (the header's ``TS_FOLLOWING`` ... ``TS_OVERFLOW``).
@@ -376,9 +376,8 @@ def export_c(cfg: LoopConfig, out_dir: str | Path,
     if replan is not None:
         side = dataclasses.replace(cfg, parametric_plant=False)
         rows_fn = replan_rows(side, replan[0])
-        planner = (rows_fn, mvc_function(rows_fn.size1_out(0)))   # R rows: A's length
-        for f in planner:
-            gen.add(f)
+        planner = rows_fn
+        gen.add(rows_fn)
     code = gen.dump()
     p = export_parameters(cfg)
     data = "\n".join(textwrap.wrap(", ".join(repr(float(v)) for v in p), 96,

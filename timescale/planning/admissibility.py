@@ -20,17 +20,15 @@ reported.
 
 from __future__ import annotations
 
-import ctypes
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
-from ..codegen.compile import compile_c
 from ..tolerances import (
     CERTIFY_POINTS_PER_CELL,
 )
 from .constraints import ConstraintRows, PathConstraints
+from .core import library
 from .profile import PathProfile
 
 
@@ -106,13 +104,6 @@ class _CellResults:
     vtop: np.ndarray
     vtop_s: np.ndarray
     extra_rows: list
-
-
-def row_ratios(rows: ConstraintRows, x: np.ndarray, sddot: np.ndarray) -> np.ndarray:
-    """``(A s'' + B x + C sqrt(x) + D)`` over its bound on the side it lies (P, R)."""
-    x = np.maximum(x, 0.0)[:, None]
-    val = rows.A * sddot[:, None] + rows.B * x + rows.C * np.sqrt(x) + rows.D
-    return np.where(val >= 0, val / rows.hi, val / rows.lo)
 
 
 #: Points (as ``tau``) at which a cell the planner inserted is checked on its own.
@@ -215,49 +206,14 @@ def _evaluate(profile, grid, rows, constraints, known, groups, todo, res: _CellR
         extra = constraints.rows(se) if known is None else constraints.rows_extended(known, se)
         res.extra_rows.append(extra)
         parts.append((extra, np.arange(se.size), ke, te, se, cells.size, n))
-    kernel = _kernel()
-    if kernel is not None:
-        for part in parts:
-            _accumulate_c(kernel, profile, *part, res)
-        return
-    sampled = [_sampled(profile, r.take(i), *rest) for r, i, *rest in parts]
-    k = np.concatenate([p[0] for p in sampled])
-    ratio = np.concatenate([p[1] for p in sampled])
-    vel = np.concatenate([p[2] for p in sampled])
-    where = np.concatenate([p[3] for p in sampled])
-    np.maximum.at(res.excess, k, np.maximum(ratio - 1.0, 0.0))
-    np.maximum.at(res.velocity_excess, k, np.maximum(vel - 1.0, 0.0))
-    row = np.argmax(ratio, axis=1)
-    top = ratio[np.arange(k.size), row]
-    for value, at, out, out_s, out_row in ((top, row, res.top, res.top_s, res.top_row),
-                                           (vel, None, res.vtop, res.vtop_s, None)):
-        np.maximum.at(out, k, value)
-        first = np.flatnonzero(value == out[k])
-        cell, pick = np.unique(k[first], return_index=True)
-        out_s[cell] = where[first[pick]]
-        if out_row is not None:
-            out_row[cell] = at[first[pick]]
+    for part in parts:
+        _accumulate(profile, *part, res)
 
 
-_KERNEL: list = []
-
-
-def _kernel():
-    """The C twin of :func:`_sampled` and the accumulation (``certify_kernel.c``: the same
-    operations in the same order, without fused multiply-adds, so the same bits), or
-    None without a C compiler."""
-    if not _KERNEL:
-        lib = compile_c(Path(__file__).with_name("certify_kernel.c"),
-                        ["-ffp-contract=off"])
-        if lib is not None:
-            lib.ts_certify.restype = ctypes.c_int
-            lib.ts_certify.argtypes = ([ctypes.c_longlong] * 4 + [ctypes.c_double]
-                                       + [ctypes.c_void_p] * 23)
-        _KERNEL.append(lib)
-    return _KERNEL[0]
-
-
-def _accumulate_c(lib, profile, rows, row_of, k, tau, s, groups, per_group, res) -> None:
+def _accumulate(profile, rows, row_of, k, tau, s, groups, per_group, res) -> None:
+    """Ratios at ``(k, tau)`` (``groups`` runs of ``per_group`` points, sample ``i`` reading
+    ``rows`` at ``row_of[i]``), each raised to the parabola through its neighbours, into
+    ``res``'s per-cell maxima (``core.h``: ``ts_certify``)."""
     xv = rows.x_velocity[:, None] if rows.x_velocity_joints is None else rows.x_velocity_joints
     arrays = [np.ascontiguousarray(k, dtype=np.int64)] + [
         np.ascontiguousarray(a, dtype=float) for a in (tau, s)] + [
@@ -270,65 +226,14 @@ def _accumulate_c(lib, profile, rows, row_of, k, tau, s, groups, per_group, res)
     for o in outs:
         if not (o.flags.c_contiguous and o.dtype in (np.float64, np.int64)):
             raise TypeError("certify: result arrays must be contiguous float64/int64")
-    flag = lib.ts_certify(groups, per_group, rows.n_rows, xv.shape[1], _PEAK_BOUND,
-                          *(a.ctypes.data for a in arrays), *(o.ctypes.data for o in outs))
+    flag = library().ts_certify(groups, per_group, rows.n_rows, xv.shape[1], _PEAK_BOUND,
+                                *(a.ctypes.data for a in arrays),
+                                *(o.ctypes.data for o in outs))
     if flag:
         raise MemoryError("certify: the C kernel could not allocate its buffers")
-
-
-def _sampled(profile, rows, k, tau, s, groups, per_group):
-    """Ratios at ``(k, tau)``, in ``groups`` runs of ``per_group`` equally spaced points,
-    each raised to the peak of the parabola through its neighbours (the ratios are
-    smooth inside a cell; a narrow bump next to a node, where the active row changes,
-    can fall between two points)."""
-    x, dx = profile.evaluate(k, tau)
-    ratio = row_ratios(rows, x, 0.5 * dx)
-    # the velocity limit joint by joint: each ratio is smooth, their minimum over the
-    # joints (the curve x_velocity) has corners a parabola would round off
-    xv = rows.x_velocity[:, None] if rows.x_velocity_joints is None else rows.x_velocity_joints
-    joints = np.sqrt(np.maximum(x, 0.0)[:, None] / xv)
-    n_rows = ratio.shape[1]
-    values = np.column_stack([ratio, joints]).reshape(groups, per_group, -1)
-    # a parabola through three of a group's points rises above the group's highest value by
-    # at most a fraction of the group's spread (1/8 for equal spacing, 1/3 for EXTRA_TAU's
-    # clustered points): only groups that this bound brings to 1 need the peaks
-    top, low = values.max(axis=1), values.min(axis=1)
-    near = np.nonzero(top + _PEAK_BOUND * (top - low) > 1.0)
-    if near[0].size:
-        cells = k.reshape(groups, per_group)[near[0]]
-        taus = tau.reshape(groups, per_group)[near[0]]
-        picked = values[near[0], :, near[1]][..., None]
-        values[near[0], :, near[1]] = _parabola_peaks(picked, cells, taus)[..., 0]
-    values = values.reshape(-1, n_rows + xv.shape[1])
-    ratio = np.maximum(ratio, values[:, :n_rows])
-    vel = np.maximum(joints, values[:, n_rows:]).max(axis=1)
-    return k, ratio, vel, s
 
 
 #: Bound on (parabola peak - highest point) / (highest - lowest point) over a group, with
 #: room: 0.125 for equally spaced points, 0.333 for :data:`EXTRA_TAU` (measured on 4e5
 #: random groups each; ``tests/test_planner.py`` checks it).
 _PEAK_BOUND = 0.5
-
-
-def _parabola_peaks(values: np.ndarray, cell: np.ndarray, tau: np.ndarray) -> np.ndarray:
-    """Per sample (N, P, R): the largest value of the parabola through it and its two
-    neighbours (at positions ``tau`` (N, P)), on their interval (the sample itself at the
-    ends, and where the three lie in different profile cells: across a node the values
-    may have a kink)."""
-    a, b, c = values[:, :-2], values[:, 1:-1], values[:, 2:]
-    d1 = (tau[:, 1:-1] - tau[:, :-2])[..., None]
-    d2 = (tau[:, 2:] - tau[:, 1:-1])[..., None]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        s1, s2 = (b - a) / d1, (c - b) / d2
-        curv = (s2 - s1) / (d1 + d2)           # f = b + slope (t - t1) + curv (t - t1)^2
-        slope = s2 - curv * d2
-        at = np.clip(-slope / (2 * curv), -d1, d2)
-        top = b + slope * at + curv * at * at
-    same = (cell[:, :-2] == cell[:, 1:-1]) & (cell[:, 1:-1] == cell[:, 2:])
-    inner = np.where(same[..., None] & (curv < 0) & np.isfinite(top), top, b)
-    out = values.copy()
-    out[:, 1:-1] = np.maximum(b, inner)
-    return out
-
-

@@ -1,19 +1,13 @@
-/* The numeric core of the phase-plane planner's assembly (timescale.planning.assembly.assemble)
-   in C: per node the bounds on s'' at the profile, the MVC's slope, which nodes touch the
-   MVC or lose a row's s''; per cell its kind (forward arc, backward arc, crossing, slide
-   along the MVC), its slopes at both ends and whether to use the chord; and, per crossing
-   cell, where the two arcs meet (Illinois on the cubics' difference).
-
-   The same operations in the same order as the numpy code (_core_numpy), which stays
-   as the no-compiler path and the twin the tests hold it to bit for bit: compiled without
-   fused multiply-adds (-ffp-contract=off), reductions in the same order (max/min only),
+/* The numeric core of the phase-plane planner's assembly (core.h: ts_assemble, called by
+   timescale.planning.assembly.assemble): per node the bounds on s'' at the profile, the
+   MVC's slope, which nodes touch the MVC or lose a row's s''; per cell its kind (forward
+   arc, backward arc, crossing, slide along the MVC), its slopes at both ends and whether
+   to use the chord; and, per crossing cell, where the two arcs meet (Illinois on the
+   cubics' difference).  Reductions are max/min only; the MVC's slope uses
    numpy.gradient's formulas and its test for a uniform grid. */
 #include <math.h>
 
-#ifndef TS_INT_DEFINED
-#define TS_INT_DEFINED
-typedef long long ts_int;
-#endif
+#include "core.h"
 
 /* the cell kinds (the strings of profile.info["cell_kind"] are built from them) */
 enum { K_F = 0, K_B = 1, K_X = 2, K_S = 3, K_MX = 4, K_XM = 5, K_STIFF = 8, K_DEGEN = 16 };

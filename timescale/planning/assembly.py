@@ -3,23 +3,17 @@ crossings, slides along the maximum velocity curve (:func:`assemble`).
 
 The numeric core - per node the bounds on ``s''`` at the profile, the MVC's slope, the
 nodes that touch the MVC or lose a row's ``s''``; per cell its kind, its end slopes,
-whether to use the chord, and where a crossing cell's two arcs meet - runs in C
-(``assemble_kernel.c``: the same operations in the same order, without fused
-multiply-adds, so the same bits) or, without a C compiler, in numpy
-(:func:`_core_numpy`, its twin; ``tests/test_planner.py`` holds them to the same plan
-bit for bit).  The rest - the rows at the crossing nodes, inserting them, the labels -
-is numpy either way.
+whether to use the chord, and where a crossing cell's two arcs meet - runs in the
+planner core (``assemble_kernel.c``, :mod:`timescale.planning.core`).  The rest - the
+rows at the crossing nodes, inserting them, the labels - is numpy.
 """
 
 from __future__ import annotations
 
-import ctypes
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
-from ..codegen.compile import compile_c
 from ..tolerances import (
     CROSSING_STEPS,
     MVC_TOUCH_RELATIVE,
@@ -28,10 +22,8 @@ from ..tolerances import (
     STIFF_STEP,
 )
 from .constraints import ConstraintRows, PathConstraints
-from .profile import PathProfile, SwitchPoint, hermite
-
-#: use the C core where a compiler is found (False: the numpy twin, for the tests)
-USE_KERNEL = True
+from .core import library
+from .profile import PathProfile, SwitchPoint
 
 #: cell kinds of the C core (``assemble_kernel.c``), in code order, and its flags
 _BASE_KINDS = ("F", "B", "X", "S", "MX", "XM")
@@ -77,10 +69,7 @@ def assemble(s, x, x_free, K, K_free, x_mvc, rows, eps, breaks, stiff,
     nodes.
     """
     h = np.diff(s)
-    lib = _kernel() if USE_KERNEL else None
-    c = (_core_c(lib, s, x, x_free, K, K_free, x_mvc, rows, eps, stiff) if lib is not None
-         and rows.x_velocity_free is not None
-         else _core_numpy(s, x, x_free, K, K_free, x_mvc, rows, eps, stiff))
+    c = _core(s, x, x_free, K, K_free, x_mvc, rows, eps, stiff)
     xa, xb, da, db = x[:-1].copy(), x[1:].copy(), c.da, c.db
     idx = np.flatnonzero(np.isin(c.kind & 7, _CROSSING_CODES))
     tau = c.tau[idx]
@@ -126,105 +115,23 @@ def assemble(s, x, x_free, K, K_free, x_mvc, rows, eps, breaks, stiff,
     return profile
 
 
-def _core_numpy(s, x, x_free, K, K_free, x_mvc, rows, eps, stiff) -> _Core:
-    """The numeric core in numpy (the twin of ``assemble_kernel.c``)."""
-    h = np.diff(s)
-    umin, umax, _ = rows.sddot_bounds(x, eps)
-    touch = x >= x_mvc * (1 - MVC_TOUCH_RELATIVE)
-    clamped = x_free > K[1:] * (1 + ROUND_OFF_RELATIVE) + 1e-300
-    xa = x[:-1]
-    da, db = 2 * umax[:-1], 2 * umax[1:]
-    # backward arcs: the cell starts on the backward curve through K[k+1]
-    on_b = clamped & (K_free[:-1] - xa <= ON_CURVE_RELATIVE * np.maximum(K_free[:-1], 1e-300))
-    da = np.where(on_b, 2 * umin[:-1], da)
-    db = np.where(clamped, 2 * umin[1:], db)
-    # slides along the MVC (both ends on it): the MVC's own slope, exact where the
-    # joint-velocity limit sets it
-    slide = touch[:-1] & touch[1:]  # (clamped or not: a forward arc that just reaches it)
-    mvc_slope = _mvc_slope(s, x_mvc, rows)
-    da = np.where(slide, mvc_slope[:-1], da)
-    db = np.where(slide, mvc_slope[1:], db)
-    # nodes where some row loses s'' (a1_i = 0, or f' = 0 at a clamped spline's
-    # end): the bound there is a limit from one side only; use the chord
-    # Stiff cells (next to a zero-inertia point, where d u / d x ~ 1/a1): the
-    # bound at a node amplifies the node's integration error; use the chord too.
-    # (at a zero-inertia node below the MVC the row that loses s'' does not bind, and
-    # the bound of the other rows is exact there)
-    # (unless the MVC there is the joint-velocity limit curve, strictly below what the
-    # rows allow: that curve is smooth through the node, and its own slope is exact -
-    # the chord would leave an O(h^2) overshoot on every slide past a zero-inertia node)
-    on_speed_curve = x_mvc >= rows.x_velocity * (1 - ON_CURVE_RELATIVE)
-    degenerate = _losing_rows(rows.A, eps) & touch & ~on_speed_curve
-    # a node's slope comes from the bound that is active there; only where that
-    # bound is itself stiff does its value at the node amplify the node's error
-    stiff_up, stiff_dn = _stiff_bounds(rows, x, eps, np.minimum(np.r_[h, h[-1]],
-                                                                np.r_[h[0], h]))
-    stiff_a = np.where(on_b, stiff_dn[:-1], stiff_up[:-1]) & ~slide
-    stiff_b = np.where(clamped, stiff_dn[1:], stiff_up[1:]) & ~slide
-    cross = clamped & ~on_b & ~slide
-    kind = np.where(slide, 3, np.where(clamped, np.where(on_b, 1, 2), 0))
-    # In a crossing cell the profile passes from the arc it enters on to the one it
-    # leaves on: forward arc -> backward arc, forward arc -> MVC (it reaches the
-    # velocity limit, say), or MVC -> backward arc (it leaves it).
-    idx = np.flatnonzero(cross)
-    up, dn = rows.take(idx + 1), rows.take(idx)
-    fwd = (x[idx], x_free[idx], 2 * umax[idx], 2 * up.sddot_bounds(x_free[idx], eps)[1])
-    bwd = (K_free[idx], x[idx + 1], 2 * dn.sddot_bounds(K_free[idx], eps)[0], 2 * umin[idx + 1])
-    mvc = (x_mvc[idx], x_mvc[idx + 1], mvc_slope[idx], mvc_slope[idx + 1])
-    starts_on, ends_on = touch[idx], touch[idx + 1]
-    first = tuple(np.where(starts_on, m, f) for m, f in zip(mvc, fwd))
-    second = tuple(np.where(ends_on, m, b) for m, b in zip(mvc, bwd))
-    kind[idx] = np.where(starts_on, 4, np.where(ends_on, 5, 2))
-    tau_c, xc_c, slope_f_c, slope_b_c = _split_crossings(s, first, second, idx)
-    # a crossing at a cell's end makes no new cell: the cell is the one arc
-    at_start, at_end = tau_c <= ON_CURVE_RELATIVE, tau_c >= 1 - ON_CURVE_RELATIVE
-    da[idx] = np.where(at_start, second[2], first[2])
-    db[idx] = np.where(at_end, first[3], second[3])
-    chord_a = degenerate[:-1] | (stiff & stiff_a)
-    chord_b = degenerate[1:] | (stiff & stiff_b)
-    kind = kind + np.where(stiff, _STIFF, 0) + np.where(degenerate[:-1] | degenerate[1:],
-                                                        _DEGENERATE, 0)
-    # cells that follow the MVC (slides, and the MVC part of a crossing cell) ...
-    # ... and of those, the ones on the joint-velocity limit curve (both ends set by it)
-    velocity = on_speed_curve
-    on_curve = velocity[:-1] & velocity[1:]
-    on_mvc = slide & on_curve
-    on_mvc[idx] = np.where(at_start, ends_on, np.where(at_end, starts_on, False)) & on_curve[idx]
-    tau, xc, slope_f, slope_b = (np.full(h.size, np.nan) for _ in range(4))
-    tau[idx], xc[idx], slope_f[idx], slope_b[idx] = tau_c, xc_c, slope_f_c, slope_b_c
-    return _Core(umin, umax, touch, mvc_slope, da, db, chord_a, chord_b, on_mvc, kind, tau,
-                 xc, slope_f, slope_b)
-
-
-def _kernel():
-    """The C core (``assemble_kernel.c``), or None without a C compiler."""
-    if not _KERNEL:
-        lib = compile_c(Path(__file__).with_name("assemble_kernel.c"),
-                        ["-ffp-contract=off"])
-        if lib is not None:
-            lib.ts_assemble.restype = None
-            lib.ts_assemble.argtypes = [ctypes.c_longlong] * 3 + [ctypes.c_void_p] * 37
-        _KERNEL.append(lib)
-    return _KERNEL[0]
-
-
-_KERNEL: list = []
-
-
-def _core_c(lib, s, x, x_free, K, K_free, x_mvc, rows, eps, stiff) -> _Core:
-    """The numeric core in C (``assemble_kernel.c``), the same bits as :func:`_core_numpy`."""
+def _core(s, x, x_free, K, K_free, x_mvc, rows, eps, stiff) -> _Core:
+    """The numeric core (``core.h``: ``ts_assemble``).  Rows without the joint-velocity
+    limit's own curve (``x_velocity_free`` None) read ``x_velocity`` as it, with slope 0."""
     N, R = s.size, rows.n_rows
     f = np.ascontiguousarray
+    x_free_v = rows.x_velocity if rows.x_velocity_free is None else rows.x_velocity_free
+    slope_v = np.zeros(N) if rows.x_velocity_slope is None else rows.x_velocity_slope
     ins = [f(a, dtype=float) for a in (s, x, x_free, K, K_free, x_mvc, stiff, rows.A, rows.B,
                                        rows.C, rows.D, rows.lo, rows.hi, eps, rows.x_velocity,
-                                       rows.x_velocity_free, rows.x_velocity_slope)]
+                                       x_free_v, slope_v)]
     consts = np.array([1 - MVC_TOUCH_RELATIVE, 1 + ROUND_OFF_RELATIVE, ON_CURVE_RELATIVE,
                        1 - ON_CURVE_RELATIVE, STIFF_STEP])
     node = np.empty((9, N))   # umin, umax, touch, mvc_slope, scale, dscale, stiff up/dn, degen
     cell = np.empty((10, N - 1))  # da, db, chord_a, chord_b, kind, on_mvc, tau, xc, slopes
-    lib.ts_assemble(N, R, CROSSING_STEPS, *(a.ctypes.data for a in ins), consts.ctypes.data,
-                    *(node[i].ctypes.data for i in range(9)),
-                    *(cell[i].ctypes.data for i in range(10)))
+    library().ts_assemble(N, R, CROSSING_STEPS, *(a.ctypes.data for a in ins),
+                          consts.ctypes.data, *(node[i].ctypes.data for i in range(9)),
+                          *(cell[i].ctypes.data for i in range(10)))
     da, db, chord_a, chord_b, kind, on_mvc, tau, xc, slope_f, slope_b = cell
     return _Core(node[0], node[1], node[2] != 0, node[3], da.copy(), db.copy(),
                  chord_a != 0, chord_b != 0, on_mvc != 0, kind.astype(np.int64), tau, xc,
@@ -247,72 +154,6 @@ def illinois(f, lo, hi, f_lo, f_hi, steps: int):
         side = np.where(left, -1, 1)
     return np.where(np.abs(f_lo) <= np.abs(f_hi), lo, hi)
 
-
-
-def _stiff_bounds(rows: ConstraintRows, x: np.ndarray, eps: np.ndarray, h: np.ndarray):
-    """Per node, whether the active upper (lower) bound on ``s''`` is stiff in ``x``:
-    ``h |d(2 u_r)/dx| > STIFF_STEP`` for its row ``r``, ``u_r = (lim - B x - C sqrt(x) - D)/A``."""
-    xx = np.maximum(x, 1e-300)[:, None]
-    rest = rows.B * xx + rows.C * np.sqrt(xx) + rows.D
-    pos, neg = rows.A > eps, rows.A < -eps
-    safe = np.where(pos | neg, rows.A, 1.0)
-    upper = np.where(pos, (rows.hi - rest) / safe, np.where(neg, (rows.lo - rest) / safe, np.inf))
-    lower = np.where(pos, (rows.lo - rest) / safe, np.where(neg, (rows.hi - rest) / safe, -np.inf))
-    slope = np.abs(2 * (rows.B + rows.C / (2 * np.sqrt(xx))) / safe)
-    k = np.arange(x.size)
-    up, dn = np.argmin(upper, axis=1), np.argmax(lower, axis=1)
-    return h * slope[k, up] > STIFF_STEP, h * slope[k, dn] > STIFF_STEP
-
-
-def _mvc_slope(s, x_mvc, rows: ConstraintRows) -> np.ndarray:
-    """``d x_mvc / ds`` at the nodes: analytic where the joint-velocity limit sets the MVC
-    (``d/ds (v_i / f'_i)^2``, times the back-off factor on it, and that factor's own
-    slope), else differences."""
-    slope = np.gradient(x_mvc, s)
-    on_velocity = x_mvc >= rows.x_velocity * (1 - ON_CURVE_RELATIVE)
-    if on_velocity.any():
-        x_vel, dx_vel = rows.x_velocity_free, rows.x_velocity_slope
-        finite = np.isfinite(x_vel)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            scale = np.where(finite, rows.x_velocity / np.where(finite, x_vel, 1.0), 1.0)
-        # the rows' curve is the velocity limit times a back-off factor that varies in s
-        exact = dx_vel * scale + np.where(finite, x_vel, 0.0) * np.gradient(scale, s)
-        slope[on_velocity] = exact[on_velocity]
-    return slope
-
-
-def _losing_rows(A: np.ndarray, eps: np.ndarray) -> np.ndarray:
-    """Nodes (N,) where some row's ``A`` vanishes but not at a neighbour: there the row's
-    bound on ``s''`` is a one-sided limit.  (A row that is zero all along, e.g. a joint
-    the path does not move, bounds ``s'`` alone everywhere and changes nothing.)"""
-    zero = np.abs(A) <= eps
-    near = np.zeros_like(zero)
-    near[1:] |= ~zero[:-1]
-    near[:-1] |= ~zero[1:]
-    return (zero & near).any(axis=1)
-
-
-def _split_crossings(s, first, second, idx):
-    """Where, in the cells ``idx``, the profile passes from one arc to the next.
-
-    ``first`` and ``second``: the two cubics over each cell, as ``(value at start,
-    value at end, slope at start, slope at end)`` arrays (first below second at the
-    cell's start, above at its end): a forward arc, a backward arc, or the MVC.
-    Their difference changes sign once; Illinois finds the root.  Returns, per cell,
-    ``tau`` of the crossing, ``x`` there and the slopes of both arcs there.
-    """
-    h = np.diff(s)[idx]
-
-    def gap(m):  # first minus second: <= 0 at tau = 0, > 0 at tau = 1
-        return hermite(*first, h, m)[0] - hermite(*second, h, m)[0]
-
-    zeros, ones = np.zeros(idx.size), np.ones(idx.size)
-    g0, g1 = gap(zeros), gap(ones)
-    tau = illinois(gap, zeros, ones, np.minimum(g0, 0.0), g1, CROSSING_STEPS)
-    tau = np.where(g0 >= 0, 0.0, tau)
-    xc, slope_second = hermite(*second, h, tau)
-    _, slope_first = hermite(*first, h, tau)
-    return tau, xc, slope_first, slope_second
 
 
 def _switch_points(s, x, x_mvc, touch, rows, eps, breaks) -> list[SwitchPoint]:

@@ -1,19 +1,18 @@
-/* The certification of a profile's cubic cells (timescale.planning.admissibility) in C.
+/* The certification of a profile's cubic cells (core.h: ts_certify, called by
+   timescale.planning.admissibility).
 
-   For each group of P samples (sample i reads the rows at row_of[i]) (a grid cell's sub-points, or a cell's extra points):
-   the cubic x(s) and s'' = (1/2) dx/ds at each sample, every row's ratio
-   (A s'' + B x + C sqrt(x) + D) / (hi or lo), every joint's velocity ratio
-   sqrt(x / x_velocity_j); a column whose group can reach 1 between samples is raised
-   to the peak of the parabola through each sample and its neighbours; then, per
-   profile cell, the largest excess over 1 per row and of the velocity, and the largest
-   ratio with its sample (the first one, in sample order) and row.
-
-   The same operations, in the same order, as the numpy code it replaces (compiled
-   with -ffp-contract=off: no fused multiply-adds), so the results are the same bits. */
+   For each group of P samples (sample i reads the rows at row_of[i]) (a grid cell's
+   sub-points, or a cell's extra points): the cubic x(s) and s'' = (1/2) dx/ds at each
+   sample, every row's ratio (A s'' + B x + C sqrt(x) + D) / (hi or lo), every joint's
+   velocity ratio sqrt(x / x_velocity_j); a column whose group can reach 1 between
+   samples is raised to the peak of the parabola through each sample and its neighbours;
+   then, per profile cell, the largest excess over 1 per row and of the velocity, and the
+   largest ratio with its sample (the first one, in sample order) and row.  A NaN
+   propagates through the maxima as numpy's would. */
 #include <math.h>
 #include <stdlib.h>
 
-typedef long long ts_int;
+#include "core.h"
 
 static void hermite(double xa, double xb, double da, double db, double h, double tau,
                     double* value, double* slope) {

@@ -17,10 +17,9 @@ velocity curve (MVC), where ``u_min <= u_max`` and the velocity limits hold.
 3. Where a forward curve meets a backward one inside a cell, the crossing is
    located on the two cubic arcs and becomes a node of the profile.
 
-Both sweeps integrate with RK4 in C, one call per sweep over the whole grid
-(:func:`timescale.planning.sweep_code.sweep_kernel`, hand-written; the generated step of
-:mod:`timescale.planning.sweep_code` is its reference and the no-compiler path); the MVC (the
-smallest root over pairs of rows, per node) is generated C.  The result is then
+Both sweeps integrate with RK4 in C, one call per sweep over the whole grid, and the
+MVC (the smallest root over pairs of rows, per node) is C too: the planner core,
+:mod:`timescale.planning.core`, built at install.  The result is then
 re-checked densely by :mod:`timescale.planning.recheck` and, where the cubic cells overshoot a
 limit between nodes, the limits are tightened by the excess and the plan is made again.
 """

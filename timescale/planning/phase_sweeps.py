@@ -1,9 +1,8 @@
-"""The phase-plane planner's two building blocks on a grid: the maximum velocity curve
-(:func:`max_velocity_curve`, the smallest root over pairs of rows per node; its generated
-C twin :func:`max_velocity_curve_c`) and the sweeps (:func:`_scan`: one forward or
-backward integration over every cell, in the hand-written ``sweep_kernel.c`` or the
-generated step it stands in for), with :class:`SweepMemo` re-using both between the
-rounds of one plan where their inputs did not change.
+"""The phase-plane planner's two building blocks on a grid, in the planner core
+(:mod:`timescale.planning.core`): the maximum velocity curve (:func:`max_velocity_curve`,
+``mvc_kernel.c``) and the sweeps (:func:`_scan`: one forward or backward integration over
+every cell, ``sweep_kernel.c``), with :class:`SweepMemo` re-using both between the rounds
+of one plan where their inputs did not change.
 """
 
 from __future__ import annotations
@@ -17,27 +16,7 @@ from ..tolerances import (
     STIFF_STEP,
 )
 from .constraints import ConstraintRows
-from .sweep_code import mvc_function, step_functions, sweep_kernel
-
-
-def _feasible(rows, x, eps):
-    umin, umax, static = rows.sddot_bounds(x, eps)
-    tol = ROUND_OFF_RELATIVE * (1.0 + np.abs(umin) + np.abs(umax))
-    return (umin <= umax + tol) & static & (x <= rows.x_velocity)
-
-
-def _first_positive_root(a, b, c):
-    """Smallest root z > 0 of ``a z^2 + b z + c`` (inf where none), elementwise."""
-    with np.errstate(divide="ignore", invalid="ignore"):
-        disc = b * b - 4 * a * c
-        sq = np.sqrt(np.where(disc >= 0, disc, np.nan))
-        # numerically stable pair of roots
-        qq = -0.5 * (b + np.copysign(sq, b))
-        r1 = np.where(a != 0, qq / a, np.where(b != 0, -c / b, np.nan))
-        r2 = np.where(qq != 0, c / qq, np.nan)
-    r1 = np.where(np.isfinite(r1) & (r1 > 0), r1, np.inf)
-    r2 = np.where(np.isfinite(r2) & (r2 > 0), r2, np.inf)
-    return np.minimum(r1, r2)
+from .core import library, struct
 
 
 def max_velocity_curve(rows: ConstraintRows, eps: np.ndarray) -> np.ndarray:
@@ -46,39 +25,20 @@ def max_velocity_curve(rows: ConstraintRows, eps: np.ndarray) -> np.ndarray:
     Every bound on ``s''`` is a quadratic in ``z = s'`` (friction enters as
     ``C z``), so each pair of rows (upper bound of one, lower bound of the
     other) meets where a quadratic in ``z`` vanishes: the MVC is the smallest
-    such root over all pairs, rows that do not involve ``s''``, and the velocity
-    limit.  Points where even ``s' = 0`` is infeasible get ``-1``.
+    such root over all pairs, rows that do not involve ``s''`` (``|A| <= eps``, (R,)),
+    the velocity limit and :data:`~timescale.tolerances.MVC_X_CAP` (``core.h``:
+    ``ts_mvc``).  Points where even ``s' = 0`` is infeasible get ``-1``.
     """
+    f = np.ascontiguousarray
+    arrays = {k: f(getattr(rows, k), dtype=float) for k in ("A", "B", "C", "D", "lo", "hi",
+                                                            "x_velocity")}
+    arrays["eps"] = f(eps, dtype=float)
     N = rows.s.size
-    ok0 = _feasible(rows, np.zeros(N), eps)
-    pos, neg = rows.A > eps, rows.A < -eps
-    safe = np.where(pos | neg, rows.A, 1.0)
-    # upper and lower bounds as p + q z + w z^2 (inf / -inf where A ~ 0)
-    top = np.where(pos, rows.hi, rows.lo)
-    bot = np.where(pos, rows.lo, rows.hi)
-    q, w = -rows.C / safe, -rows.B / safe
-    p_up, p_lo = (top - rows.D) / safe, (bot - rows.D) / safe
-    active = pos | neg
-    a = w[:, :, None] - w[:, None, :]
-    b = q[:, :, None] - q[:, None, :]
-    c = p_up[:, :, None] - p_lo[:, None, :]
-    roots = _first_positive_root(a, b, c)
-    both = active[:, :, None] & active[:, None, :]
-    z = np.where(both, roots, np.inf).min(axis=(1, 2))
-    # rows that bound s' only: lo <= B z^2 + C z + D <= hi
-    for lim, sign in ((rows.hi, 1.0), (rows.lo, -1.0)):
-        r = _first_positive_root(-sign * rows.B, -sign * rows.C, sign * (lim - rows.D))
-        z = np.minimum(z, np.where(active, np.inf, r).min(axis=1))
-    x = np.minimum(np.minimum(z, np.sqrt(MVC_X_CAP)) ** 2, rows.x_velocity)
-    return np.where(ok0, x, -1.0)
-
-
-def max_velocity_curve_c(rows: ConstraintRows, eps: np.ndarray) -> np.ndarray:
-    """:func:`max_velocity_curve` in generated C (one call for the whole grid)."""
-    fn = mvc_function(rows.n_rows)
-    inputs = [np.ascontiguousarray(v) for v in (rows.A, rows.B, rows.C, rows.D, rows.lo,
-                                                rows.hi, eps, rows.x_velocity[:, None])]
-    return fn.batch(inputs, rows.s.size)[0][:, 0]
+    out = np.empty(N)
+    if N:
+        library().ts_mvc(struct("ts_rows", N=N, R=rows.n_rows, **arrays), MVC_X_CAP,
+                         ROUND_OFF_RELATIVE, out.ctypes.data)
+    return out
 
 
 def _coef_stack(rows: ConstraintRows, idx_a, idx_m, idx_b) -> np.ndarray:
@@ -102,7 +62,7 @@ class SweepMemo:
     def max_velocity_curve(self, rows: ConstraintRows, eps: np.ndarray) -> np.ndarray:
         key = np.column_stack([rows.s, rows.A, rows.B, rows.C, rows.D, rows.x_velocity])
         if self.mvc is None:
-            x = max_velocity_curve_c(rows, eps)
+            x = max_velocity_curve(rows, eps)
         else:
             old_key, old_x = self.mvc
             j = np.clip(np.searchsorted(old_key[:, 0], rows.s), 0, old_key.shape[0] - 1)
@@ -110,7 +70,7 @@ class SweepMemo:
             x = np.where(same, old_x[j], 0.0)
             new = np.flatnonzero(~same)
             if new.size:
-                x[new] = max_velocity_curve_c(rows.take(new), eps)
+                x[new] = max_velocity_curve(rows.take(new), eps)
         self.mvc = (key, x)
         return x
 
@@ -137,28 +97,13 @@ class SweepMemo:
         return out
 
 
-#: run the sweeps through sweep_kernel.c where it builds (False: the generated step,
-#: its reference)
-USE_SWEEP_KERNEL = True
-
-
 def _scan(direction: str, x0, coef, rows, eps, h, cap):
     """One sweep (``direction`` "forward" or "backward") over the cells of ``coef``:
-    ``x_next, x_free, stiff`` per step, by :func:`~timescale.planning.sweep_code.sweep_kernel`, or
-    by the generated step (its reference, and where no C compiler builds the kernel -
-    which then need not be compiled at all)."""
-    lo, hi = np.ascontiguousarray(rows.lo), np.ascontiguousarray(rows.hi)
-    kernel = sweep_kernel() if USE_SWEEP_KERNEL else None
-    if kernel is not None:
-        N, R = coef.shape[0], rows.n_rows
-        out = [np.empty(N) for _ in range(3)]
-        data = [np.ascontiguousarray(a, float) for a in (coef, lo, hi, eps, h, cap)]
-        kernel.ts_sweep(N, R, int(direction == "forward"), float(x0),
-                        *(a.ctypes.data for a in data), float(STIFF_STEP),
-                        IMPLICIT_SOLVE_STEPS, *(o.ctypes.data for o in out))
-        return out[0], out[1], out[2] > 0.5
-    step = step_functions(rows.n_rows)[0 if direction == "forward" else 1]
-    inputs = [coef, lo, hi, np.ascontiguousarray(eps), np.ascontiguousarray(h[:, None]),
-              np.ascontiguousarray(cap[:, None])]
-    out, free, stiff = step.scan(np.array([x0]), inputs, coef.shape[0])
-    return out[:, 0], free[:, 0], stiff[:, 0] > 0.5
+    ``x_next, x_free, stiff`` per step (``core.h``: ``ts_sweep``)."""
+    N, R = coef.shape[0], rows.n_rows
+    out = [np.empty(N) for _ in range(3)]
+    data = [np.ascontiguousarray(a, float) for a in (coef, rows.lo, rows.hi, eps, h, cap)]
+    library().ts_sweep(N, R, int(direction == "forward"), float(x0),
+                       *(a.ctypes.data for a in data), float(STIFF_STEP),
+                       IMPLICIT_SOLVE_STEPS, *(o.ctypes.data for o in out))
+    return out[0], out[1], out[2] > 0.5

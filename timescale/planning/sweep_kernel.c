@@ -1,19 +1,14 @@
-/* The phase-plane sweeps (timescale.planning.sweep_code's step functions) hand-written in C: one
-   RK4 step of dx/ds = 2 u_max (forward) or 2 u_min (backward) over a cell, with R
-   constraint rows as data at the cell's start, middle and end, the explicit-Euler
-   fallback where a stage leaves the admissible region, implicit Euler with Richardson
-   extrapolation where the bound is stiff, the Euler step where the integrated one
-   collapses, and the clamp to the cap - the same rules and constants as the CasADi
-   graph, which stays as the reference the tests hold this to.  Unlike the generated
-   code (every branch of every if_else evaluated), it evaluates a branch only when taken.
+/* The phase-plane sweeps (core.h: ts_sweep): one RK4 step of dx/ds = 2 u_max (forward)
+   or 2 u_min (backward) over a cell, with R constraint rows as data at the cell's start,
+   middle and end, the explicit-Euler fallback where a stage leaves the admissible
+   region, implicit Euler with Richardson extrapolation where the bound is stiff, the
+   Euler step where the integrated one collapses, and the clamp to the cap.  A branch is
+   evaluated only when taken.
 
-   Rows with |A| <= eps bound s' only: they give -+1e300 in the bound (as the graph). */
+   Rows with |A| <= eps bound s' only: they give -+1e300 in the bound. */
 #include <math.h>
 
-#ifndef TS_INT_DEFINED
-#define TS_INT_DEFINED
-typedef long long ts_int;
-#endif
+#include "core.h"
 
 #define BIG 1e300
 
@@ -39,9 +34,9 @@ static double bound(const rows_t* r, const double* c4, double x, int upper, doub
     if (upper ? v < out : v > out) { out = v; best = i; }
   }
   if (slope) {
-    /* the graph's derivative, operation by operation: d fmax(x, 0) = [0 <= x] /
-       ([0 <= x] + [x <= 0]) (1/2 at 0), d sqrt = that / (2 sqrt(fmax(x, 0))) - so at rest
-       it is inf, times C (NaN where C = 0, which compares false) */
+    /* the derivative of the bound's formula, operation by operation: d fmax(x, 0) =
+       [0 <= x] / ([0 <= x] + [x <= 0]) (1/2 at 0), d sqrt = that / (2 sqrt(fmax(x, 0))) -
+       so at rest it is inf, times C (NaN where C = 0, which compares false) */
     double d1 = (double)(0 <= x) / ((double)(0 <= x) + (double)(x <= 0));
     double d2 = d1 / (2.0 * sq);
     *slope = best < 0 ? 0.0 : 2.0 * (-(B[best] * d1 + C[best] * d2) / A[best]);
@@ -136,8 +131,7 @@ static double step(const rows_t* r, const double* coef, double x, double h, doub
   return free < cap ? free : cap;
 }
 
-/* the sweep over N cells from x0: coef (N, 12 R), h (N), cap (N) -> x_next, x_free,
-   stiff (N each) */
+/* the sweep over N cells from x0 (core.h) */
 void ts_sweep(ts_int N, ts_int R, int upper, double x0, const double* coef, const double* lo,
               const double* hi, const double* eps, const double* h, const double* cap,
               double stiff_step, ts_int solve_steps, double* x_next, double* x_free,
