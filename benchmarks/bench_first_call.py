@@ -1,7 +1,11 @@
 """plan() as a user meets it: the first call in a fresh process, with an empty compile cache
 and with a warm one, and later calls in the same process.
 
-Run:  python benchmarks/bench_first_call.py [--repeat R]
+Run:  python benchmarks/bench_first_call.py [--repeat R] [--against CHECKOUT]
+
+``--against``: another source tree of timescale (e.g. a worktree of main), measured in
+the same run, interleaved case by case (its package first on ``PYTHONPATH``), with the
+ratio theirs / ours.
 
 Cases: the built-in ``ur5-demo`` and ``panda-demo`` paths (default limits, the robots as
 ``load_robot`` gives them) and new random 5-waypoint ur5 paths (bench_planner's
@@ -44,17 +48,23 @@ PRELUDE = (
     "from bench_planner import ROBOTS, random_path\n")
 
 
-def fresh(case: str, cache: str) -> float:
+def _env(cache: str, tree: str | None) -> dict:
+    env = dict(os.environ, TIMESCALE_CACHE_DIR=cache, TIMESCALE_COMPILE_NOTICE="0")
+    if tree:
+        env["PYTHONPATH"] = tree
+    return env
+
+
+def fresh(case: str, cache: str, tree: str | None = None) -> float:
     """Seconds of import + the case's setup + plan() in a new process using ``cache``."""
     code = (PRELUDE.format(here=str(HERE)) + CASES[case].replace("SEED", "987") + "\n"
             "plan(robot, path, limits)\nprint(time.perf_counter() - t0)\n")
-    env = dict(os.environ, TIMESCALE_CACHE_DIR=cache, TIMESCALE_COMPILE_NOTICE="0")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         env=env, check=True)
+                         env=_env(cache, tree), check=True, cwd=tempfile.gettempdir())
     return float(out.stdout.strip().splitlines()[-1])
 
 
-def warm(case: str, repeat: int, cache: str) -> float:
+def warm(case: str, repeat: int, cache: str, tree: str | None = None) -> float:
     """Median seconds of plan() over ``repeat`` calls after a first one, in a process."""
     code = (PRELUDE.format(here=str(HERE)) + "times = []\n"
             f"for seed in range({repeat + 1}):\n"
@@ -62,24 +72,36 @@ def warm(case: str, repeat: int, cache: str) -> float:
             "    t = time.perf_counter(); plan(robot, path, limits)\n"
             "    times.append(time.perf_counter() - t)\n"
             "print(sorted(times[1:])[len(times[1:]) // 2])\n")
-    env = dict(os.environ, TIMESCALE_CACHE_DIR=cache, TIMESCALE_COMPILE_NOTICE="0")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         env=env, check=True)
+                         env=_env(cache, tree), check=True, cwd=tempfile.gettempdir())
     return float(out.stdout.strip().splitlines()[-1])
+
+
+def _row(case: str, repeat: int, tree: str | None) -> tuple[float, float, float]:
+    with tempfile.TemporaryDirectory(prefix="ts-bench-cache-") as cache:
+        return fresh(case, cache, tree), fresh(case, cache, tree), warm(case, repeat, cache,
+                                                                         tree)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=7)
+    parser.add_argument("--against", default=None)
     args = parser.parse_args()
-    print("| case | fresh process, empty cache | fresh process, warm cache | warm (median) |")
-    print("|---|---:|---:|---:|")
+    heads = ["fresh process, empty cache", "fresh process, warm cache", "warm (median)"]
+    if args.against:
+        heads = [f"{h}: {w}" for h in heads for w in ("this", "against", "ratio")]
+    print("| case | " + " | ".join(heads) + " |")
+    print("|---|" + "---:|" * len(heads))
     for case in CASES:
-        with tempfile.TemporaryDirectory(prefix="ts-bench-cache-") as cache:
-            cold = fresh(case, cache)
-            hot = fresh(case, cache)
-            w = warm(case, args.repeat, cache)
-        print(f"| {case} | {cold:.2f} s | {hot:.2f} s | {w * 1e3:.1f} ms |", flush=True)
+        ours = _row(case, args.repeat, None)
+        cells = [f"{ours[0]:.2f} s", f"{ours[1]:.2f} s", f"{ours[2] * 1e3:.1f} ms"]
+        if args.against:
+            theirs = _row(case, args.repeat, args.against)
+            cells = [c for i in range(3) for c in (
+                cells[i], f"{theirs[i]:.2f} s" if i < 2 else f"{theirs[i] * 1e3:.1f} ms",
+                f"{theirs[i] / ours[i]:.2f}x")]
+        print(f"| {case} | " + " | ".join(cells) + " |", flush=True)
 
 
 if __name__ == "__main__":

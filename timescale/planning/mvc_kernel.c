@@ -48,30 +48,32 @@ static double mvc_point(const double *A, const double *B, const double *C, const
     }
   }
   if (!ok || !(umin <= umax + round_off * (1 + fabs(umin) + fabs(umax)))) return -1.0;
-  for (r = 0; r < R; ++r) {
-    int pos = A[r] > eps[r], neg = A[r] < -eps[r];
-    if (pos || neg) {
-      double a = A[r], w = -B[r] / a, q = -C[r] / a;
-      double pu = ((pos ? hi[r] : lo[r]) - D[r]) / a;
-      for (k = 0; k < R; ++k) {
-        int kpos = A[k] > eps[k], kneg = A[k] < -eps[k];
-        double ak = A[k], ca, cb, cc;
-        if (k == r || !(kpos || kneg)) continue;
-        ca = w + B[k] / ak;
-        cb = q + C[k] / ak;
-        cc = pu - ((kpos ? lo[k] : hi[k]) - D[k]) / ak;
-        if (ca >= 0 && cb >= 0 && cc >= 0) continue;
-        {
-          double root = mvc_root(ca, cb, cc);
-          if (root < z) z = root;
-        }
+  {
+    /* the moving rows' bounds as quadratics in z (m of them), once per point */
+    double w[R > 0 ? R : 1], q[R > 0 ? R : 1], pu[R > 0 ? R : 1], pl[R > 0 ? R : 1];
+    ts_int m = 0;
+    for (r = 0; r < R; ++r) {
+      int pos = A[r] > eps[r], neg = A[r] < -eps[r];
+      if (pos || neg) {
+        w[m] = -B[r] / A[r];
+        q[m] = -C[r] / A[r];
+        pu[m] = ((pos ? hi[r] : lo[r]) - D[r]) / A[r];
+        pl[m] = ((pos ? lo[r] : hi[r]) - D[r]) / A[r];
+        ++m;
+      } else {
+        double r1 = mvc_root(-B[r], -C[r], hi[r] - D[r]);
+        double r2 = mvc_root(B[r], C[r], D[r] - lo[r]);
+        if (r1 < z) z = r1;
+        if (r2 < z) z = r2;
       }
-    } else {
-      double r1 = mvc_root(-B[r], -C[r], hi[r] - D[r]);
-      double r2 = mvc_root(B[r], C[r], D[r] - lo[r]);
-      if (r1 < z) z = r1;
-      if (r2 < z) z = r2;
     }
+    for (r = 0; r < m; ++r)
+      for (k = 0; k < m; ++k) {
+        double ca = w[r] - w[k], cb = q[r] - q[k], cc = pu[r] - pl[k], root;
+        if (k == r || (ca >= 0 && cb >= 0 && cc >= 0)) continue;
+        root = mvc_root(ca, cb, cc);
+        if (root < z) z = root;
+      }
   }
   cap = sqrt(x_cap);
   if (z > cap) z = cap;
