@@ -122,8 +122,7 @@ CASES = {
     "grid 2^63": ("lab2", lambda a: _set_meta(a, grid=2**63), ["--algorithm", "alg3"],
                   ["metadata grid = 9223372036854775808"]),                # was a TypeError
     "grid 2^17": ("lab2", lambda a: _set_meta(a, grid=2**17), ["--algorithm", "alg3"],
-                  ["C file would be about 43 MB", "re-planner grid of 131072 cells",
-                   "a profile table of 262144 cells", "at most 32 MB"]),
+                  ["metadata grid = 131072: expected at most the profile's 1046 cells"]),
     "extra_constraints 5": ("lab2", lambda a: _set_meta(a, extra_constraints=5),
                             ["--algorithm", "alg3"], ["metadata extra_constraints = 5"]),
     "2-D profile_s": ("lab2", lambda a: a.update(profile_s=a["profile_s"][None, :]), [],
@@ -156,7 +155,11 @@ CASES = {
     "tampered waypoints": ("ur5", _waypoint, [], ["joint table's q differs", "s = "]),
     "tampered waypoints, no table": ("ur5", _no_table_and_waypoint, [], ["no joint_table"]),
     "lab2 relabelled planar2": ("lab2", lambda a: _set_meta(a, robot="planar2"), [],
-                                ["joint table's tau differs"]),
+                                ["metadata joints = ['joint1', 'joint2']", "planar2"]),
+    "lab2 relabelled planar2, its joints too": (
+        "lab2", lambda a: _set_meta(a, robot="planar2", joints=["shoulder", "elbow"],
+                                    joint_units=["rad", "rad"]), [],
+        ["joint table's tau differs"]),
     "tampered profile_xb": ("lab2", lambda a: a["profile_xb"].__setitem__(300, 1.01 * a[
         "profile_xb"][300]), [], ["joint table's qd differs"]),
     "tampered table": ("lab2", lambda a: a["joint_table"].__setitem__(  # qdd of joint 1
@@ -167,6 +170,51 @@ CASES = {
                              ["--dt 1e+308", "at most the plan's duration, 3.05"]),  # was exit 1
     "negative friction": ("lab2", lambda a: _set_meta(a, robot_damping=[-1, 0]), [],
                           ["metadata robot_damping = [-1, 0]", ">= 0"]),
+    # the outside audit's tampered plans that exported with exit 0
+    "inf in profile_mvc_x": ("lab2", lambda a: a["profile_mvc_x"].__setitem__(5, np.inf),
+                             [], ["profile_mvc_x[5] = inf", "finite"]),
+    "inf in profile_mvc_s": ("lab2", lambda a: a["profile_mvc_s"].__setitem__(5, np.inf),
+                             [], ["profile_mvc_s[5] = inf"]),
+    "an array plan() does not write": ("lab2", lambda a: a.update(extra=np.zeros(3)), [],
+                                       ["holds 'extra', which plan() does not write"]),
+    **{f"no {key}": ("ur5", lambda a, key=key: _set_meta(a, **{key: KeyError}), [],
+                     [f"the metadata lacks {key}: expected exactly robot, robot_source"])
+       for key in ("robot_source", "path_interval", "limits", "torque_limits",
+                   "extra_constraints", "method", "grid", "versions", "joints",
+                   "joint_units")},
+    "an entry plan() does not write": ("lab2", lambda a: _set_meta(a, note="x" * 10**6), [],
+                                       ["holds 'note', which plan() does not write"]),
+    "robot renamed": ("ur5", lambda a: _set_meta(a, robot="bogus"), [], ["robot = 'bogus'"]),
+    "grid above the profile's cells": ("ur5", lambda a: _set_meta(a, grid=3000), [],
+                                       ["metadata grid = 3000: expected at most"]),
+    "torque limits not the robot's times the scale": (
+        "lab2", lambda a: _set_meta(a, torque_limits=[0.1, 0.2]), [],
+        ["metadata torque_limits = [0.1, 0.2]", "times torque_scale 1.0"]),
+    "torque limits lowered throughout": (
+        "lab2", lambda a: _set_meta(a, torque_limits=[0.1, 0.1], robot_torque_limits=[
+            0.1, 0.1]), [], ["exceeds its metadata's torque limit of joint", "(0.1) by"]),
+    "torque scale halved": (
+        "lab2", lambda a: _set_meta(a, torque_limits=[0.1, 0.1], limits={
+            "torque_scale": 0.5, "velocity": True, "acceleration": None, "start_speed": 0.0,
+            "end_speed": 0.0}), [], ["exceeds its metadata's torque limit"]),
+    "torque scale NaN": ("lab2", lambda a: _set_meta(a, limits={"torque_scale": float("nan")}),
+                         [], ["metadata limits torque_scale = nan"]),
+    "acceleration limits added": (
+        "ur5", lambda a: _set_meta(a, limits={"acceleration": [0.1] * 6}), [],
+        ["exceeds its metadata's acceleration limit"]),
+    "joints renamed": ("lab2", lambda a: _set_meta(a, joints=["a", "b"]), [],
+                       ["metadata joints = ['a', 'b']", "robot 'lab2''s"]),
+    "joints of one": ("lab2", lambda a: _set_meta(a, joints=["joint1"]), [],
+                      ["metadata joints = ['joint1']"]),
+    "method bogus": ("lab2", lambda a: _set_meta(a, method="rrt"), [],
+                     ["metadata method = 'rrt'"]),
+    "extra_constraints [5]": ("lab2", lambda a: _set_meta(a, extra_constraints=[5]), [],
+                              ["metadata extra_constraints = [5]"]),
+    "versions a list": ("lab2", lambda a: _set_meta(a, versions=[1]), [],
+                        ["metadata versions = [1]"]),
+    "profile grid 10^6": ("lab2", lambda a: a.update(profile_meta=np.array(json.dumps(dict(
+        json.loads(str(a["profile_meta"])), grid=10**6)))), [],
+        ["profile_meta grid = 1000000", "its MVC's"]),
 }
 
 
@@ -196,19 +244,16 @@ def test_a_bad_plan_file_is_one_clean_error_and_no_file(case, plans, tmp_path):
 
 def test_the_size_is_refused_before_anything_is_generated(plans, tmp_path, monkeypatch):
     """grid 10^6 in the metadata wrote a 325 MB .c (gcc could not compile it in 4 GB): now
-    such a grid is refused, and one within the bound whose table would make the file too
-    large (2^17: twice that many cells, about 43 MB) is refused by the estimate before the
-    step's code is built."""
-    arrays = _arrays(plans("lab2"))
-    _set_meta(arrays, grid=2**17)
-    np.savez(tmp_path / "plan.npz", **arrays)
-
+    such a grid is refused (above), and an export whose tables would make the file larger
+    than the bound (here lowered to 0.1 MB) is refused by the estimate before the step's
+    code is built."""
     def never(*_):
         raise AssertionError("code generated for an export that is too large")
     monkeypatch.setattr(step, "online_function", never)
-    status, err = _cli("export-c", str(tmp_path / "plan.npz"), "--out", str(tmp_path / "out"),
+    monkeypatch.setattr(c_file, "EXPORT_MAX_C_BYTES", 100_000)
+    status, err = _cli("export-c", str(plans("lab2")), "--out", str(tmp_path / "out"),
                        "--algorithm", "alg3")
-    assert status == 2 and "would be about 43 MB" in err, err   # 2^18 cells x 8 x 20 B
+    assert status == 2 and "the C file would be about" in err, err
     assert not (tmp_path / "out").exists()
 
 

@@ -294,7 +294,6 @@ def test_cli_sweep_writes_results_summary_and_plots(tmp_path):
     """``timescale sweep`` end to end on its own local cluster (one worker): the JSON
     outcome, the Parquet rows, summary.md and the plot."""
     import json
-
     import socket
 
     file = _spec(tmp_path, num=2)

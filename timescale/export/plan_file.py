@@ -57,12 +57,31 @@ def checked_plan(file: str | Path) -> tuple[Any, Any, Any]:
                              hint="plan again with --out FILE.npz")
     traj = NominalTrajectory.load(file)
     meta = traj.metadata
+    _check_arrays(Path(file))
     try:
         robot, path = _rebuilt(meta)
         _check_plan(traj, robot, path)
     except TimescaleError as exc:
         raise type(exc)(f"{name}: {exc}", hint=exc.hint or PLAN_FILE_HINT) from None
     return traj, robot, path
+
+
+#: The arrays of a plan file, as ``NominalTrajectory.save`` writes them.
+PLAN_ARRAYS = ("metadata", "profile_s", "profile_xa", "profile_xb", "profile_da",
+               "profile_db", "profile_mvc_s", "profile_mvc_x", "profile_meta", "joint_table")
+
+
+def _check_arrays(file: Path) -> None:
+    """No array in ``file`` (read already, so a zip of ``.npy``) but :data:`PLAN_ARRAYS`."""
+    import zipfile
+
+    with zipfile.ZipFile(file) as archive:
+        unknown = sorted({n.removesuffix(".npy") for n in archive.namelist()}
+                         - set(PLAN_ARRAYS))
+    if unknown:
+        raise TimescaleError(f"{str(file)!r} holds {short_repr(', '.join(unknown))}, which "
+                             f"plan() does not write: expected the arrays "
+                             f"{', '.join(PLAN_ARRAYS)}", hint=PLAN_FILE_HINT)
 
 
 def _rebuilt(meta: dict[str, Any]) -> tuple[Any, Any]:
@@ -129,24 +148,120 @@ def _check_plan(traj: Any, robot: Any, path: Any) -> None:
                                  > slack):
         raise TimescaleError(f"metadata path_interval = {short_repr(interval)}: expected the "
                              f"path's [{path.s0!r}, {path.sf!r}]")
-    for key, kind in (("limits", dict), ("extra_constraints", list)):
-        if meta.get(key) is not None and not isinstance(meta[key], kind):
-            raise TimescaleError(f"metadata {key} = {short_repr(meta[key])}: expected a JSON "
-                                 f"{'object' if kind is dict else 'list'}")
-    if "grid" in meta:
-        _grid(meta)
     if traj.joint_table is None:
         raise TimescaleError("no joint_table: expected the rows s, q, qd, qdd, tau that "
                              "'timescale plan --out' saves, against which the path and "
                              "robot rebuilt from the metadata are checked")
-    _check_table(traj.joint_table, robot, path, prof)
+    limits = _check_metadata(meta, robot, prof)
+    motion = _check_table(traj.joint_table, robot, path, prof)
+    _check_limits(motion, robot, limits, meta["torque_limits"],
+                  certified=meta["method"] == "phase-plane")
 
 
-def _check_table(table: np.ndarray, robot: Any, path: Any, prof: Any) -> None:
+#: The entries of a plan's metadata, as ``plan()`` and ``NominalTrajectory.save`` write them.
+PLAN_KEYS = ("robot", "robot_source", "robot_torque_limits", "robot_damping", "path",
+             "path_interval", "waypoints", "limits", "torque_limits", "extra_constraints",
+             "method", "grid", "versions", "joints", "joint_units")
+
+
+def _check_metadata(meta: dict[str, Any], robot: Any, prof: Any) -> dict[str, Any]:
+    """Every entry of :data:`PLAN_KEYS` there, nothing else, each of ``plan()``'s type and
+    agreeing with the rebuilt ``robot`` (its name, joints, units; the torque limits its
+    limits times the plan's scale) and the profile (the grid at most its cells); returns
+    the ``limits`` entry checked (:func:`_limits`)."""
+    from ..planning.constraints import FREE_SPEED
+
+    missing = [k for k in PLAN_KEYS if k not in meta]
+    unknown = sorted(set(meta) - set(PLAN_KEYS))
+    if missing or unknown:
+        what = (f"lacks {', '.join(missing)}" if missing else
+                f"holds {short_repr(', '.join(unknown))}, which plan() does not write")
+        raise TimescaleError(f"the metadata {what}: expected exactly "
+                             f"{', '.join(PLAN_KEYS)}")
+    if meta["robot"] != robot.name:
+        raise TimescaleError(f"metadata robot = {short_repr(meta['robot'])}, but "
+                             f"{short_repr(meta['robot_source'])} is robot {robot.name!r}: "
+                             "expected the name of the robot it was loaded from")
+    for key, want in (("joints", list(robot.joint_names)),
+                      ("joint_units", list(robot.joint_units))):
+        if meta[key] != want:
+            raise TimescaleError(f"metadata {key} = {short_repr(meta[key])}: expected "
+                                 f"{short_repr(want)}, robot {robot.name!r}'s")
+    limits = _limits(meta["limits"], robot.n)
+    scale = limits.get("torque_scale", 1.0)
+    if not (isinstance(scale, (int, float)) and np.isfinite(scale) and scale > 0):
+        raise TimescaleError(f"metadata limits torque_scale = {short_repr(scale)}: expected "
+                             "a finite number > 0")
+    for key in ("start_speed", "end_speed"):
+        v = limits.get(key, 0.0)
+        if v != FREE_SPEED and not (np.isfinite(v) and v >= 0):
+            raise TimescaleError(f"metadata limits {key} = {short_repr(v)}: expected a "
+                                 f"finite speed >= 0 (1/s) or {FREE_SPEED!r}")
+    tau = _numbers(meta, "torque_limits", positive=True)
+    want = robot.torque_limits * scale
+    if len(tau) != robot.n or not np.allclose(tau, want, rtol=PLAN_FILE_TOLERANCE, atol=0):
+        raise TimescaleError(f"metadata torque_limits = {short_repr(tau)}: expected the "
+                             f"robot's {short_repr(robot.torque_limits.tolist())} times "
+                             f"torque_scale {scale!r}")
+    extra = meta["extra_constraints"]
+    if not isinstance(extra, list) or not all(
+            isinstance(e, dict) and isinstance(e.get("kind"), str) for e in extra):
+        raise TimescaleError(f"metadata extra_constraints = {short_repr(extra)}: expected a "
+                             "list of objects, each with its kind (text)")
+    if meta["method"] not in ("phase-plane", "collocation"):
+        raise TimescaleError(f"metadata method = {short_repr(meta['method'])}: expected "
+                             "'phase-plane' or 'collocation'")
+    if _grid(meta) > prof.s.size - 1:
+        raise TimescaleError(f"metadata grid = {meta['grid']}: expected at most the "
+                             f"profile's {prof.s.size - 1} cells")
+    versions = meta["versions"]
+    if not (isinstance(versions, dict)
+            and all(isinstance(v, str) for v in versions.values())):
+        raise TimescaleError(f"metadata versions = {short_repr(versions)}: expected an "
+                             "object of package versions (texts)")
+    return limits
+
+
+def _check_limits(motion: tuple[np.ndarray, ...], robot: Any, limits: dict[str, Any],
+                  torque_limits: list[float], certified: bool = True) -> None:
+    """The joint table's motion ``(qd, qdd, tau)``, recomputed (:func:`_check_table`),
+    within the limits the metadata states, to 1 + :data:`DENSE_CHECK_TOLERANCE` (what
+    ``plan()`` certifies): torque, and velocity and acceleration where they were limited.
+    A collocation plan (not ``certified`` between its nodes, which ``plan()`` warned of)
+    is exported with a warning instead."""
+    import warnings
+
+    from ..tolerances import DENSE_CHECK_TOLERANCE
+
+    qd, qdd, tau = motion
+    checks = [("torque", tau, np.asarray(torque_limits))]
+    if limits.get("velocity", True):
+        checks.append(("velocity", qd, robot.limits.velocity))
+    if limits.get("acceleration") is not None:
+        checks.append(("acceleration", qdd, np.asarray(limits["acceleration"], float)))
+    for what, value, bound in checks:
+        ratio = np.abs(value) / bound
+        k, j = np.unravel_index(np.argmax(ratio), ratio.shape)
+        if ratio[k, j] > 1 + DENSE_CHECK_TOLERANCE:
+            text = (f"the motion exceeds its metadata's {what} limit of "
+                    f"{robot.joint_names[j]} ({bound[j]:.6g}) by a factor {ratio[k, j]:.6g}")
+            if not certified:
+                warnings.warn(f"{text} (a collocation plan, not certified between its "
+                              "nodes)", stacklevel=2)
+                continue
+            raise TimescaleError(
+                f"{text}: expected a plan within its limits (to 1 + "
+                f"{DENSE_CHECK_TOLERANCE:g})",
+                hint="the limits in the file were edited after planning: plan it again")
+
+
+def _check_table(table: np.ndarray, robot: Any, path: Any, prof: Any
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The joint table's rows ``s, q, q', q'', tau`` against the same quantities recomputed
     at its ``s``: ``q, f', f''`` from the path, ``s', s''`` from the profile, ``tau`` from
     Pinocchio's RNEA on the robot plus its viscous friction (not the planner's projection),
-    each within :data:`~timescale.tolerances.PLAN_FILE_TOLERANCE` of its largest value."""
+    each within :data:`~timescale.tolerances.PLAN_FILE_TOLERANCE` of its largest value;
+    returns the recomputed ``(qd, qdd, tau)`` (K, n)."""
     import pinocchio as pin
 
     n = robot.n
@@ -177,6 +292,7 @@ def _check_table(table: np.ndarray, robot: Any, path: Any, prof: Any) -> None:
                 f"; expected within {PLAN_FILE_TOLERANCE:g} of {scale:.3g})",
                 hint="the waypoints, the profile or the robot's model changed since it was "
                      "planned (or a spline was made with other options): plan it again")
+    return qd, qdd, tau
 
 
 def _numbers(meta: dict[str, Any], key: str, positive: bool = False) -> list[float]:

@@ -311,8 +311,9 @@ def checked_arrays(data: Any, prefix: str = "profile_") -> tuple[dict[str, np.nd
     mapping read from a file, refused (:class:`TimescaleError`, naming the array, the index
     and the value) unless they are what a planner makes: ``s`` (M+1,) finite and strictly
     increasing; ``xa, xb, da, db`` (M,) finite, ``xa, xb >= 0`` (``s'^2``); ``mvc_s,
-    mvc_x`` 1-D of one length, not NaN; the metadata a JSON object with ``method`` (text),
-    ``grid`` (an integer >= 1), ``binding`` (texts), ``switch_points`` (objects of ``s,
+    mvc_x`` 1-D of one length, finite, ``mvc_s`` increasing; the metadata a JSON object
+    with ``method`` (text), ``grid`` (an integer from 1 to the cells, the MVC's cells
+    where it is saved), ``binding`` (texts), ``switch_points`` (objects of ``s,
     sdot, kind``) and ``info`` (an object)."""
     for name in ("s", "xa", "xb", "da", "db", "meta"):
         if f"{prefix}{name}" not in data:
@@ -325,7 +326,7 @@ def checked_arrays(data: Any, prefix: str = "profile_") -> tuple[dict[str, np.nd
             raise TimescaleError(f"{prefix}{name} is a {arr.ndim}-D array of {arr.dtype}: "
                                  "expected a 1-D array of numbers")
         fields[name] = arr = arr.astype(float)
-        bad = np.flatnonzero(np.isnan(arr) if name.startswith("mvc") else ~np.isfinite(arr))
+        bad = np.flatnonzero(~np.isfinite(arr))    # the MVC too: capped at MVC_X_CAP
         if bad.size:
             raise TimescaleError(f"{prefix}{name}[{bad[0]}] = {float(arr[bad[0]])!r}: expected "
                                  "finite numbers")
@@ -348,6 +349,8 @@ def checked_arrays(data: Any, prefix: str = "profile_") -> tuple[dict[str, np.nd
     if ("mvc_s" in fields) != ("mvc_x" in fields) or (
             "mvc_s" in fields and fields["mvc_s"].size != fields["mvc_x"].size):
         raise TimescaleError(f"{prefix}mvc_s and {prefix}mvc_x: expected both, of one length")
+    if "mvc_s" in fields and not np.all(np.diff(fields["mvc_s"]) > 0):
+        raise TimescaleError(f"{prefix}mvc_s: expected the planner's grid, increasing strictly")
     try:
         meta = json.loads(str(data[f"{prefix}meta"]))
     except (ValueError, RecursionError) as exc:
@@ -361,9 +364,11 @@ def checked_arrays(data: Any, prefix: str = "profile_") -> tuple[dict[str, np.nd
         if not isinstance(value, kind) or isinstance(value, bool):
             raise TimescaleError(f"{prefix}meta {key} = {short_repr(value)}: expected a JSON "
                                  f"{'integer' if kind is int else kind.__name__}")
-    if meta["grid"] < 1:
-        raise TimescaleError(f"{prefix}meta grid = {meta['grid']}: expected a number of "
-                             "cells >= 1")
+    cells = fields["mvc_s"].size - 1 if "mvc_s" in fields else None
+    if not 1 <= meta["grid"] <= M or cells not in (None, meta["grid"]):
+        raise TimescaleError(f"{prefix}meta grid = {meta['grid']}: expected the planner's "
+                             "number of cells, from 1 to the profile's "
+                             f"{M}" + ("" if cells is None else f" ({cells}: its MVC's)"))
     keys = {"s", "sdot", "kind"}
     for p in meta["switch_points"]:
         if not (isinstance(p, dict) and set(p) == keys and isinstance(p["kind"], str)
