@@ -263,6 +263,13 @@ CASES = [
      "from 0.0 to 6.283185307179586"),
     ("paper-fig2", "profile", "s", [-1.0, 3.0, 3.0, 5.0, 6.283185307179586],
      "[profile] s runs from -1.0"),
+    # silently accepted at the second audit
+    ("paper-fig5", "plant", "payload_com", [0.0, 0.05, 0.0], "[plant] payload_com = [0.0, "
+     "0.05, 0.0] without a payload_mass: expected a mass > 0 (kg)"),
+    ("paper-fig5", "loop", "beta", 2.0, "beta = 2.0: expected a weight from 0 (low-pass the "
+     "nominal speed) to 1 (track its path acceleration)"),
+    ("paper-alg3", "adaptation", "period", 1e-9, "adaptation period 1e-09 s is shorter than "
+     "the loop's time step dt = 0.001 s"),
 ]
 
 

@@ -109,6 +109,9 @@ class SecondaryLoop:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
                 raise TimescaleError(f"{name} = {value!r}: expected a finite number >= 0")
+        if self.beta > 1:   # eq. (21): 1 tracks the nominal s'', 0 low-passes s'^2
+            raise TimescaleError(f"beta = {self.beta!r}: expected a weight from 0 (low-pass "
+                                 "the nominal speed) to 1 (track its path acceleration)")
 
     @property
     def constants(self) -> tuple[float, float, float, float]:

@@ -246,6 +246,11 @@ def run_adaptive(cfg: LoopConfig, constraints: PathConstraints, grid: int,
     """
     cfg = adaptive_config(cfg, grid)
     n, dt = cfg.n, cfg.dt
+    if adaptation.period < dt * (1 - 1e-9):  # a round runs between steps: at most one each
+        raise TimescaleError(f"adaptation period {adaptation.period!r} s is shorter than the "
+                             f"loop's time step dt = {dt!r} s: expected at least one step "
+                             "(a period is a whole number of steps)",
+                             hint=f"period = {dt!r} re-plans after every step")
     est = adaptation.estimator(cfg.model, dt, held_torque=cfg.mode == "sampled")
     pmap = est.params
     replanner = Replanner(constraints, grid, adaptation.headroom)

@@ -198,7 +198,12 @@ def load_scenario(name_or_file: str | Path) -> Scenario:
 def _check_together(spec: dict[str, Any], file: str) -> None:
     """The checks of keys that go together: the profile's lists, the planner's grid for
     its method, the simulation's mode, step and length (every size bounded before any
-    work: :mod:`timescale.bounds`)."""
+    work: :mod:`timescale.bounds`); a payload's place with its mass."""
+    plant = spec["plant"]
+    if plant and not plant["payload_mass"] and any(plant["payload_com"]):
+        raise ScenarioError(f"{file}: [plant] payload_com = {plant['payload_com']} without a "
+                            "payload_mass: expected a mass > 0 (kg) for the payload it places",
+                            hint="add payload_mass, or remove payload_com")
     prof = spec["profile"]
     if prof is not None:
         if prof["kind"] != "piecewise-linear":
