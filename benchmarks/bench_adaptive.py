@@ -37,7 +37,8 @@ from timescale.export.step import export_c
 from timescale.online.controllers import Gains
 from timescale.online.scaling import SecondaryLoop
 from timescale.planning.planner import plan
-from timescale.simulation.adaptive import Adaptation, Replanner, run_adaptive
+from timescale.planning.replanner import Replanner
+from timescale.simulation.adaptive import Adaptation, run_adaptive
 from timescale.simulation.loop_config import model_parameters
 from timescale.simulation.run import run_config
 from timescale.simulation.scenario import adaptation_of, build, limits_of, load_scenario

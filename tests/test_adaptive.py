@@ -97,17 +97,13 @@ def test_replan_from_a_state_on_the_plan_keeps_its_remaining_time():
     """Re-planned from (s, s'_n(s)) with the model's own parameters and no headroom, the
     rest of the path takes what the plan's profile takes from s (within 2e-4 relative:
     the sweeps on the plan's grid, without its certification between the nodes)."""
-    from timescale.simulation.adaptive import Replanner
-    from timescale.simulation.loop_config import model_parameters
+    from timescale import replan
 
-    cfg, plan = _case("paper-fig5", lambda m: m)
-    rp = Replanner(plan.constraints, plan.grid, 1.0)
-    mp = model_parameters(cfg.model)
-    m = cfg.model.tree.LINK_PARAMETERS * cfg.n
+    _, plan = _case("paper-fig5", lambda m: m)
     prof = plan.profile
     for s in (0.3, 1.1, 2.5):
         sd = float(np.sqrt(prof.x(np.array([s]))[0][0]))
-        new = rp.profile(mp[:m], mp[m:], s, sd)
+        new = replan(plan.constraints, s, sd, grid=plan.grid)
         t_plan = prof.traversal_time - float(prof.time_at(np.array([s]))[0])
         assert new.s0 == pytest.approx(s)
         assert abs(new.traversal_time / t_plan - 1) <= 2e-4, (s, new.traversal_time, t_plan)

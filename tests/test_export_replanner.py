@@ -1,6 +1,6 @@
 """Algorithm 3's re-planner exported as C99 (``export-c --algorithm alg3``), compiled by
 the system compiler into a small program, against the Python re-planner it stands in for
-(:meth:`timescale.simulation.adaptive.Replanner.profile`)."""
+(:meth:`timescale.planning.replanner.Replanner.profile`)."""
 
 from __future__ import annotations
 
@@ -18,7 +18,8 @@ from timescale.export.plan_file import config_from_file, replan_from_file
 from timescale.export.step import export_c
 from timescale.online.controllers import Gains
 from timescale.online.scaling import SecondaryLoop
-from timescale.simulation.adaptive import Adaptation, Replanner, adaptive_config
+from timescale.planning.replanner import Replanner
+from timescale.simulation.adaptive import Adaptation, adaptive_config
 from timescale.simulation.loop_config import model_parameters
 
 DRIVER = Path(__file__).parent / "c" / "replan_driver.c"

@@ -24,6 +24,7 @@ _EXPORTS = {
     "project": "timescale.projection",
     "ProjectedDynamics": "timescale.projection",
     "plan": "timescale.planning.planner",
+    "replan": "timescale.planning.replanner",
     "Limits": "timescale.planning.constraints",
     "simulate": "timescale.simulation.run",
     "execute": "timescale.simulation.run",

@@ -1,4 +1,4 @@
-/* Algorithm 3's re-planner in C (timescale.simulation.adaptive.Replanner.profile and the
+/* Algorithm 3's re-planner in C (timescale.planning.replanner.Replanner.profile and the
    phase-plane solve it runs, timescale.planning.phase_plane._solve with clamp_start):
    the minimum-time profile of the controller's model (as ts_set_model last set it) from
    the reference's (s, s') to the end, on the plan's own grid from s on, at TR_HEADROOM x

@@ -4,7 +4,7 @@
 controller's model - the one ``ts_set_model`` last set, which the step's data hold - from
 the reference's ``(s, s')`` to the end, handed to the step as :func:`ts_set_profile` would
 (Algorithm 2's filter restarts).  It is
-:meth:`timescale.simulation.adaptive.Replanner.profile` in C: the plan's grid nodes from
+:meth:`timescale.planning.replanner.Replanner.profile` in C: the plan's grid nodes from
 ``s`` on, the rows of the torque limits (times the headroom), the joint-velocity and the
 joint-acceleration limits generated as CasADi code over the step's own path data and
 model parameters, the maximum velocity curve (the planner's generated MVC), the sweeps
@@ -26,8 +26,8 @@ import numpy as np
 from ..errors import TimescaleError
 from ..planning.constraint_kinds import JointAcceleration, JointTorque, JointVelocity
 from ..planning.constraints import PathConstraints
+from ..planning.replanner import Replanner
 from ..planning.sweep_code import _mvc_graph
-from ..simulation.adaptive import Replanner
 from ..simulation.closed_loop import _unpack
 from ..simulation.loop_config import LoopConfig, loop_parameters
 from ..tolerances import (

@@ -15,12 +15,13 @@ Algorithm 3 does, every ``period`` seconds of the loop:
    inertial parameters and friction as data (``LoopConfig.model_parameters``), so the
    computed-torque law and the on-line bounds ``b1, b2`` use the estimated robot;
 3. **re-plan** the rest of the path from the reference's current ``(s, s')`` with the
-   estimated model (:class:`Replanner`: the phase-plane sweeps on the plan's own grid
-   from ``s`` on, the torque limits times ``headroom``), and hand the new profile to the
-   step as data (``LoopConfig.profile_capacity`` fixes the table's size, so one compiled
-   step reads every re-plan); Algorithm 2's filter state restarts (``x_f = 0``: the new
-   profile starts where the reference is).  A re-plan happens only when the estimate
-   has moved by more than ``replan_change`` prior standard deviations since the last.
+   estimated model (:class:`~timescale.planning.replanner.Replanner`: the phase-plane
+   sweeps on the plan's own grid from ``s`` on, the torque limits times ``headroom``),
+   and hand the new profile to the step as data (``LoopConfig.profile_capacity`` fixes
+   the table's size, so one compiled step reads every re-plan); Algorithm 2's filter
+   state restarts (``x_f = 0``: the new profile starts where the reference is).  A
+   re-plan happens only when the estimate has moved by more than ``replan_change``
+   prior standard deviations since the last.
 
 Algorithm 2's gamma filter stays under it as the safety net: between re-plans, and
 wherever the estimate is still wrong, it scales the profile so that the torques stay
@@ -49,13 +50,10 @@ from ..errors import TimescaleError
 from ..online.error_model import ParameterMap
 from ..online.estimation import RecursiveEstimator
 from ..online.reference_profile import ReferenceProfile
-from ..planning.admissibility import SubGrid
 from ..planning.constraints import PathConstraints
-from ..planning.phase_plane import InfeasiblePathError, _grid, _solve, zero_inertia_points
-from ..planning.profile import PathProfile
-from ..projection import ProjectedDynamics
+from ..planning.phase_plane import InfeasiblePathError
+from ..planning.replanner import Replanner
 from ..robot.regressor import inertial_parameters
-from ..tolerances import GRID_MIN_GAP
 from .closed_loop import RunRecord
 from .loop_config import LoopConfig, model_parameters
 from .loop_data import capacity
@@ -138,41 +136,6 @@ class Adaptation:
                   else float(self.filter_hz))
         return RecursiveEstimator(self.parameter_map(robot), dt, self.noise_std, corner,
                                   self.torque_jump, held_torque=held_torque)
-
-
-class Replanner:
-    """The minimum-time profile of an estimated model from a state ``(s, s')`` to the end.
-
-    It re-uses what the nominal plan fixed: the path, the limits (the torque limits times
-    ``headroom``), the extra constraints, the zero-inertia tolerance and the grid's nodes
-    (from ``s`` on).  The profile is the sweeps' (:func:`timescale.planning.phase_plane._solve`),
-    not certified between the nodes: it is a reference for the on-line loop, whose
-    bounds hold the torques at every instant, not a trajectory handed out.
-    """
-
-    def __init__(self, constraints: PathConstraints, grid: int, headroom: float) -> None:
-        self.constraints = constraints
-        self.robot, self.path = constraints.dynamics.robot, constraints.dynamics.path
-        self.eps = constraints.zero_inertia_eps
-        self.nodes = _grid(self.path, grid, zero_inertia_points(constraints, grid))
-        self.limits = dataclasses.replace(
-            constraints.limits, torque_scale=constraints.limits.torque_scale * headroom)
-        self.min_cell = GRID_MIN_GAP * (self.path.sf - self.path.s0) / grid
-
-    def profile(self, theta: np.ndarray, damping: np.ndarray, s: float,
-                sd: float) -> PathProfile | None:
-        """The profile on ``[s, sf]`` starting at ``s' = sd`` (or at the highest speed from
-        which the model can still stop in time, if lower); None within 3 cells of the end
-        (nothing left to re-plan)."""
-        later = self.nodes[self.nodes > s + self.min_cell]
-        if later.size < 3:
-            return None
-        dyn = ProjectedDynamics(self.robot, self.path, parametric=True,
-                                parameters=(theta, damping))
-        lim = dataclasses.replace(self.limits, start_speed=max(float(sd), 0.0))
-        cons = PathConstraints(dyn, lim, self.constraints.extra)
-        sub = SubGrid.build(np.concatenate([[s], later]), 2)
-        return _solve(sub, cons.rows(sub.points), self.eps, cons, clamp_start=True)
 
 
 @dataclass
