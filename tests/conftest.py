@@ -59,3 +59,17 @@ def random_states(robot, rng, count):
     a = rng.uniform(-10, 10, (count, n))
     tau = rng.uniform(-robot.torque_limits, robot.torque_limits, (count, n))
     return q, v, a, tau
+
+
+@pytest.fixture(scope="module")
+def client():
+    """A Dask client of a LocalCluster of two worker processes, for the sweep tests (its
+    HTTP server on any free port of this machine, as the sweep's own)."""
+    from distributed import Client, LocalCluster
+
+    cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                           dashboard_address="127.0.0.1:0", silence_logs=40)
+    c = Client(cluster)
+    yield c
+    c.close()
+    cluster.close()

@@ -35,18 +35,6 @@ algorithm = ["nominal", "alg2"]
 """
 
 
-@pytest.fixture(scope="module")
-def client():
-    from distributed import Client, LocalCluster
-
-    cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                           dashboard_address=None, silence_logs=40)
-    c = Client(cluster)
-    yield c
-    c.close()
-    cluster.close()
-
-
 def _spec(tmp_path: Path, num: int = 3, text: str | None = None) -> Path:
     file = tmp_path / "small.toml"
     file.write_text(SPEC.format(num=num) if text is None else text)

@@ -29,18 +29,6 @@ algorithm = ["nominal", "alg2"]
 """
 
 
-@pytest.fixture(scope="module")
-def client():
-    from distributed import Client, LocalCluster
-
-    cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                           dashboard_address=None, silence_logs=40)
-    c = Client(cluster)
-    yield c
-    c.close()
-    cluster.close()
-
-
 def _parts(out: Path) -> list[Path]:
     return sorted((out / "results").glob("part-*.parquet"))
 
