@@ -20,7 +20,11 @@ then Drake, path after path), so nothing is re-used but what a process keeps:
   q, f', f'' to 1e-9), torque through ``pinocchio.rnea``, constraints and instance built
   each call: at N = 1000 gridpoints; at the first N of 1000, 2000, 4000, ... whose time is
   within 0.1 % of ours ("equal time"); and at the first N whose exported motion holds
-  the limits to 1 + 1e-6 ("same guarantee"), up to ``--max-grid`` (else "> N");
+  the limits to 1 + 1e-6 ("same guarantee"; and the same away from the ends, in the
+  cells 1 % of the path's length or more from both ends: a path leaving and reaching
+  rest with f' = 0 has zero inertia along it there, and toppra's first and last cells
+  exceed the torque limits 2-4x at every N, growing with N at the end), up to
+  ``--max-grid`` (else "> N": then its time at the largest N tried, a lower bound);
 * Drake's ``Toppra`` (pydrake, where it installs) at N = 1000, on Drake's cubic through
   the same knots (checked equal to ours) and the same URDF (inverse dynamics checked
   equal to Pinocchio's).
@@ -326,6 +330,10 @@ def profile_report(robot_name: str = "ur5", waypoints: int = 5, paths: int = 10,
     rng = np.random.default_rng(SEED)
     plan(robot, random_path(robot, waypoints, rng), LIMITS)
     made = [random_path(robot, waypoints, rng) for _ in range(paths)]
+    t0 = time.perf_counter()
+    for path in made:  # (the same paths without the profiler, for its overhead)
+        plan(robot, path, LIMITS)
+    bare = (time.perf_counter() - t0) / paths
     prof = cProfile.Profile()
     t0 = time.perf_counter()
     prof.enable()
@@ -336,7 +344,7 @@ def profile_report(robot_name: str = "ur5", waypoints: int = 5, paths: int = 10,
     stats = pstats.Stats(prof, stream=io.StringIO())
     total = sum(v[2] for v in stats.stats.values())
     print(f"plan(), {robot_name}, {waypoints} waypoints, {paths} new paths: "
-          f"{wall * 1e3:.1f} ms a plan under the profiler\n")
+          f"{wall * 1e3:.1f} ms a plan under the profiler, {bare * 1e3:.1f} ms without\n")
     by_module: dict[str, float] = defaultdict(float)
     for (file, _, _), v in stats.stats.items():
         by_module[_module(file)] += v[2]
