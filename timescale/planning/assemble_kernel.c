@@ -182,13 +182,14 @@ void ts_assemble(ts_int N, ts_int R, ts_int steps, const double* s, const double
     int clamped = x_free[k] > K[k + 1] * round_f + 1e-300;
     double kf = K_free[k] > 1e-300 ? K_free[k] : 1e-300;
     int on_b = clamped && (K_free[k] - x[k] <= on_rel * kf);
-    int slide = touch[k] != 0.0 && touch[k + 1] != 0.0;
+    int vel_a = x_mvc[k] >= x_vel[k] * on_f, vel_b = x_mvc[k + 1] >= x_vel[k + 1] * on_f;
+    int on_curve = vel_a && vel_b;
+    /* a slide: on the joint-velocity limit curve, or where neither sweep's arc fits */
+    int slide = touch[k] != 0.0 && touch[k + 1] != 0.0 && (on_curve || (clamped && !on_b));
     int st_a = (on_b ? stiff_dn[k] : stiff_up[k]) != 0.0 && !slide;
     int st_b = (clamped ? stiff_dn[k + 1] : stiff_up[k + 1]) != 0.0 && !slide;
     int cross = clamped && !on_b && !slide;
     int code = slide ? K_S : clamped ? (on_b ? K_B : K_X) : K_F;
-    int vel_a = x_mvc[k] >= x_vel[k] * on_f, vel_b = x_mvc[k + 1] >= x_vel[k + 1] * on_f;
-    int on_curve = vel_a && vel_b;
     if (K_free[k] != K_free[k]) kf = K_free[k];
     da[k] = on_b ? 2 * umin[k] : 2 * umax[k];
     db[k] = clamped ? 2 * umin[k + 1] : 2 * umax[k + 1];

@@ -140,7 +140,14 @@ def _core_numpy(s, x, x_free, K, K_free, x_mvc, rows, eps, stiff) -> _Core:
     db = np.where(clamped, 2 * umin[1:], db)
     # slides along the MVC (both ends on it): the MVC's own slope, exact where the
     # joint-velocity limit sets it
-    slide = touch[:-1] & touch[1:]  # (clamped or not: a forward arc that just reaches it)
+    # (clamped or not on the joint-velocity limit curve: a forward arc that just reaches
+    # it; elsewhere - the torque rows' MVC, where one s'' alone is admissible - only where
+    # neither sweep's arc fits: an arc that lands within MVC_TOUCH_RELATIVE of the MVC at
+    # both ends of a short cell, as next to an end on the MVC, is that arc, with its bounds'
+    # slopes; the MVC's own slope would leave the only s'' the limits admit there)
+    on_speed_curve = x_mvc >= rows.x_velocity * (1 - ON_CURVE_RELATIVE)
+    slide = touch[:-1] & touch[1:] & ((on_speed_curve[:-1] & on_speed_curve[1:])
+                                      | (clamped & ~on_b))
     mvc_slope = _mvc_slope(s, x_mvc, rows)
     da = np.where(slide, mvc_slope[:-1], da)
     db = np.where(slide, mvc_slope[1:], db)
@@ -153,7 +160,6 @@ def _core_numpy(s, x, x_free, K, K_free, x_mvc, rows, eps, stiff) -> _Core:
     # (unless the MVC there is the joint-velocity limit curve, strictly below what the
     # rows allow: that curve is smooth through the node, and its own slope is exact -
     # the chord would leave an O(h^2) overshoot on every slide past a zero-inertia node)
-    on_speed_curve = x_mvc >= rows.x_velocity * (1 - ON_CURVE_RELATIVE)
     degenerate = _losing_rows(rows.A, eps) & touch & ~on_speed_curve
     # a node's slope comes from the bound that is active there; only where that
     # bound is itself stiff does its value at the node amplify the node's error
