@@ -74,6 +74,16 @@ BACKOFF_MAX: float = 0.95
 #: on the exported trajectory; below it, the plan carries a warning with the excess.
 NOT_ADMISSIBLE_ABOVE: float = 1e-6
 BACKOFF_WINDOW: int = 1
+
+#: A round backs off only the cells whose estimated time cost (relative to T,
+#: :meth:`~timescale.planning.margins.Margins.cost`) adds up to at most this, the cheapest
+#: first, and refines the others: backing off buys admissibility with time, refining buys
+#: it for cells; a handful of rounds stays under 1e-5 of T.
+BACKOFF_TIME_BUDGET: float = 2e-6
+
+#: ``plan()`` warns when the time it hands out may lie more than this (relative) above
+#: what a finer grid gives (``info["backoff"]["finer_grid_gain"]``, an upper estimate).
+FINER_GRID_WARN_ABOVE: float = 1e-4
 BACKOFF_RAMP: int = 4
 
 #: Added to every excess that is backed off (relative): the margin's own slope makes

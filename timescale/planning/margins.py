@@ -87,6 +87,28 @@ class Margins:
         worst = np.maximum(cert.excess.max(axis=1, initial=0.0), cert.velocity_excess)
         return self._per_grid_cell(profile, worst)
 
+    def cost(self, profile: PathProfile, cert: Certificate, rows: ConstraintRows
+             ) -> np.ndarray:
+        """Per grid cell (N,), the estimated relative time cost of backing it off as
+        :meth:`widen` would: the time the profile spends within the margin's reach of the
+        cell, over the traversal time, times the slowdown there - half the relative
+        tightening of the row's room beside its value at rest (a row that gravity already
+        uses to a fraction ``rho`` of its bound loses ``mu / (1 - rho)`` of its room), the
+        whole tightening for the velocity limit.  ``rows``: the original rows at the grid
+        nodes.  An estimate (the slowdown reaches somewhat beyond the window), for choosing
+        between backing off and refining, not a measurement."""
+        at_rest = np.maximum(rows.D / rows.hi, rows.D / rows.lo)            # (N + 1, R)
+        room = np.maximum(1.0 - np.maximum(at_rest[:-1], at_rest[1:]), 1e-12)
+        row_excess = self._per_grid_cell(profile, cert.excess)              # (N, R)
+        slow = np.where(row_excess > 0, 0.5 * (BACKOFF_FACTOR * row_excess + BACKOFF_CUSHION)
+                        / room, 0.0).max(axis=1, initial=0.0)
+        slow = np.maximum(slow, BACKOFF_FACTOR * self._per_grid_cell(profile,
+                                                                     cert.velocity_excess))
+        reach = (BACKOFF_WINDOW + 0.5 * BACKOFF_RAMP) * self.spacing
+        s = self.grid.s
+        t = np.interp([s[:-1] - reach, s[1:] + reach], profile.s, profile.t)
+        return slow * (t[1] - t[0]) / max(profile.traversal_time, 1e-300)
+
     def remapped(self, grid: SubGrid) -> Margins:
         """The margins on a refined grid (linear in ``s`` between the old nodes)."""
         out = Margins(grid, self.mu.shape[1], self.spacing)

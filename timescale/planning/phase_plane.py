@@ -35,8 +35,10 @@ import numpy as np
 from ..errors import InfeasiblePathError, NotAdmissibleError, TimescaleError
 from ..tolerances import (
     BACKOFF_ROUNDS,
+    BACKOFF_TIME_BUDGET,
     CERTIFY_TOLERANCE,
     END_GRADING_LEVELS,
+    FINER_GRID_WARN_ABOVE,
     GRID_MIN_GAP,
     MVC_ZERO_RELATIVE,
     NOT_ADMISSIBLE_ABOVE,
@@ -219,10 +221,30 @@ def plan_phase_plane(constraints: PathConstraints, grid: int = 1000) -> PathProf
         # follow there (seen: an overshoot growing by a quarter each round)
         stuck = (excess > STUCK_ABOVE * CERTIFY_TOLERANCE) & (excess > 0.5 * margins.last_excess)
         levels = np.where((levels == 0) & stuck, 1, levels)
+        # where backing off would cost time, refine instead: the cheapest cells are
+        # backed off while their estimated cost adds up to BACKOFF_TIME_BUDGET of T, the
+        # others are split (the overshoot, and with it the cost, falls as h^3: one level
+        # per factor 8 above their share of the budget)
+        cost = np.where((excess > CERTIFY_TOLERANCE) & (levels == 0),
+                        margins.cost(profile, cut, rows_all.take(sub.nodes)), 0.0)
+        order = np.argsort(cost)
+        dear = np.zeros(cost.size, bool)
+        dear[order] = np.cumsum(cost[order]) > BACKOFF_TIME_BUDGET
+        share = BACKOFF_TIME_BUDGET / max(int((cost > 0).sum()), 1)
+        levels = np.where(dear, np.clip(np.ceil(np.log(np.maximum(cost, share) / share)
+                                                / np.log(8.0)), 1, REFINE_MAX_LEVELS),
+                          levels)
         levels = np.minimum(levels, REFINE_MAX_DEPTH - depth).astype(int)
         pieces = 2 ** levels
-        if (pieces - 1).sum() > max_cells - (sub.s.size - 1):
-            levels[:], pieces[:] = 0, 1  # the grid has grown as far as it may: back off
+        room = max_cells - (sub.s.size - 1)
+        if (pieces - 1).sum() > room:
+            # the grid has grown as far as it may: split the costliest cells that still
+            # fit, back off the rest
+            order = np.argsort(-np.maximum(cost, excess))
+            fits = np.zeros(levels.size, bool)
+            fits[order] = np.cumsum((pieces - 1)[order]) <= room
+            levels = np.where(fits, levels, 0)
+            pieces = 2 ** levels
         split = levels > 0
         # cells refined this round are not backed off; the others are, at once
         margins.widen(profile, cert, CERTIFY_TOLERANCE, skip=split)
@@ -251,16 +273,40 @@ def plan_phase_plane(constraints: PathConstraints, grid: int = 1000) -> PathProf
         warnings.append(f"the profile exceeds {label} by {cert.max_ratio - 1:.3g} (relative) "
                         f"at s = {cert.worst_s:.6g} after {margins.rounds} back-off rounds; "
                         "a finer grid will do better")
+    gain = _finer_grid_gain(profile, first_time, margins, halves, rows_half, eps, constraints)
+    if gain > FINER_GRID_WARN_ABOVE:
+        warnings.append(f"the plan's time {profile.traversal_time:.6g} s may be up to "
+                        f"{gain:.2g} (relative) above what a finer grid gives: the limits "
+                        "were backed off where the grid could not be refined further; plan "
+                        "with a finer grid for the optimum")
     profile.info["solve_time"] = time.perf_counter() - t_start
     profile.info["certified_ratio"] = cert.max_ratio
     profile.info["backoff"] = {**margins.report(), "refined_cells": refined,
                                "time_cost": profile.traversal_time - first_time,
-                               "relative_time_cost": profile.traversal_time / first_time - 1}
+                               "relative_time_cost": profile.traversal_time / first_time - 1,
+                               "finer_grid_gain": gain}
     profile.info["warnings"] = warnings
     profile.info["zero_inertia_points"] = sorted(
         [*[e for e, k in zip((path.s0, path.sf), (0, -1))
            if (np.abs(rows_all.A[sub.nodes[k]]) <= eps).any()], *singular.tolist()])
     return profile
+
+
+def _finer_grid_gain(profile: PathProfile, first_time: float, margins: Margins,
+                     halves: SubGrid, rows_half: ConstraintRows, eps: np.ndarray,
+                     constraints: PathConstraints) -> float:
+    """An upper estimate of how much faster (relative) a finer grid plans the path: the
+    certified time over that of the sweeps on the final, refined grid without the
+    back-off (whose cubic cells overshoot the limits a little, so that it lies at or under
+    the optimum).  Only computed where the cheaper bound, the time over the first round's
+    sweeps (on the coarser grid, overshooting more: it overstates the gain several times),
+    exceeds :data:`~timescale.tolerances.FINER_GRID_WARN_ABOVE`; 0 where nothing was
+    backed off (refining alone makes the time more accurate, not larger than the optimum)."""
+    first = profile.traversal_time / first_time - 1
+    if not margins.active or first <= FINER_GRID_WARN_ABOVE:
+        return max(first, 0.0) if margins.active else 0.0
+    free = _solve(halves, rows_half, eps, constraints, constraints.rows)
+    return max(profile.traversal_time / free.traversal_time - 1, 0.0)
 
 
 def _halves(sub: SubGrid, rows: ConstraintRows) -> tuple[SubGrid, ConstraintRows]:
