@@ -4,7 +4,7 @@
 controller's model - the one ``ts_set_model`` last set, which the step's data hold - from
 the reference's ``(s, s')`` to the end, handed to the step as :func:`ts_set_profile` would
 (Algorithm 2's filter restarts).  It is
-:meth:`timescale.simulation.adaptive.Replanner.profile` in C: the plan's grid nodes from
+:meth:`timescale.planning.replanner.Replanner.profile` in C: the plan's grid nodes from
 ``s`` on, the rows of the torque limits (times the headroom), the joint-velocity and the
 joint-acceleration limits generated as CasADi code over the step's own path data and
 model parameters; the maximum velocity curve, the sweeps and the cells of the planner
@@ -29,7 +29,7 @@ from ..planning.constraint_kinds import JointAcceleration, JointTorque, JointVel
 from ..planning.constraints import PathConstraints
 from ..planning.core import HEADER
 from ..planning.core import HERE as CORE_DIR
-from ..simulation.adaptive import Replanner
+from ..planning.replanner import Replanner
 from ..simulation.closed_loop import _unpack
 from ..simulation.loop_config import LoopConfig, loop_parameters
 from ..tolerances import (
