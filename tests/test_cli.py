@@ -78,7 +78,8 @@ def test_plan_collocation(tmp_path):
     assert any("exceeds its torque" in w for w in report["warnings"])
     res = run("plan", "--robot", "lab2", "--path", "paper-ellipse", "--method", "collocation",
               "--grid", "100", check=True)
-    assert "warning: the collocation trajectory exceeds its torque" in res.stdout
+    assert "warning: the collocation trajectory exceeds its torque" in res.stderr
+    assert "warning:" not in res.stdout     # every warning on stderr (README)
 
 
 @pytest.mark.parametrize("args,message", [

@@ -34,6 +34,9 @@ from timescale.simulation.adaptive import Adaptation
 
 DRIVER = Path(__file__).parent / "c" / "export_driver.c"
 EXAMPLES = {"lab2": "paper-ellipse", "ur5": "ur5-demo", "panda": "panda-demo"}
+#: plans of the examples with other limits: name -> (robot, plan flags)
+VARIANTS = {"lab2-free-end": ("lab2", ["--end-speed", "max"]),
+            "ur5-tool": ("ur5", ["--tool-speed", "0.5"])}
 
 
 def _cli(*argv: str) -> tuple[int, str]:
@@ -56,8 +59,9 @@ def plans(tmp_path_factory):
     def get(robot: str) -> Path:
         if robot not in made:
             file = folder / f"{robot}.npz"
-            assert _cli("plan", "--robot", robot, "--path", EXAMPLES[robot], "--out",
-                        str(file))[0] == 0
+            name, flags = VARIANTS.get(robot, (robot, []))
+            assert _cli("plan", "--robot", name, "--path", EXAMPLES[name], "--out",
+                        str(file), *flags)[0] == 0
             made[robot] = file
         return made[robot]
     return get
@@ -78,9 +82,17 @@ def _set_meta(a: dict, **changes) -> None:
     a["metadata"] = np.array(json.dumps(meta))
 
 
+def _set_limits(a: dict, **changes) -> None:
+    """The metadata's ``limits`` with ``changes``, the other entries kept."""
+    _set_meta(a, limits={**json.loads(str(a["metadata"]))["limits"], **changes})
+
+
 def _waypoint(a: dict) -> None:
+    """A waypoint moved, under a name of its own (a shipped path's name is checked against
+    that path's waypoints first)."""
     meta = json.loads(str(a["metadata"]))
     meta["waypoints"][2][0] += 0.3
+    meta["path"] = "my-path"
     a["metadata"] = np.array(json.dumps(meta))
 
 
@@ -122,7 +134,7 @@ CASES = {
     "grid 2^63": ("lab2", lambda a: _set_meta(a, grid=2**63), ["--algorithm", "alg3"],
                   ["metadata grid = 9223372036854775808"]),                # was a TypeError
     "grid 2^17": ("lab2", lambda a: _set_meta(a, grid=2**17), ["--algorithm", "alg3"],
-                  ["metadata grid = 131072: expected at most the profile's 1046 cells"]),
+                  ["metadata grid = 131072: expected at most the profile's", " cells"]),
     "extra_constraints 5": ("lab2", lambda a: _set_meta(a, extra_constraints=5),
                             ["--algorithm", "alg3"], ["metadata extra_constraints = 5"]),
     "2-D profile_s": ("lab2", lambda a: a.update(profile_s=a["profile_s"][None, :]), [],
@@ -140,7 +152,7 @@ CASES = {
     "inf in profile_da": ("lab2", _at("profile_da", 5, np.inf), [], ["profile_da[5] = inf"]),
     "NaN in profile_db": ("lab2", _at("profile_db", 7, np.nan), [], ["profile_db[7] = nan"]),
     "NaN in profile_s": ("lab2", _at("profile_s", 5, np.nan), [], ["profile_s[5] = nan"]),
-    "inf in profile_s": ("lab2", _at("profile_s", -1, np.inf), [], ["profile_s[1046] = inf"]),
+    "inf in profile_s": ("lab2", _at("profile_s", -1, np.inf), [], ["profile_s[", "] = inf: expected finite numbers"]),
     "profile_s scaled by 0.5": ("lab2", lambda a: a.update(profile_s=0.5 * a["profile_s"]),
                                 [], ["joint_table's s", "the profile from 0.0 to 3.14"]),
     "profile_s shifted by -1": ("lab2", lambda a: a.update(profile_s=a["profile_s"] - 1),
@@ -197,10 +209,10 @@ CASES = {
         "lab2", lambda a: _set_meta(a, torque_limits=[0.1, 0.1], limits={
             "torque_scale": 0.5, "velocity": True, "acceleration": None, "start_speed": 0.0,
             "end_speed": 0.0}), [], ["exceeds its metadata's torque limit"]),
-    "torque scale NaN": ("lab2", lambda a: _set_meta(a, limits={"torque_scale": float("nan")}),
+    "torque scale NaN": ("lab2", lambda a: _set_limits(a, torque_scale=float("nan")),
                          [], ["metadata limits torque_scale = nan"]),
     "acceleration limits added": (
-        "ur5", lambda a: _set_meta(a, limits={"acceleration": [0.1] * 6}), [],
+        "ur5", lambda a: _set_limits(a, acceleration=[0.1] * 6), [],
         ["exceeds its metadata's acceleration limit"]),
     "joints renamed": ("lab2", lambda a: _set_meta(a, joints=["a", "b"]), [],
                        ["metadata joints = ['a', 'b']", "robot 'lab2''s"]),
@@ -212,6 +224,39 @@ CASES = {
                               ["metadata extra_constraints = [5]"]),
     "versions a list": ("lab2", lambda a: _set_meta(a, versions=[1]), [],
                         ["metadata versions = [1]"]),
+    # the second audit's: the limits inside the metadata, and what it says of the plan
+    "free end edited to rest": ("lab2-free-end", lambda a: _set_limits(a, end_speed=0.0), [],
+                                ["metadata limits end_speed = 0.0 1/s, but the profile ends "
+                                 "at s' = 3.09"]),
+    "free end edited to 100, alg3": ("lab2-free-end", lambda a: _set_limits(a, end_speed=100.0),
+                                     ["--algorithm", "alg3"], ["end_speed = 100.0 1/s, but"]),
+    "free end 1e308, alg3": ("lab2-free-end", lambda a: _set_limits(a, end_speed=1e308),
+                             ["--algorithm", "alg3"], ["end_speed 1e+308: expected a finite "
+                                                       "path speed from 0 to 1e+06"]),
+    "free end removed": ("lab2-free-end", lambda a: _set_meta(a, limits={
+        k: v for k, v in json.loads(str(a["metadata"]))["limits"].items()
+        if k != "end_speed"}), [], ["metadata limits lacks end_speed"]),
+    "a rest plan marked free": ("lab2", lambda a: _set_limits(a, end_speed="max"), [],
+                                ["end_speed = 'max' (a free end), but the profile is at rest"]),
+    "relabelled collocation": ("lab2", lambda a: _set_meta(a, method="collocation"), [],
+                               ["metadata method = 'collocation': expected the profile's own, "
+                                "'phase-plane'"]),
+    "grid 3 for the re-planner": ("ur5", lambda a: _set_meta(a, grid=3),
+                                  ["--algorithm", "alg3"],
+                                  ["metadata grid = 3: the re-planner's", "are not nodes of "
+                                   "the plan's own grid"]),
+    "a tool speed it does not hold": ("ur5", lambda a: _set_meta(a, extra_constraints=[{
+        "kind": "tool speed", "v_max": 0.05, "joint": "wrist_3_joint",
+        "offset": [0.0, 0.0, 0.0]}]), [],
+        ["exceeds its metadata's tool speed limit 0.05 m/s at wrist_3_joint"]),
+    "a tool speed lowered": ("ur5-tool", lambda a: _set_meta(a, extra_constraints=[
+        {**json.loads(str(a["metadata"]))["extra_constraints"][0], "v_max": 0.25}]), [],
+        ["exceeds its metadata's tool speed limit 0.25 m/s"]),
+    "a tool speed of another form": ("ur5", lambda a: _set_meta(a, extra_constraints=[
+        {"kind": "tool speed", "speed": 0.5}]), [], ["expected a tool speed's kind, v_max"]),
+    "a shipped path's name on other waypoints": ("ur5", lambda a: _set_meta(
+        a, path="panda-demo"), [], ["metadata path = 'panda-demo', a shipped path, but its "
+                                    "waypoints are not that path's"]),
     "profile grid 10^6": ("lab2", lambda a: a.update(profile_meta=np.array(json.dumps(dict(
         json.loads(str(a["profile_meta"])), grid=10**6)))), [],
         ["profile_meta grid = 1000000", "its MVC's"]),
@@ -450,3 +495,21 @@ def test_a_csv_trajectory_is_not_a_plan_to_export(tmp_path):
     status, err = _cli("export-c", str(file), "--out", str(tmp_path / "out"))
     assert status == 2 and "expected the .npz plan" in err and len(err.splitlines()) == 1, err
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("variant,flags", [("lab2-free-end", []),
+                                           ("lab2-free-end", ["--algorithm", "alg3"]),
+                                           ("ur5-tool", [])])
+def test_plans_with_other_limits_export(variant, flags, plans, tmp_path):
+    """A free end and a tool speed, as plan() wrote them, pass every check above; a plan
+    that arrives moving says so (at the end the step brakes the robot beyond the limits:
+    11x on lab2's free end, the second audit)."""
+    import warnings
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        status, err = _cli("export-c", str(plans(variant)), "--out", str(tmp_path / "out"),
+                           *flags)
+    assert status == 0 and (tmp_path / "out" / "timescale_online.c").is_file(), err
+    moving = [w for w in caught if "the plan arrives with the joints moving" in str(w.message)]
+    assert len(moving) == ("free-end" in variant), [str(w.message) for w in caught]

@@ -71,11 +71,26 @@ def test_free_ends_agree_with_collocation_and_hold_the_limits_on_the_exported_mo
     assert not pp.warnings
 
 
-@pytest.mark.parametrize("value", ["fast", "-1", "nan", "inf", True])
+@pytest.mark.parametrize("value", ["fast", "-1", "nan", "inf", True, "1e155"])
 def test_a_speed_is_a_number_or_max(value):
-    with pytest.raises(TimescaleError, match=r"expected a finite path speed >= 0 .* or 'max'"):
-        Limits(end_speed={"-1": -1.0, "nan": float("nan"), "inf": float("inf")}.get(
-            value, value))
+    """1e155 made s'^2 overflow (an internal error at the second audit)."""
+    with pytest.raises(TimescaleError, match=r"expected a finite path speed from 0 to "
+                                             r"1e\+06 .* or 'max'"):
+        Limits(end_speed={"-1": -1.0, "nan": float("nan"), "inf": float("inf"),
+                          "1e155": 1e155}.get(value, value))
+
+
+@pytest.mark.parametrize("args,status,words", [
+    (["--start-speed=--"], 2, "--start-speed '--': expected a value"),   # an AttributeError
+    (["--end-speed", "1e155"], 2, "end_speed 1e+155: expected a finite path speed"),
+    # f' = 0 at a spline's end: the end speed used to be ignored there, unchecked
+    (["--end-speed", "1000"], 3, "end speed 1000 1/s lies above the maximum velocity curve"),
+    (["--start-speed", "1000"], 3, "start speed 1000 1/s lies above the maximum velocity"),
+])
+def test_speeds_the_limits_cannot_hold_are_refused_at_either_end(args, status, words, capsys):
+    assert main(["plan", "--robot", "ur5", "--path", "ur5-demo", *args]) == status
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and words in err[0], err
 
 
 def test_the_command_line_takes_max_and_saves_it(tmp_path, capsys):

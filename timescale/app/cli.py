@@ -233,7 +233,8 @@ def _cmd_plan(args: argparse.Namespace) -> int:
                      f"({backoff['relative_time_cost'] * 100:.2g} %)")
     lines += [f"  switch point s = {p.s:.6g}, sdot = {p.sdot:.6g} ({p.kind})"
               for p in result.profile.switch_points]
-    lines += [f"warning: {w}" for w in result.warnings]
+    for w in result.warnings:   # on stderr, where every warning goes (README)
+        print(f"warning: {w}", file=sys.stderr)
     summary = {**result.summary(), "joints": list(robot.joint_names),
                "joint_units": list(robot.joint_units)}
     return _report(args, summary, lines, files)
@@ -385,6 +386,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return "warning: " + " ".join(str(message).split()) + "\n"  # a library's lines joined
     warnings.formatwarning = one_line   # a warning is one line too, as an error is
     try:
+        _no_empty_values(args)
         return COMMANDS[args.command](args)
     except BrokenPipeError:  # the reader went away (``| head``): stop quietly
         import os
@@ -393,6 +395,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
     except Exception as exc:  # one line (and the traceback only with --debug)
         return _failed(exc, args.command, args.debug)
+
+
+def _no_empty_values(args: argparse.Namespace) -> None:
+    """argparse drops a value ``--`` (``--start-speed=--``) and hands the option an empty
+    list, where every option of ours takes one value: refused, naming the option."""
+    from ..errors import TimescaleError
+
+    for dest, value in vars(args).items():
+        if isinstance(value, list) and not value:
+            raise TimescaleError(f"--{dest.replace('_', '-')} '--': expected a value")
 
 
 def _failed(exc: Exception, command: str, debug: bool) -> int:

@@ -128,7 +128,10 @@ typedef struct {{
  * it was, out->s and out->sdot are its s and s', out->tau is 0 - no command: hold your
  * last one or stop, as your machine needs - and the measurement is not remembered. */
 #define TS_FOLLOWING 0      /* following the profile */
-#define TS_ARRIVED 1        /* arrived: the reference rests at TS_SF */
+#define TS_ARRIVED 1        /* arrived: the reference rests at TS_SF (a plan with a free
+                               or non-zero end speed arrives moving: from then on out->tau
+                               brakes the robot to rest at q(TS_SF), bounded by no limit -
+                               hand over to a stop of your own there) */
 #define TS_CONFLICT 2       /* the bounds conflicted: no s'' kept every torque within its
                                limits, the conflict rule chose one (tau may exceed them) */
 #define TS_BAD_INPUT (-1)   /* a NaN or infinite q or q', or dt not a finite number > 0 */

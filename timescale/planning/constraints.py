@@ -25,11 +25,19 @@ import numpy as np
 
 from ..errors import TimescaleError
 from ..projection import PathSample, ProjectedDynamics
-from ..tolerances import PATH_LIMIT_CHECK_POINTS, ROUND_OFF_RELATIVE, ZERO_INERTIA_RELATIVE
+from ..tolerances import (
+    MVC_X_CAP,
+    PATH_LIMIT_CHECK_POINTS,
+    ROUND_OFF_RELATIVE,
+    ZERO_INERTIA_RELATIVE,
+)
 from .constraint_kinds import Constraint, JointAcceleration, JointTorque, JointVelocity
 
 #: The start or end speed that asks for a free end (:class:`Limits`).
 FREE_SPEED = "max"
+#: The largest start or end path speed (1/s): the planner treats speeds above it as
+#: unbounded (``s'^2`` is capped at MVC_X_CAP), and ``s'^2`` of 1e155 overflows.
+MAX_PATH_SPEED = float(np.sqrt(MVC_X_CAP))
 
 
 @dataclass(frozen=True)
@@ -64,9 +72,11 @@ class Limits:
             if value == FREE_SPEED and isinstance(value, str):
                 continue
             if isinstance(value, (str, bool)) or not isinstance(value, (int, float, np.number)) \
-                    or not (np.isfinite(value) and value >= 0):
-                raise TimescaleError(f"{what} {value!r}: expected a finite path speed >= 0 "
-                                     f"(1/s) or {FREE_SPEED!r} (as fast as the limits allow)")
+                    or not (np.isfinite(value) and 0 <= value <= MAX_PATH_SPEED):
+                raise TimescaleError(f"{what} {value!r}: expected a finite path speed from 0 "
+                                     f"to {MAX_PATH_SPEED:g} (1/s; the planner's largest, "
+                                     f"sqrt(MVC_X_CAP)) or {FREE_SPEED!r} (as fast as the "
+                                     "limits allow)")
 
     @property
     def free(self) -> tuple[bool, bool]:

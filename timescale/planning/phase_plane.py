@@ -368,16 +368,18 @@ def _solve(sub: SubGrid, rows_all: ConstraintRows, eps: np.ndarray,
     # where the user asks for it (a speed "max").
     free_ends = [asked or bool(np.all(np.abs(rows.A[k]) <= eps))
                  for asked, k in zip(lim.free, (0, -1))]
-    if free_ends[1]:
-        x_end = x_mvc[-1]
     if clamp_start:
         x_start = min(x_start, x_mvc[0])
+    # the speeds asked for (a free end's 0 passes), before a free end replaces them: a
+    # speed the rows cannot hold at an end is refused at either end, f' = 0 or not
     for what, x0, k in (("start", x_start, 0), ("end", x_end, -1)):
         if x0 > x_mvc[k] * (1 + ROUND_OFF_RELATIVE):
             raise InfeasiblePathError(
                 f"{what} speed {np.sqrt(x0):.6g} 1/s lies above the maximum velocity curve "
                 f"at s = {s[k]:.6g} ({np.sqrt(x_mvc[k]):.6g} 1/s, "
                 f"{_mvc_label(rows, x_mvc, k if k >= 0 else s.size - 1)})")
+    if free_ends[1]:
+        x_end = x_mvc[-1]
     h = np.diff(s)
     cells = np.arange(s.size - 1)
     node, mid = sub.nodes, sub.mids
