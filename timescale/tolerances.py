@@ -127,6 +127,11 @@ IMPLICIT_SOLVE_STEPS: int = 30
 #: on the ur5 and panda demo paths.
 ZERO_CROSSING_STEPS: int = 5
 
+#: Illinois steps locating a corner of the speed limit curve (where two joints' curves
+#: cross) inside one planner cell: a slide past a corner node misplaced by d overshoots
+#: the curve by about its change of slope times d, so the corner is wanted to round-off.
+CORNER_STEPS: int = 12
+
 #: The phase-plane grid is graded geometrically at both ends of the path
 #: (cells of h/2, h/4, ..., h/2^levels), where the path starts or stops at rest.
 END_GRADING_LEVELS: int = 12
@@ -206,6 +211,12 @@ MVC_ZERO_RELATIVE: float = 1e-14
 #: An extra grid node (a zero-inertia point) closer than this fraction of a cell to
 #: another node is dropped: it would make a degenerate cell.
 GRID_MIN_GAP: float = 1e-3
+
+#: A profile whose cubic cells fall to this fraction of its largest ``s'^2`` inside the
+#: path stands still there (its traversal time unbounded): it is never handed out.
+STANDSTILL_RELATIVE: float = 1e-12
+#: ... the planner doubles its grid at most this many times to make it move, then refuses.
+STANDSTILL_REFINE_ROUNDS: int = 2
 
 #: A cell is "stuck" (refined rather than backed off further) when its overshoot is
 #: above this many CERTIFY_TOLERANCE and the last back-off did not halve it.

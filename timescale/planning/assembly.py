@@ -82,6 +82,7 @@ def assemble(s, x, x_free, K, K_free, x_mvc, rows, eps, breaks, stiff,
          and rows.x_velocity_free is not None
          else _core_numpy(s, x, x_free, K, K_free, x_mvc, rows, eps, stiff))
     xa, xb, da, db = x[:-1].copy(), x[1:].copy(), c.da, c.db
+    _corner_slopes(s, c, x_mvc, rows, da, db)
     idx = np.flatnonzero(np.isin(c.kind & 7, _CROSSING_CODES))
     tau = c.tau[idx]
     starts_on, ends_on = c.touch[idx], c.touch[idx + 1]
@@ -93,11 +94,22 @@ def assemble(s, x, x_free, K, K_free, x_mvc, rows, eps, breaks, stiff,
         # at a crossing node, as at every other node, an arc's slope is the bound there
         # (the arcs' cubics locate the node; their slopes inside a cell are O(h^3) off)
         lower, upper, _ = rows_at(sc).sddot_bounds(xc, eps)
+        blind = _blind_crossings(c, rows, eps, x_mvc, split, starts_on[inside],
+                                 ends_on[inside], lower, upper)
         slope_f = np.where(starts_on[inside] | ~np.isfinite(upper), slope_f, 2 * upper)
         slope_b = np.where(ends_on[inside] | ~np.isfinite(lower), slope_b, 2 * lower)
+        if blind.any():
+            inside[np.flatnonzero(inside)[blind]] = False
+            split, sc, xc = split[~blind], sc[~blind], xc[~blind]
+            slope_f, slope_b = slope_f[~blind], slope_b[~blind]
     velocity = x_mvc >= rows.x_velocity * (1 - ON_CURVE_RELATIVE)
     on_curve = velocity[:-1] & velocity[1:]
     kind = _KIND_LABELS[c.kind]
+    if split.size < idx.size:
+        # crossings not inserted: at a cell's end, the one arc; into (out of) a corner of
+        # the MVC at a zero-inertia node, the forward (backward) arc (_blind_crossings)
+        blind_idx = np.setdiff1d(idx[~at_start & ~at_end], split)
+        kind[blind_idx] = [k.replace("XM", "F").replace("MX", "B") for k in kind[blind_idx]]
     # insert the crossing nodes: cell k becomes [s_k, s_c] (first arc) and [s_c, s_k+1]
     pos = split + 1
     S = np.insert(s, pos, sc)
@@ -124,6 +136,51 @@ def assemble(s, x, x_free, K, K_free, x_mvc, rows, eps, breaks, stiff,
     u_node = np.clip(0.5 * np.concatenate([da, db[-1:]]), c.umin, np.maximum(c.umax, c.umin))
     profile.binding = binding_labels(rows, x, np.where(np.isfinite(u_node), u_node, 0.0))
     return profile
+
+
+def _blind_crossings(c: _Core, rows: ConstraintRows, eps, x_mvc, split, starts_on, ends_on,
+                     lower, upper) -> np.ndarray:
+    """Per crossing cell ``split``, whether it is a forward arc into the MVC (or out of it
+    onto a backward arc) at a node where a row loses ``s''`` (a zero-inertia point on the
+    MVC: a corner of it) where no arc can meet the MVC: the only ``s''`` it admits at the
+    crossing, ``u*``, falls below its slope (``2 u* < dx_mvc/ds`` into it, ``>`` out of it),
+    so an exact arc there stays under it and meets it at the corner node only.  Such a cell
+    is the one arc to (from) that node, with the chord's slope there (the crossing's
+    would be the MVC's ``2 u*``, which no cubic from the arc can follow: an overshoot of the
+    same ratio however short the cell).  Sets the chord flag at the node in ``c``."""
+    velocity = x_mvc >= rows.x_velocity * (1 - ON_CURVE_RELATIVE)
+    corner = _losing_rows(rows.A, eps) & c.touch & ~velocity
+    into = ~starts_on & ends_on & corner[split + 1] & (2 * upper < c.slope_b[split])
+    out = starts_on & ~ends_on & corner[split] & (2 * lower > c.slope_f[split])
+    c.chord_b[split[into]] = True
+    c.chord_a[split[out]] = True
+    return into | out
+
+
+def _corner_slopes(s, c: _Core, x_mvc, rows: ConstraintRows, da, db) -> None:
+    """One-sided slopes at a corner of the speed limit curve (a node where the joint that
+    sets it changes, :func:`~timescale.planning.phase_plane.corner_points`): a slide whose
+    two ends are set by different joints takes, at its end on the corner, the slope of the
+    joint that sets the rest of it, not that of the joint the node happens to pick (the
+    curve has a kink there).  Changes ``da``, ``db`` (N - 1,) in place."""
+    j, xv, slopes = rows.velocity_binding, rows.x_velocity_joints, rows.x_velocity_slopes
+    if slopes is None or j is None or xv is None or xv.shape[1] < 2:
+        return
+    on = x_mvc >= rows.x_velocity * (1 - ON_CURVE_RELATIVE)
+    cells = np.flatnonzero(((c.kind & 7) == 3) & on[:-1] & on[1:] & (j[:-1] != j[1:]))
+    if not cells.size:
+        return
+    finite = np.isfinite(rows.x_velocity_free)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        scale = np.where(finite, rows.x_velocity / np.where(finite, rows.x_velocity_free, 1.0),
+                         1.0)
+    dscale = np.gradient(scale, s)
+    for node, other, d in ((cells, cells + 1, da), (cells + 1, cells, db)):
+        joint = j[other]                         # the joint that sets the cell's far end
+        here, mine = xv[node, joint], xv[node, j[node]]
+        corner = np.abs(here - mine) <= ON_CURVE_RELATIVE * np.abs(mine)
+        k, jj = node[corner], joint[corner]
+        d[cells[corner]] = slopes[k, jj] * scale[k] + xv[k, jj] * dscale[k]
 
 
 def _core_numpy(s, x, x_free, K, K_free, x_mvc, rows, eps, stiff) -> _Core:

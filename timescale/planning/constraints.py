@@ -99,7 +99,9 @@ class ConstraintRows:
     ``s'^2`` from joint velocity limits (inf where none); ``labels``: (R,)
     names such as ``"torque panda_joint1"``; ``x_velocity_free``, ``x_velocity_slope``
     (N,): that bound as the limits give it (a planner's back-off scales ``x_velocity``,
-    not these) and its slope ``d/ds`` (0 where there is none).
+    not these) and its slope ``d/ds`` (0 where there is none); ``x_velocity_joints``,
+    ``x_velocity_slopes`` (N, K): every speed bound's curve and slope, the lowest of which
+    (``velocity_binding``) is ``x_velocity_free``.
     """
 
     s: np.ndarray
@@ -116,6 +118,7 @@ class ConstraintRows:
     x_velocity_joints: np.ndarray | None = None
     x_velocity_free: np.ndarray | None = None
     x_velocity_slope: np.ndarray | None = None
+    x_velocity_slopes: np.ndarray | None = None
 
     @property
     def n_rows(self) -> int:
@@ -128,7 +131,7 @@ class ConstraintRows:
             self.hi, self.x_velocity[idx], self.labels, self.velocity_labels,
             *(None if a is None else a[idx] for a in (
                 self.velocity_binding, self.x_velocity_joints, self.x_velocity_free,
-                self.x_velocity_slope)))
+                self.x_velocity_slope, self.x_velocity_slopes)))
 
     def placed(self, have: np.ndarray, idx: np.ndarray, other: ConstraintRows
                ) -> ConstraintRows:
@@ -148,7 +151,7 @@ class ConstraintRows:
             put(self.x_velocity, other.x_velocity), self.labels, self.velocity_labels,
             *(put(getattr(self, k), getattr(other, k)) for k in (
                 "velocity_binding", "x_velocity_joints", "x_velocity_free",
-                "x_velocity_slope")))
+                "x_velocity_slope", "x_velocity_slopes")))
 
     def sddot_bounds(self, x: np.ndarray, eps: np.ndarray):
         """``u_min, u_max`` (N,) on ``s''`` at ``s'^2 = x`` (N,), and whether the rows
@@ -275,4 +278,5 @@ class PathConstraints:
             x_velocity=xv.min(axis=1), labels=self.labels,
             velocity_labels=self.velocity_labels or ("speed",),
             velocity_binding=j, x_velocity_joints=xv, x_velocity_free=xv[k, j],
-            x_velocity_slope=np.where(np.isfinite(xv[k, j]), slope[k, j], 0.0))
+            x_velocity_slope=np.where(np.isfinite(xv[k, j]), slope[k, j], 0.0),
+            x_velocity_slopes=slope)

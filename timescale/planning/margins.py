@@ -34,6 +34,23 @@ def _tightened(rows: ConstraintRows, mu: np.ndarray, mu_velocity: np.ndarray) ->
                    D=rows.D * scale, x_velocity=rows.x_velocity * (1.0 - mu_velocity) ** 2)
 
 
+def _arc_ends(profile: PathProfile) -> tuple[np.ndarray, np.ndarray]:
+    """Per profile cell (M,), ``s`` where the arc it lies on begins (a backward arc: the
+    first of its run of backward cells) and ends (a forward arc: the last of its run of
+    forward cells); the cell's own ends elsewhere."""
+    kinds = np.asarray(profile.info.get("cell_kind", [""] * profile.cells), dtype=str)
+    fwd, bwd = np.char.startswith(kinds, "F"), np.char.startswith(kinds, "B")
+    k = np.arange(profile.cells)
+    # the last forward cell of each run: the next index that is not forward, less one
+    stop = np.where(~fwd, k, profile.cells)
+    stop = np.minimum.accumulate(stop[::-1])[::-1]
+    last = profile.s[np.where(fwd, stop, k + 1)]
+    start = np.where(~bwd, k, -1)
+    start = np.maximum.accumulate(start)
+    first = profile.s[np.where(bwd, start + 1, k)]
+    return first, last
+
+
 class Margins:
     """Relative tightening ``mu`` per row (and of the velocity limit), at the grid nodes,
     linear in between (at the sub-grid points the sweeps read).
@@ -106,7 +123,16 @@ class Margins:
                                                                      cert.velocity_excess))
         reach = (BACKOFF_WINDOW + 0.5 * BACKOFF_RAMP) * self.spacing
         s = self.grid.s
-        t = np.interp([s[:-1] - reach, s[1:] + reach], profile.s, profile.t)
+        # (a forward arc lowered in one cell stays lower down to its end, a backward arc
+        # back to its start: the slowdown reaches that far along the arc)
+        first, last = _arc_ends(profile)
+        N = s.size - 1
+        lo, hi = np.full(N, np.inf), np.full(N, -np.inf)
+        base = np.clip(np.searchsorted(s, profile.s[:-1], side="right") - 1, 0, N - 1)
+        np.minimum.at(lo, base, first)
+        np.maximum.at(hi, base, last)
+        t = np.interp([np.minimum(s[:-1] - reach, lo), np.maximum(s[1:] + reach, hi)],
+                      profile.s, profile.t)
         return slow * (t[1] - t[0]) / max(profile.traversal_time, 1e-300)
 
     def remapped(self, grid: SubGrid) -> Margins:

@@ -37,9 +37,7 @@ from ..tolerances import (
     BACKOFF_ROUNDS,
     BACKOFF_TIME_BUDGET,
     CERTIFY_TOLERANCE,
-    END_GRADING_LEVELS,
     FINER_GRID_WARN_ABOVE,
-    GRID_MIN_GAP,
     MVC_ZERO_RELATIVE,
     NOT_ADMISSIBLE_ABOVE,
     ON_CURVE_RELATIVE,
@@ -51,60 +49,20 @@ from ..tolerances import (
     REFINE_SLIDE_DEPTH,
     REFINE_VELOCITY_ABOVE,
     ROUND_OFF_RELATIVE,
+    STANDSTILL_REFINE_ROUNDS,
+    STANDSTILL_RELATIVE,
     STUCK_ABOVE,
-    ZERO_CROSSING_STEPS,
 )
 from .admissibility import Certificate, SubGrid, certify
-from .assembly import assemble, illinois
+from .assembly import assemble
 from .constraints import ConstraintRows, PathConstraints
+from .grid_nodes import _grid, corner_points, zero_inertia_points  # noqa: F401 (re-exported)
 from .margins import Margins
 from .phase_sweeps import SweepMemo, _coef_stack
 from .profile import PathProfile
 
 
 # -- the planner ------------------------------------------------------------------
-def zero_inertia_points(constraints: PathConstraints, cells: int) -> np.ndarray:
-    """Values of ``s`` inside the path where some row's ``A_r(s)`` changes sign (the
-    paper's zero-inertia points: some ``a1_i(s) = 0``), located by bisection."""
-    path = constraints.dynamics.path
-    s = path.grid(cells + 1)
-    A = constraints.rows(s).A
-    k, r = np.nonzero(np.sign(A[:-1]) * np.sign(A[1:]) < 0)
-    if k.size == 0:
-        return np.empty(0)
-    idx = np.arange(k.size)
-    roots = illinois(lambda m: constraints.rows(m).A[idx, r], s[k], s[k + 1], A[k, r],
-                     A[k + 1, r], ZERO_CROSSING_STEPS)
-    return np.unique(roots)
-
-
-def _grid(path, cells: int, extra: np.ndarray | None = None) -> np.ndarray:
-    """Cell boundaries: uniform between the path's breakpoints and ``extra`` points,
-    which are all nodes.  An extra point closer than GRID_MIN_GAP of a cell to another
-    node is dropped (it would make a degenerate cell)."""
-    inner = np.asarray(path.breakpoints, float)
-    if extra is not None and extra.size:
-        gap = GRID_MIN_GAP * (path.sf - path.s0) / cells
-        fixed = np.concatenate([[path.s0], inner, [path.sf]])
-        keep = np.min(np.abs(extra[:, None] - fixed[None, :]), axis=1) > gap
-        extra = extra[keep]
-        if extra.size > 1:
-            extra = extra[np.concatenate([[True], np.diff(extra) > gap])]
-        inner = np.unique(np.concatenate([inner, extra]))
-    inner = inner[(inner > path.s0) & (inner < path.sf)]
-    edges = np.concatenate([[path.s0], inner, [path.sf]])
-    lengths = np.diff(edges)
-    counts = np.maximum(1, np.round(cells * lengths / lengths.sum()).astype(int))
-    parts = [np.linspace(a, b, c + 1)[:-1] for a, b, c in zip(edges[:-1], edges[1:], counts)]
-    s = np.concatenate(parts + [[path.sf]])
-    # Graded cells at both ends: starting or stopping at rest, s' ~ sqrt(s - s0) and
-    # the viscous term C sqrt(x) is not smooth in x; a first step of h 2^-G keeps the
-    # traversal-time error of that singularity at O(h 2^-G) instead of O(h).
-    first, last = s[1] - s[0], s[-1] - s[-2]
-    grade = 0.5 ** np.arange(1, END_GRADING_LEVELS + 1)
-    return np.unique(np.concatenate([s, s[0] + first * grade, s[-1] - last * grade]))
-
-
 def _describe_static_violation(rows: ConstraintRows, k: np.ndarray) -> str:
     """Which row fails at ``s' = 0`` at the nodes ``k``: the label and the bound."""
     D = rows.D[k]
@@ -133,7 +91,8 @@ def _mvc_label(rows: ConstraintRows, x_mvc: np.ndarray, k: int) -> str:
     return rows.labels[int(np.argmin(slack))]
 
 
-def plan_phase_plane(constraints: PathConstraints, grid: int = 1000) -> PathProfile:
+def plan_phase_plane(constraints: PathConstraints, grid: int = 1000,
+                     _refined: int = 0) -> PathProfile:
     """The minimum-time profile by the phase-plane method (see the module docstring).
 
     The sweeps run on the grid; the profile's cubic cells are then checked against
@@ -159,8 +118,8 @@ def plan_phase_plane(constraints: PathConstraints, grid: int = 1000) -> PathProf
         raise TimescaleError(f"grid {grid!r}: expected an integer >= 4")
     t_start = time.perf_counter()
     path = constraints.dynamics.path
-    singular = zero_inertia_points(constraints, int(grid))
-    sub = SubGrid.build(_grid(path, int(grid), singular))
+    singular, corners = corner_points(constraints, int(grid))
+    sub = SubGrid.build(_grid(path, int(grid), np.union1d(singular, corners)))
     rows_all = constraints.rows(sub.points)
     halves, rows_half = _halves(sub, rows_all)
     eps = constraints.zero_inertia_eps
@@ -273,6 +232,20 @@ def plan_phase_plane(constraints: PathConstraints, grid: int = 1000) -> PathProf
         warnings.append(f"the profile exceeds {label} by {cert.max_ratio - 1:.3g} (relative) "
                         f"at s = {cert.worst_s:.6g} after {margins.rounds} back-off rounds; "
                         "a finer grid will do better")
+    rest = standstill(profile)
+    if rest is not None:
+        # never a profile at rest inside the path: where the limits at rest (gravity)
+        # prove there is no motion, refuse, naming the joint; else a finer grid (whose
+        # cells need less back-off) until it moves
+        _check_no_standstill(sub.s, np.interp(sub.s, profile.s, np.r_[profile.xa,
+                                                                      profile.xb[-1]]),
+                             rows_all.take(sub.nodes), constraints, rest)
+        if _refined < STANDSTILL_REFINE_ROUNDS:
+            return plan_phase_plane(constraints, 2 * int(grid), _refined + 1)
+        raise NotAdmissibleError(
+            f"the plan comes to rest inside the path for s in [{rest[0]:.6g}, {rest[1]:.6g}] "
+            f"at grid {grid} though the limits at rest allow a motion there: plan with "
+            "another grid, or loosen the limits a little")
     gain = _finer_grid_gain(profile, first_time, margins, halves, rows_half, eps, constraints)
     if gain > FINER_GRID_WARN_ABOVE:
         warnings.append(f"the plan's time {profile.traversal_time:.6g} s may be up to "
@@ -329,8 +302,8 @@ def sweep_time(constraints: PathConstraints, grid: int = 1000) -> float:
     """
     if not (isinstance(grid, (int, np.integer)) and grid >= 4):
         raise TimescaleError(f"grid {grid!r}: expected an integer >= 4")
-    singular = zero_inertia_points(constraints, int(grid))
-    sub = SubGrid.build(_grid(constraints.dynamics.path, int(grid), singular), 2)
+    sub = SubGrid.build(_grid(constraints.dynamics.path, int(grid),
+                              np.union1d(*corner_points(constraints, int(grid)))), 2)
     profile = _solve(sub, constraints.rows(sub.points), constraints.zero_inertia_eps,
                      constraints, constraints.rows)
     return float(profile.traversal_time)
@@ -414,10 +387,37 @@ def _solve(sub: SubGrid, rows_all: ConstraintRows, eps: np.ndarray,
     return profile
 
 
-def _check_no_standstill(s, x, rows: ConstraintRows, constraints: PathConstraints) -> None:
-    """Raise where the profile comes to rest inside the path: that is no plan."""
+def standstill(profile: PathProfile) -> tuple[float, float] | None:
+    """The first stretch ``(s_a, s_b)`` inside the path where the profile's cubic cells
+    come to rest (``s'^2`` at or below :data:`~timescale.tolerances.STANDSTILL_RELATIVE`
+    of its largest value, at nine points of each cell; the path's own ends excluded), or
+    None.  There the traversal time is unbounded (1e147 s was seen) though every node
+    may lie above it."""
+    tau = np.linspace(0.0, 1.0, 9)
+    M = profile.cells
+    k = np.repeat(np.arange(M), tau.size)
+    x, _ = profile.evaluate(k, np.tile(tau, M))
+    x = x.reshape(M, tau.size)
+    top = max(float(np.max(x)), 1e-300)
+    low = x <= STANDSTILL_RELATIVE * top
+    low[0, 0] = low[-1, -1] = False          # starting and stopping at rest
+    cells = np.flatnonzero(low.any(axis=1))
+    if not cells.size:
+        return None
+    run = np.split(cells, np.flatnonzero(np.diff(cells) > 1) + 1)[0]
+    return float(profile.s[run[0]]), float(profile.s[run[-1] + 1])
+
+
+def _check_no_standstill(s, x, rows: ConstraintRows, constraints: PathConstraints,
+                         stretch: tuple[float, float] | None = None) -> None:
+    """Raise where the profile comes to rest inside the path (at a node of ``s``, or in
+    ``stretch``) if the limits at rest prove that no motion exists there (gravity alone
+    outside a limit), naming the joint and the stretch; else, at a node, that the speed
+    falls to zero there.  (With ``stretch`` and a motion possible: return.)"""
     still = np.zeros(s.size, bool)
     still[1:-1] = x[1:-1] <= ROUND_OFF_RELATIVE * max(float(x.max()), 1e-300)
+    if stretch is not None:
+        still[1:-1] |= (s[1:-1] >= stretch[0]) & (s[1:-1] <= stretch[1])
     if not still.any():
         return
     k = int(np.flatnonzero(still)[0])
@@ -441,6 +441,8 @@ def _check_no_standstill(s, x, rows: ConstraintRows, constraints: PathConstraint
             f"{unit} at rest (gravity) for s in [{s[run[0]]:.6g}, {s[run[-1]]:.6g}], more "
             f"than its limit {hi[j]:.6g} {unit}, and no admissible speed carries the robot "
             f"through (the speed falls to zero at s = {s[k]:.6g})")
+    if stretch is not None:
+        return
     raise InfeasiblePathError(
         f"the path cannot be traversed: the admissible speed falls to zero at s = {s[k]:.6g} "
         f"({_mvc_label(rows, np.maximum(x, 1e-300), k)})")
