@@ -193,9 +193,18 @@ def test_plan_never_hands_out_a_profile_at_rest(xarm7, monkeypatch):
         calls.append(profile.grid)
         return (0.1, 0.2) if len(calls) == 1 else real(profile)
 
+    grids = []
+    planner = pp.plan_phase_plane
+
+    def recorded(constraints, grid=1000, *rest):
+        grids.append(grid)
+        return planner(constraints, grid, *rest)
+
     monkeypatch.setattr(pp, "standstill", once)
+    monkeypatch.setattr(pp, "plan_phase_plane", recorded)   # the re-plan calls it by name
     p = _plan(xarm7, "1:14")
-    assert len(calls) == 2 and calls[1] > calls[0]   # re-planned on a finer grid
+    assert len(calls) == 2 and grids[-1] == 2000            # re-planned on a doubled grid
+    monkeypatch.setattr(pp, "plan_phase_plane", planner)
     assert np.isfinite(p.traversal_time) and p.traversal_time < 1e3
     monkeypatch.setattr(pp, "standstill", lambda profile: (0.1, 0.2))
     with pytest.raises(NotAdmissibleError, match=r"comes to rest.*\[0.1, 0.2\]") as err:

@@ -85,6 +85,9 @@ BACKOFF_TIME_BUDGET: float = 2e-6
 #: what a finer grid gives (``info["backoff"]["finer_grid_gain"]``, an upper estimate).
 FINER_GRID_WARN_ABOVE: float = 1e-4
 BACKOFF_RAMP: int = 4
+#: A back-off's estimated slowdown reaches along the arc it lowers (forwards along a
+#: forward arc, backwards along a backward one) at most this many first cell widths.
+ARC_REACH: float = 16.0
 
 #: Added to every excess that is backed off (relative): the margin's own slope makes
 #: new errors of about a hundredth of it, which the cushion covers in the same round.

@@ -12,6 +12,7 @@ from dataclasses import replace
 import numpy as np
 
 from ..tolerances import (
+    ARC_REACH,
     BACKOFF_CUSHION,
     BACKOFF_FACTOR,
     BACKOFF_MAX,
@@ -129,8 +130,8 @@ class Margins:
         N = s.size - 1
         lo, hi = np.full(N, np.inf), np.full(N, -np.inf)
         base = np.clip(np.searchsorted(s, profile.s[:-1], side="right") - 1, 0, N - 1)
-        np.minimum.at(lo, base, first)
-        np.maximum.at(hi, base, last)
+        np.minimum.at(lo, base, np.maximum(first, profile.s[:-1] - ARC_REACH * self.spacing))
+        np.maximum.at(hi, base, np.minimum(last, profile.s[1:] + ARC_REACH * self.spacing))
         t = np.interp([np.minimum(s[:-1] - reach, lo), np.maximum(s[1:] + reach, hi)],
                       profile.s, profile.t)
         return slow * (t[1] - t[0]) / max(profile.traversal_time, 1e-300)
