@@ -85,6 +85,9 @@ BACKOFF_TIME_BUDGET: float = 2e-6
 #: what a finer grid gives (``info["backoff"]["finer_grid_gain"]``, an upper estimate).
 FINER_GRID_WARN_ABOVE: float = 1e-4
 BACKOFF_RAMP: int = 4
+#: A back-off's estimated slowdown reaches along the arc it lowers (forwards along a
+#: forward arc, backwards along a backward one) at most this many first cell widths.
+ARC_REACH: float = 16.0
 
 #: Added to every excess that is backed off (relative): the margin's own slope makes
 #: new errors of about a hundredth of it, which the cushion covers in the same round.
@@ -126,6 +129,11 @@ IMPLICIT_SOLVE_STEPS: int = 30
 #: planner cell; it converges superlinearly: 5 steps agree with 30 to 1e-9 in s
 #: on the ur5 and panda demo paths.
 ZERO_CROSSING_STEPS: int = 5
+
+#: Illinois steps locating a corner of the speed limit curve (where two joints' curves
+#: cross) inside one planner cell: a slide past a corner node misplaced by d overshoots
+#: the curve by about its change of slope times d, so the corner is wanted to round-off.
+CORNER_STEPS: int = 12
 
 #: The phase-plane grid is graded geometrically at both ends of the path
 #: (cells of h/2, h/4, ..., h/2^levels), where the path starts or stops at rest.
@@ -206,6 +214,12 @@ MVC_ZERO_RELATIVE: float = 1e-14
 #: An extra grid node (a zero-inertia point) closer than this fraction of a cell to
 #: another node is dropped: it would make a degenerate cell.
 GRID_MIN_GAP: float = 1e-3
+
+#: A profile whose cubic cells fall to this fraction of its largest ``s'^2`` inside the
+#: path stands still there (its traversal time unbounded): it is never handed out.
+STANDSTILL_RELATIVE: float = 1e-12
+#: ... the planner doubles its grid at most this many times to make it move, then refuses.
+STANDSTILL_REFINE_ROUNDS: int = 2
 
 #: A cell is "stuck" (refined rather than backed off further) when its overshoot is
 #: above this many CERTIFY_TOLERANCE and the last back-off did not halve it.
