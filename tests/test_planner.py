@@ -334,10 +334,11 @@ def test_no_limit_no_ratio():
 def test_an_end_speed_on_a_clamped_spline_is_said_to_have_no_effect():
     """On a clamped spline (f' = 0 at both ends) the joints are at rest at the ends
     whatever s' is: a requested start or end speed changes nothing, and plan() says so
-    (an outside audit found it silently ignored)."""
+    (an outside audit found it silently ignored); a speed above what the rows allow at
+    that end (0.957 1/s at ur5-demo's end) is refused there, as at the start."""
     robot = load_robot("ur5", damping=0.0)
     base = plan(robot, load_path("ur5-demo"))
-    asked = plan(robot, load_path("ur5-demo"), Limits(start_speed=0.2, end_speed=1.0))
+    asked = plan(robot, load_path("ur5-demo"), Limits(start_speed=0.2, end_speed=0.5))
     assert asked.traversal_time == base.traversal_time
     assert sum("has no effect" in w for w in asked.warnings) == 2
     assert not any("has no effect" in w for w in base.warnings)

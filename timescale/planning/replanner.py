@@ -18,7 +18,8 @@ from ..projection import ProjectedDynamics
 from ..tolerances import GRID_MIN_GAP
 from .admissibility import SubGrid
 from .constraints import PathConstraints
-from .phase_plane import _grid, _solve, zero_inertia_points
+from .grid_nodes import _grid, corner_points
+from .phase_plane import _solve
 from .profile import PathProfile
 
 
@@ -27,9 +28,10 @@ class Replanner:
 
     It re-uses what the nominal plan fixed: the path, the limits (the torque limits times
     ``headroom``), the extra constraints, the zero-inertia tolerance and the grid's nodes
-    (from ``s`` on).  The profile is the sweeps' (:func:`timescale.planning.phase_plane._solve`),
-    not certified between the nodes: it is a reference for the on-line loop, whose
-    bounds hold the torques at every instant, not a trajectory handed out.
+    (from ``s`` on; the zero-inertia points and the speed-limit corners among them).  The
+    profile is the sweeps' (:func:`timescale.planning.phase_plane._solve`), not certified
+    between the nodes: it is a reference for the on-line loop, whose bounds hold the
+    torques at every instant, not a trajectory handed out.
 
     Args:
         constraints: the nominal plan's constraints (its robot, path and limits).
@@ -41,7 +43,8 @@ class Replanner:
         self.constraints = constraints
         self.robot, self.path = constraints.dynamics.robot, constraints.dynamics.path
         self.eps = constraints.zero_inertia_eps
-        self.nodes = _grid(self.path, grid, zero_inertia_points(constraints, grid))
+        # the nominal plan's first grid: its zero-inertia points and speed-limit corners
+        self.nodes = _grid(self.path, grid, np.union1d(*corner_points(constraints, grid)))
         self.limits = dataclasses.replace(
             constraints.limits, torque_scale=constraints.limits.torque_scale * headroom)
         self.min_cell = GRID_MIN_GAP * (self.path.sf - self.path.s0) / grid
