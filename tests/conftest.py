@@ -16,6 +16,10 @@ import pytest
 
 # the toppra comparison lives with the benchmarks (not part of the package)
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+# `python -m timescale` in a test's subprocess, run from the source tree, would import
+# ./timescale (no built planner core there) instead of the installed package the suite
+# tests: Python 3.11's safe path leaves the current folder off sys.path
+os.environ["PYTHONSAFEPATH"] = "1"
 
 
 @pytest.fixture(scope="session", autouse=True)
