@@ -68,6 +68,14 @@ COLLOCATION_MAX_GRID = 5_000
 #: The two above by method name, as ``plan(method=...)`` spells it.
 MAX_GRID = {"phase-plane": PHASE_PLANE_MAX_GRID, "collocation": COLLOCATION_MAX_GRID}
 
+#: Bytes of constraint rows a :class:`~timescale.planning.constraints.PathConstraints`
+#: keeps, by the exact ``s`` they were evaluated at, so that no point is evaluated twice
+#: (the certification's extra points and the zero-inertia checks re-read the sub-grid's).
+#: A default plan keeps 5-15 MB (ur5, panda: 20-40 k points of 300-600 bytes); past the
+#: bound the memo starts afresh (the same numbers, evaluated again), and a batch larger
+#: than it is not kept at all (a grid of 10^5 cells: 800 k points, about 300 MB).
+ROW_MEMO_MAX_BYTES = 256 * 2**20
+
 #: Points of ``timescale project --grid`` (a table printed row by row, or ``--out`` CSV):
 #: the default is 11; 10^5 rows are far more than a plot needs.
 PROJECT_MAX_POINTS = 100_000

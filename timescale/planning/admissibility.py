@@ -91,9 +91,7 @@ class Certificate:
 @dataclass(frozen=True)
 class _CellResults:
     """Per profile cell (M,): its key (grid cell ends, own ends, cubic, slide or not),
-    and its largest row ratio (where, which row) and velocity ratio (where); and the rows
-    last evaluated at extra points, for the next round to re-use (keeping every round's
-    was measured slower: the merges cost more than the projections they save)."""
+    and its largest row ratio (where, which row) and velocity ratio (where)."""
 
     key: np.ndarray
     excess: np.ndarray
@@ -103,7 +101,6 @@ class _CellResults:
     top_row: np.ndarray
     vtop: np.ndarray
     vtop_s: np.ndarray
-    extra_rows: list
 
 
 #: Points (as ``tau``) at which a cell the planner inserted is checked on its own.
@@ -116,7 +113,7 @@ EXTRA_TAU = np.array([0.0, 0.02, 0.06, 0.125, 0.25, 0.375, 0.5, 0.625, 0.75, 0.8
 def _slides(profile: PathProfile) -> np.ndarray:
     kinds = profile.info.get("cell_kind")
     return (np.zeros(profile.cells, bool) if kinds is None
-            else np.char.startswith(np.asarray(kinds, dtype=str), "S"))
+            else np.fromiter((k[:1] == "S" for k in kinds), bool, len(kinds)))
 
 
 def extra_points(profile: PathProfile, grid: SubGrid) -> tuple[np.ndarray, np.ndarray]:
@@ -136,7 +133,8 @@ def certify(profile: PathProfile, grid: SubGrid, rows: ConstraintRows,
             constraints: PathConstraints, previous: Certificate | None = None) -> Certificate:
     """Evaluate ``profile`` against ``rows`` (at ``grid.points``) at every sub-point, and
     the cells of :func:`extra_points` at their own points (rows from ``constraints``:
-    the original limits; those ``previous`` evaluated at the same ``s`` are re-used).
+    the original limits, read from its memo, which holds every ``s`` evaluated before -
+    the sub-points, which 9 of a slide's 13 extra points are, and earlier rounds').
 
     ``previous``: the certificate of an earlier profile on a grid with the same rows at
     the same points; the grid cells whose profile cells are all unchanged (same ends,
@@ -158,16 +156,13 @@ def certify(profile: PathProfile, grid: SubGrid, rows: ConstraintRows,
         dirty = np.bincount(base, weights=~same, minlength=N) > 0
     todo = np.flatnonzero(dirty[base])        # profile cells to evaluate
     res = _CellResults(key, np.zeros((M, R)), np.zeros(M), np.full(M, -np.inf),
-                       np.zeros(M), np.zeros(M, int), np.full(M, -np.inf), np.zeros(M), [])
-    known = None if old is None or not prev.extra_rows else prev.extra_rows[0]
+                       np.zeros(M), np.zeros(M, int), np.full(M, -np.inf), np.zeros(M))
     if old is not None:
         keep = np.flatnonzero(~dirty[base])
         for f in ("excess", "velocity_excess", "top", "top_s", "top_row", "vtop", "vtop_s"):
             getattr(res, f)[keep] = getattr(prev, f)[old[keep]]
     if todo.size:
-        _evaluate(profile, grid, rows, constraints, known, np.flatnonzero(dirty), todo, res)
-    if not res.extra_rows and known is not None:
-        res.extra_rows.append(known)               # (kept for the rounds after)
+        _evaluate(profile, grid, rows, constraints, np.flatnonzero(dirty), todo, res)
     r, v = int(np.argmax(res.top)), int(np.argmax(res.vtop))
     if res.vtop[v] > res.top[r]:
         return Certificate(res.excess, res.velocity_excess, float(res.vtop[v]),
@@ -176,11 +171,10 @@ def certify(profile: PathProfile, grid: SubGrid, rows: ConstraintRows,
                        float(res.top_s[r]), int(res.top_row[r]), res)
 
 
-def _evaluate(profile, grid, rows, constraints, known, groups, todo, res: _CellResults
-              ) -> None:
+def _evaluate(profile, grid, rows, constraints, groups, todo, res: _CellResults) -> None:
     """Fill ``res`` for the profile cells ``todo``: the sub-points of the grid cells
     ``groups`` (which hold them) and the extra points of those of them that have any
-    (their rows from ``constraints``, re-using ``known`` rows at the same ``s``)."""
+    (their rows read by index from ``constraints``' memo: each ``s`` evaluated once)."""
     m = grid.m
     b = np.repeat(groups, m + 1)
     j = np.tile(np.arange(m + 1), groups.size)
@@ -203,9 +197,8 @@ def _evaluate(profile, grid, rows, constraints, known, groups, todo, res: _CellR
     if cells.size:
         ke = np.repeat(cells, n)
         te = np.tile(EXTRA_TAU, cells.size)
-        extra = constraints.rows(se) if known is None else constraints.rows_extended(known, se)
-        res.extra_rows.append(extra)
-        parts.append((extra, np.arange(se.size), ke, te, se, cells.size, n))
+        extra, at = constraints.rows_index(se)
+        parts.append((extra, at, ke, te, se, cells.size, n))
     for part in parts:
         _accumulate(profile, *part, res)
 

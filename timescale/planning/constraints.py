@@ -18,11 +18,12 @@ explicit (toppra has no room for it).
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 
 import numpy as np
 
+from ..bounds import ROW_MEMO_MAX_BYTES
 from ..errors import TimescaleError
 from ..projection import PathSample, ProjectedDynamics
 from ..tolerances import PATH_LIMIT_CHECK_POINTS, ROUND_OFF_RELATIVE, ZERO_INERTIA_RELATIVE
@@ -123,32 +124,12 @@ class ConstraintRows:
 
     def take(self, idx: np.ndarray) -> ConstraintRows:
         """The rows at the points ``idx`` (indices into ``s``)."""
+        def at(a):  # (np.take along the first axis: several times a[idx] on (N, R))
+            return None if a is None else np.take(a, idx, axis=0)
         return ConstraintRows(
-            self.s[idx], self.A[idx], self.B[idx], self.C[idx], self.D[idx], self.lo,
-            self.hi, self.x_velocity[idx], self.labels, self.velocity_labels,
-            *(None if a is None else a[idx] for a in (
-                self.velocity_binding, self.x_velocity_joints, self.x_velocity_free,
-                self.x_velocity_slope)))
-
-    def placed(self, have: np.ndarray, idx: np.ndarray, other: ConstraintRows
-               ) -> ConstraintRows:
-        """Rows at ``have.size`` points: where ``have``, these rows' points ``idx``; the
-        others, ``other``'s in order (the same limits)."""
-
-        def put(a, b):
-            if a is None:
-                return None
-            out = np.empty((have.size,) + a.shape[1:], a.dtype)
-            out[have], out[~have] = a[idx], b
-            return out
-
-        f = ("s", "A", "B", "C", "D")
-        return ConstraintRows(
-            *(put(getattr(self, k), getattr(other, k)) for k in f), self.lo, self.hi,
-            put(self.x_velocity, other.x_velocity), self.labels, self.velocity_labels,
-            *(put(getattr(self, k), getattr(other, k)) for k in (
-                "velocity_binding", "x_velocity_joints", "x_velocity_free",
-                "x_velocity_slope")))
+            at(self.s), at(self.A), at(self.B), at(self.C), at(self.D), self.lo, self.hi,
+            at(self.x_velocity), self.labels, self.velocity_labels, at(self.velocity_binding),
+            at(self.x_velocity_joints), at(self.x_velocity_free), at(self.x_velocity_slope))
 
     def sddot_bounds(self, x: np.ndarray, eps: np.ndarray):
         """``u_min, u_max`` (N,) on ``s''`` at ``s'^2 = x`` (N,), and whether the rows
@@ -167,6 +148,85 @@ class ConstraintRows:
         slack = ROUND_OFF_RELATIVE * np.abs(self.hi)
         static = np.where(pos | neg, True, (dn <= slack) & (up >= -slack))
         return lower.max(axis=1), upper.min(axis=1), static.all(axis=1)
+
+
+#: The fields of :class:`ConstraintRows` that hold one entry per point (after ``s``).
+_POINT_FIELDS = ("A", "B", "C", "D", "x_velocity", "velocity_binding", "x_velocity_joints",
+                 "x_velocity_free", "x_velocity_slope")
+
+
+class _RowMemo:
+    """The rows at every ``s`` evaluated so far, keyed by the exact value: ``n`` points in
+    arrays of room for more (appended, never changed), ``keys`` (n,) their ``s`` sorted
+    and ``order`` (n,) where each lies in them.  At most ``max_bytes`` are kept: a batch
+    that would pass it starts the memo afresh."""
+
+    def __init__(self, max_bytes: int = ROW_MEMO_MAX_BYTES) -> None:
+        self.max_bytes = max_bytes
+        self.width: int | None = None   # bytes a point (known after the first batch)
+        self.clear()
+
+    def clear(self) -> None:
+        self.n, self.room = 0, 0
+        self.keys, self.order = np.empty(0), np.empty(0, np.int64)
+        self.store: dict[str, np.ndarray] = {}
+        self.first: ConstraintRows | None = None
+        self._view: ConstraintRows | None = None
+
+    def room_for(self, points: int) -> bool:
+        """Whether ``points`` more fit beside the kept ones; if not, the memo is cleared."""
+        if self.width is None or (self.n + points) * self.width <= self.max_bytes:
+            return True
+        self.clear()
+        return False
+
+    def keeps(self, rows: ConstraintRows) -> bool:
+        """Whether ``rows`` fit in the memo at all (and, so, the bytes of a point)."""
+        self.width = sum(getattr(rows, f)[:1].nbytes for f in _POINT_FIELDS)
+        return rows.s.size * self.width <= self.max_bytes
+
+    def lookup(self, s: np.ndarray) -> np.ndarray:
+        """Per value of ``s`` (N,), its index in the memo, -1 where it has none."""
+        if self.n == 0:
+            return np.full(s.size, -1, np.int64)
+        pos = np.minimum(np.searchsorted(self.keys, s), self.n - 1)
+        return np.where(self.keys[pos] == s, self.order[pos], -1)
+
+    def add(self, rows: ConstraintRows) -> int:
+        """Keep ``rows`` (at distinct ``s`` none of which is kept yet, increasing); their
+        first index."""
+        m, start = rows.s.size, self.n
+        if self.n == 0:            # the first batch is kept as it is (read-only)
+            self.store = {f: getattr(rows, f) for f in ("s",) + _POINT_FIELDS}
+            self.first, self.room = rows, m
+            for a in self.store.values():
+                a.flags.writeable = False
+        else:
+            if self.n + m > self.room:
+                self.room = max(2 * self.room, self.n + m)
+                for f, a in self.store.items():
+                    grown = np.empty((self.room,) + a.shape[1:], a.dtype)
+                    grown[:self.n] = a[:self.n]
+                    self.store[f] = grown
+            for f, a in self.store.items():
+                a[self.n:self.n + m] = getattr(rows, f)
+        self.n += m
+        ins = np.searchsorted(self.keys, rows.s)
+        self.keys = np.insert(self.keys, ins, rows.s)
+        self.order = np.insert(self.order, ins, np.arange(start, start + m))
+        self._view = None
+        return start
+
+    def view(self) -> ConstraintRows:
+        """The kept rows (read-only views; indices as :meth:`lookup` gives them)."""
+        if self._view is None:
+            parts = {}
+            for f, a in self.store.items():
+                v = a[:self.n]
+                v.flags.writeable = False
+                parts[f] = v
+            self._view = replace(self.first, **parts)
+        return self._view
 
 
 class PathConstraints:
@@ -210,21 +270,50 @@ class PathConstraints:
         self.labels = tuple(lab for c in self.kinds if c.form == "rows" for lab in c.labels)
         self.velocity_labels = tuple(lab for c in self.kinds if c.form == "speeds"
                                      for lab in c.labels)
+        self._memo = _RowMemo()
 
     def rows(self, s: np.ndarray) -> ConstraintRows:
-        """The coefficients at the values ``s`` (N,), in one batched evaluation."""
-        return self.rows_from_sample(self.dynamics.sample(s))
+        """The coefficients at the values ``s`` (N,), in one batched evaluation of the
+        values not evaluated before (the same numbers: each point's rows depend on its
+        ``s`` alone).  The arrays are read-only where they are the memo's own."""
+        got, idx, fresh = self._lookup(s)
+        return fresh if fresh is not None else got.take(idx)
+
+    def rows_index(self, s: np.ndarray) -> tuple[ConstraintRows, np.ndarray]:
+        """Rows holding every value of ``s`` (N,) and, per value, its index in them: the
+        memo of every point evaluated so far (the new ones in one batched evaluation), for
+        a caller that reads rows by index (the certification) without gathering them."""
+        return self._lookup(s)[:2]
+
+    def _lookup(self, s) -> tuple[ConstraintRows, np.ndarray, ConstraintRows | None]:
+        """:meth:`rows_index`, and the rows evaluated now where they are those of ``s``
+        in its order (every value new, increasing: no gathering needed), else None."""
+        s = np.asarray(s, dtype=float).reshape(-1)
+        memo = self._memo
+        idx = memo.lookup(s)
+        miss = idx < 0
+        if s.size and not miss.any():
+            return memo.view(), idx, None
+        if not memo.room_for(int(np.count_nonzero(miss))):   # started afresh: no hits
+            idx[:], miss[:] = -1, True
+        asked = s[miss]
+        new, inv = np.unique(asked, return_inverse=True)
+        rows = self.rows_from_sample(self.dynamics.sample(new))
+        whole = new.size == s.size and bool(np.all(new == s))
+        if memo.n == 0 and not memo.keeps(rows):   # larger than the memo: not kept
+            return rows, inv, rows if whole else None
+        idx[miss] = memo.add(rows) + inv
+        return memo.view(), idx, rows if whole else None
 
     def rows_extended(self, known: ConstraintRows, s: np.ndarray) -> ConstraintRows:
-        """:meth:`rows` at ``s`` (N,, increasing), evaluating only the values ``known``
-        (rows at increasing ``s``) does not hold: the same numbers, for a grid refined
-        in a few places."""
+        """:meth:`rows` at ``s`` (N,, increasing), taking the values ``known`` (rows this
+        object gave, at increasing ``s``) holds from it: the same numbers, for a grid
+        refined in a few places."""
         s = np.asarray(s, dtype=float)
         j = np.clip(np.searchsorted(known.s, s), 0, known.s.size - 1)
-        have = known.s[j] == s
-        if have.all():
+        if (known.s[j] == s).all():
             return known.take(j)
-        return known.placed(have, j[have], self.rows(s[~have]))
+        return self.rows(s)
 
     @cached_property
     def zero_inertia_eps(self) -> np.ndarray:
@@ -240,12 +329,15 @@ class PathConstraints:
                   if b is not None]
         if not blocks:
             return np.full((p.s.size, 1), np.inf), np.zeros((p.s.size, 1))
-        g = np.hstack([b.g for b in blocks])
-        dg = np.hstack([b.dg for b in blocks])
+        g, dg = (blocks[0].g, blocks[0].dg) if len(blocks) == 1 else (
+            np.hstack([b.g for b in blocks]), np.hstack([b.dg for b in blocks]))
         v2 = np.concatenate([b.v for b in blocks]) ** 2
-        with np.errstate(divide="ignore", invalid="ignore"):
-            x = np.where(g > 0, v2 / np.where(g > 0, g, 1.0), np.inf)
-            slope = np.where(g > 0, -v2 * dg / np.where(g > 0, g, 1.0) ** 2, 0.0)
+        none = ~(g > 0)
+        safe = np.where(none, 1.0, g)
+        x = v2 / safe
+        x[none] = np.inf
+        slope = -v2 * dg / safe ** 2
+        slope[none] = 0.0
         return x, slope
 
     def velocity_curve(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -254,9 +346,9 @@ class PathConstraints:
         where there is none)."""
         s = np.asarray(s, dtype=float).reshape(-1)
         x, slope = self._speed_columns(self.dynamics.sample(s))
-        j = np.argmin(x, axis=1)
-        k = np.arange(s.size)
-        return x[k, j], np.where(np.isfinite(x[k, j]), slope[k, j], 0.0)
+        j = np.argmin(x, axis=1)[:, None]
+        x_j = np.take_along_axis(x, j, axis=1)[:, 0]
+        return x_j, np.where(np.isfinite(x_j), np.take_along_axis(slope, j, axis=1)[:, 0], 0.0)
 
     def sddot_limits(self, s: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``u_min, u_max`` (N,) on ``s''`` at the points ``(s, s'^2 = x)``."""
@@ -264,15 +356,21 @@ class PathConstraints:
         return rows.sddot_bounds(x, self.zero_inertia_eps)[:2]
 
     def rows_from_sample(self, p: PathSample) -> ConstraintRows:
+        """The rows of every constraint at the sampled points (no memo)."""
         blocks = [c.rows(p) for c in self.kinds if c.form == "rows"]
         xv, slope = self._speed_columns(p)
         j = np.argmin(xv, axis=1)
-        k = np.arange(p.s.size)
+        free = np.take_along_axis(xv, j[:, None], axis=1)[:, 0]   # = xv.min(axis=1)
+        slope_j = np.take_along_axis(slope, j[:, None], axis=1)[:, 0]
+        slope_j[~np.isfinite(free)] = 0.0
+
+        def stacked(f):  # (one block, the torques alone, is taken as it is)
+            return getattr(blocks[0], f) if len(blocks) == 1 else np.hstack(
+                [getattr(b, f) for b in blocks])
         return ConstraintRows(
-            s=p.s, A=np.hstack([b.A for b in blocks]), B=np.hstack([b.B for b in blocks]),
-            C=np.hstack([b.C for b in blocks]), D=np.hstack([b.D for b in blocks]),
+            s=p.s, A=stacked("A"), B=stacked("B"), C=stacked("C"), D=stacked("D"),
             lo=np.concatenate([b.lo for b in blocks]), hi=np.concatenate([b.hi for b in blocks]),
-            x_velocity=xv.min(axis=1), labels=self.labels,
+            x_velocity=free, labels=self.labels,
             velocity_labels=self.velocity_labels or ("speed",),
-            velocity_binding=j, x_velocity_joints=xv, x_velocity_free=xv[k, j],
-            x_velocity_slope=np.where(np.isfinite(xv[k, j]), slope[k, j], 0.0))
+            velocity_binding=j, x_velocity_joints=xv, x_velocity_free=free,
+            x_velocity_slope=slope_j)
