@@ -302,12 +302,14 @@ def test_parabola_peak_bound_used_to_skip_groups(equal):
 
 def test_compiled_dense_check_equals_pinocchio():
     """plan()'s default re-check (the robot's compiled inverse dynamics, batched) gives
-    Pinocchio's ratios on the same exported motion: a ur5 with friction, torque, velocity
-    and acceleration limits (torques agree to 1e-12 N m; ratios to 1e-9 leaves room)."""
+    Pinocchio's ratios on the same exported motion (``plan(check="pinocchio")``, at the
+    same points): a ur5 with friction, torque, velocity and acceleration limits (torques
+    agree to 1e-12 N m; ratios to 1e-9 leaves room)."""
     robot = load_robot("ur5", damping=2.0)
     result = plan(robot, load_path("ur5-demo"), Limits(acceleration=[12] * 6))
     fast = result.check
-    slow = dense_check(result.constraints, result.trajectory, dynamics="pinocchio")
+    slow = plan(robot, load_path("ur5-demo"), Limits(acceleration=[12] * 6),
+                check="pinocchio").check
     assert fast.points == slow.points
     for what in ("max_torque_ratio", "max_velocity_ratio", "max_acceleration_ratio"):
         assert getattr(fast, what) == pytest.approx(getattr(slow, what), rel=1e-9, abs=1e-12)

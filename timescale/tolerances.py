@@ -45,6 +45,11 @@ MVC_TOUCH_RELATIVE: float = 1e-6
 #: (uniform in ``s``), besides every node from both sides.
 DENSE_CHECK_FACTOR: int = 10
 
+#: ... and inside ``plan()``, where the certificate has already held every limit on the
+#: planner's own points: no uniform points, only each profile cell's own and every node
+#: from both sides (:mod:`timescale.planning.recheck` says why that suffices).
+PLAN_CHECK_FACTOR: int = 0
+
 #: A plan whose dense re-check finds a limit ratio above ``1 + DENSE_CHECK_TOLERANCE``
 #: carries a warning saying so.
 DENSE_CHECK_TOLERANCE: float = 1e-6

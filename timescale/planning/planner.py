@@ -26,7 +26,7 @@ from ..errors import TimescaleError
 from ..path.paths import JointPath
 from ..projection import ProjectedDynamics, project
 from ..robot.model import Robot
-from ..tolerances import DENSE_CHECK_TOLERANCE
+from ..tolerances import DENSE_CHECK_FACTOR, DENSE_CHECK_TOLERANCE, PLAN_CHECK_FACTOR
 from .collocation import plan_collocation
 from .constraint_kinds import Constraint
 from .constraints import FREE_SPEED, Limits, PathConstraints
@@ -134,7 +134,10 @@ def plan(
         check: how the dense re-check evaluates the torques of the exported motion:
             ``"compiled"`` (the robot's inverse dynamics in generated C, batched) or
             ``"pinocchio"`` (``pinocchio.rnea`` point by point, slower; the tests' choice);
-            see :mod:`timescale.planning.recheck`.
+            see :mod:`timescale.planning.recheck`.  A phase-plane plan, certified between
+            its nodes, is re-checked at every node from both sides and five points inside
+            every cell (about 7 a cell); a collocation plan (limits at its nodes only) on
+            ten times its cells besides.
 
     Raises:
         TimescaleError: bad input; :class:`~timescale.planning.phase_plane.InfeasiblePathError`
@@ -171,7 +174,9 @@ def plan(
         "method": method, "grid": int(grid), "versions": versions(),
     }
     trajectory = NominalTrajectory(dynamics, profile, metadata=metadata)
-    check = dense_check(constraints, trajectory, dynamics=check)
+    check = dense_check(constraints, trajectory, dynamics=check,
+                        factor=PLAN_CHECK_FACTOR if method == "phase-plane" else
+                        DENSE_CHECK_FACTOR)
     warnings = list(profile.info.get("warnings", []))
     free = profile.info.get("free_ends", (False, False))
     for what, asked, is_free in (("start_speed", limits.start_speed, free[0]),

@@ -10,11 +10,30 @@ gives the torques: with ``dynamics="pinocchio"``, ``pinocchio.rnea`` point by po
 the robot's own inverse dynamics in generated C, batched - several times faster, checked
 against Pinocchio to 1e-9 by ``tests/test_dynamics_vs_pinocchio.py`` (a parametric
 projection - a variant that compiles nothing - and one on CasADi's virtual machine are
-checked by Pinocchio either way).  Points: ``factor`` times the planner's cells, uniform in
-``s``, three inside every cell of the profile (however short), and every node of
-the profile from both sides (where ``s''`` jumps).
-It reports the largest ``|tau_i| / tau_max_i``, ``|q'_i| / qd_max_i`` and
-``|q''_i| / qdd_max_i`` and where they occur.
+checked by Pinocchio either way).  It reports the largest ``|tau_i| / tau_max_i``,
+``|q'_i| / qd_max_i`` and ``|q''_i| / qdd_max_i`` and where they occur.
+
+Points (:func:`check_points`): every node of the profile from both sides (where ``s''``
+jumps), five inside every cell (at 0.05, 0.25, 0.5, 0.75 and 0.95 of it, however short:
+the planner inserts cells at crossings), and ``factor`` times the planner's cells uniform
+in ``s`` (:data:`~timescale.tolerances.DENSE_CHECK_FACTOR`, 10, by default).
+
+Inside :func:`~timescale.planning.planner.plan` the phase-plane profile comes certified:
+:mod:`~timescale.planning.admissibility` has held every limit, with the planner's rows, at
+eight points of every grid cell (13 in each cell the planner inserted or that slides along
+the limit curve), both one-sided ends included, and bounded each cubic between them.  What
+it did not check is that those rows are the robot's dynamics on the motion the user gets:
+the trajectory's ``q, q', q''`` from ``f`` and the cubic, and an inverse dynamics of its
+own.  That is an identity at every ``s`` when the code is right, and where it is wrong it
+is wrong on a whole spline piece or profile cell (a piece's coefficients, a cell's cubic,
+the side read at a node), not at an isolated ``s``: so ``plan()`` re-checks with
+``factor`` :data:`~timescale.tolerances.PLAN_CHECK_FACTOR` (0): every cell at its five
+points and every node from both sides, about 7 points a profile cell (7-8 k on the default
+grid of 1000 cells, against 18-22 k with the uniform points).  The breakpoints of the path
+are nodes, so every piece of ``f`` is read inside and at both ends; the points at 0.05
+and 0.95 lie between the certificate's own, next to the nodes where a cubic bends most.
+The uniform points would re-sample, at about the certificate's density, what the
+certificate has already bounded.
 """
 
 from __future__ import annotations
@@ -64,10 +83,11 @@ class DenseCheck:
 
 def check_points(profile: PathProfile, factor: int = DENSE_CHECK_FACTOR
                  ) -> tuple[np.ndarray, np.ndarray]:
-    """``s`` values (uniform, ``factor`` x the planner's cells; a quarter, half and three
-    quarters into every cell) and every node, and per value the side it is read from:
-    nodes twice (left and right), others once."""
-    uniform = np.linspace(profile.s0, profile.sf, factor * profile.grid + 1)
+    """``s`` values (uniform, ``factor`` x the planner's cells, none for 0; at 0.05, 0.25,
+    0.5, 0.75 and 0.95 of every cell) and every node, and per value the side it is read
+    from: nodes twice (left and right), others once."""
+    uniform = (np.linspace(profile.s0, profile.sf, factor * profile.grid + 1) if factor > 0
+               else np.empty(0))
     # and inside every cell, however short (the planner inserts cells at crossings)
     own = (profile.s[:-1, None] + np.array([0.05, 0.25, 0.5, 0.75, 0.95])
            * profile.h[:, None]).ravel()
