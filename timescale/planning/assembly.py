@@ -111,7 +111,8 @@ def assemble(s, x, x_free, K, K_free, x_mvc, rows, eps, breaks, stiff,
     profile.info["on_velocity_limit"] = ON_MVC
     profile.switch_points = _switch_points(s, x, x_mvc, c.touch, rows, eps, breaks)
     u_node = np.clip(0.5 * np.concatenate([da, db[-1:]]), c.umin, np.maximum(c.umax, c.umin))
-    profile.binding = binding_labels(rows, x, np.where(np.isfinite(u_node), u_node, 0.0))
+    u_node = np.where(np.isfinite(u_node), u_node, 0.0)
+    profile.binding = lambda: binding_labels(rows, x, u_node)   # (only when read)
     return profile
 
 
@@ -180,14 +181,15 @@ def _switch_points(s, x, x_mvc, touch, rows, eps, breaks) -> list[SwitchPoint]:
 
 
 def binding_labels(rows: ConstraintRows, x: np.ndarray, u: np.ndarray) -> list[str]:
-    """Per node of ``rows.s``, the limit nearest to active at ``s'^2 = x``, ``s'' = u``."""
+    """Per node of ``rows.s``, the limit nearest to active at ``s'^2 = x``, ``s'' = u``:
+    ``"<row label> upper"`` or ``"... lower"``, or ``"<speed label> upper"``."""
     value = rows.A * u[:, None] + rows.B * x[:, None] + rows.C * np.sqrt(x)[:, None] + rows.D
     level = 2 * (value - rows.lo) / (rows.hi - rows.lo) - 1  # -1 at lo, +1 at hi
     r = np.argmax(np.abs(level), axis=1)
-    k = np.arange(rows.s.size)
-    vel = np.sqrt(x / rows.x_velocity)
-    use_vel = vel >= np.abs(level[k, r])
-    labels = np.asarray(rows.labels, dtype=object)[r] + np.where(level[k, r] > 0, " upper",
-                                                                 " lower")
-    vlabels = np.asarray(rows.velocity_labels, dtype=object)[rows.velocity_binding] + " upper"
-    return np.where(use_vel, vlabels, labels).tolist()
+    top = np.take_along_axis(level, r[:, None], axis=1)[:, 0]
+    use_vel = np.sqrt(x / rows.x_velocity) >= np.abs(top)
+    names = [f"{lab} {side}" for lab in rows.labels for side in ("lower", "upper")] + [
+        f"{lab} upper" for lab in rows.velocity_labels]
+    code = np.where(use_vel, 2 * len(rows.labels) + np.asarray(rows.velocity_binding),
+                    2 * r + (top > 0))
+    return [names[c] for c in code.tolist()]

@@ -106,7 +106,10 @@ class PathProfile:
         grid: the planner's number of cells.
         switch_points: where the profile touches the boundary of the admissible region.
         mvc_s, mvc_x: the maximum velocity curve ``s'^2`` on the planner's grid.
-        binding: per node of ``mvc_s``, the label of the limit closest to active.
+        binding: per node of ``mvc_s``, the label of the limit closest to active (a
+            planner may set a function of no arguments that gives them: it is called when
+            ``binding`` is first read, and only then - a planner's intermediate profiles
+            never need it).
         info: anything else the planner reports (solve time, back-off, ...), JSON-safe.
     """
 
@@ -303,6 +306,22 @@ class PathProfile:
         slope = (vb - va) / (b - a)
         return cls(np.concatenate([a, b[-1:]]), va**2, vb**2, 2 * va * slope, 2 * vb * slope,
                    method="hand-made", grid=int(piece.size))
+
+
+def _binding(self: PathProfile) -> list[str]:
+    value = self.__dict__.get("_binding", [])
+    if callable(value):
+        value = self.__dict__["_binding"] = list(value())
+    return value
+
+
+def _set_binding(self: PathProfile, value) -> None:
+    self.__dict__["_binding"] = value
+
+
+# (after the dataclass is made: its __init__ assigns ``binding`` through this property)
+PathProfile.binding = property(_binding, _set_binding,
+                               doc="per node of ``mvc_s``, the limit closest to active")
 
 
 def checked_arrays(data: Any, prefix: str = "profile_") -> tuple[dict[str, np.ndarray],
