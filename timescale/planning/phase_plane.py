@@ -57,7 +57,7 @@ from .admissibility import Certificate, SubGrid, certify
 from .assembly import assemble, illinois
 from .constraints import ConstraintRows, PathConstraints
 from .margins import Margins
-from .phase_sweeps import SweepMemo, _coef_stack
+from .phase_sweeps import SweepMemo, _coef_stack, _reversed_stack
 from .profile import PathProfile
 
 
@@ -382,7 +382,7 @@ def _solve(sub: SubGrid, rows_all: ConstraintRows, eps: np.ndarray,
     cells = np.arange(s.size - 1)
     node, mid = sub.nodes, sub.mids
     coef_f = _coef_stack(rows_all, node[cells], mid, node[cells + 1])
-    coef_b = _coef_stack(rows_all, node[cells + 1][::-1], mid[::-1], node[cells][::-1])
+    coef_b = _reversed_stack(coef_f)
     K_rev, Kfree_rev, stiff_rev = memo.scan("backward", x_end, coef_b, rows, eps, -h[::-1],
                                         np.ascontiguousarray(x_mvc[:-1][::-1]))
     K = np.concatenate([K_rev[::-1], [x_end]])

@@ -44,7 +44,15 @@ def max_velocity_curve(rows: ConstraintRows, eps: np.ndarray) -> np.ndarray:
 def _coef_stack(rows: ConstraintRows, idx_a, idx_m, idx_b) -> np.ndarray:
     """(cells, 12 R): A, B, C, D at each cell's start, middle and end, as the step reads them."""
     per_point = np.hstack([rows.A, rows.B, rows.C, rows.D])
-    return np.hstack([per_point[idx_a], per_point[idx_m], per_point[idx_b]])
+    return np.hstack([np.take(per_point, i, axis=0) for i in (idx_a, idx_m, idx_b)])
+
+
+def _reversed_stack(coef: np.ndarray) -> np.ndarray:
+    """The :func:`_coef_stack` of the same cells in reverse, each read from its end
+    (start and end swapped: the backward sweep's) - the same numbers, re-arranged."""
+    third = coef.shape[1] // 3
+    back = coef[::-1]
+    return np.hstack([back[:, 2 * third:], back[:, third:2 * third], back[:, :third]])
 
 
 class SweepMemo:
