@@ -229,6 +229,8 @@ CASES = [
      "['x', 1], expected a list of finite numbers > 0"),
     ("paper-fig5", "limits", "acceleration", [[1], [1, 2]], "key 'acceleration'"),
     ("paper-fig5", "simulation", "seed", -1, "key 'seed' is -1, expected an integer >= 0"),
+    ("paper-fig5", "simulation", "seed", 2**64, "key 'seed' is 18446744073709551616, expected "
+     "an integer >= 0, at most 1e+12 (timescale.bounds.SCENARIO_NUMBER_MAX)"),
     ("paper-fig5", "simulation", "dt", 1e-9, "duration 8.0 / dt 1e-09 is 8e+09 RK4 steps, "
      f"more than {bounds.SIMULATION_MAX_STEPS} (timescale.bounds.SIMULATION_MAX_STEPS)"),
     ("paper-fig5", "simulation", "dt", 1e308, "key 'dt' is 1e+308, expected a finite number "
@@ -333,6 +335,9 @@ SPEC = 'name = "x"\nscenario = "paper-fig5"\n'
      "[sample] cross makes 1001000000 cases, more than 1000000"),
     ("[axes]\nkp = [1e300]\n", "has value 1e+300, expected at most 1e+12 in size"),
     ("[axes]\npayload_com = [[0, 0, 1e13]]\n", "expected 3 finite numbers (m)"),
+    ('[sample]\nmode = "random"\ncount = 3\nseed = 18446744073709551616\n[axes]\n'
+     "kp = { from = 1, to = 100 }\n", "[sample] seed is 18446744073709551616, expected an "
+     "integer from 0 to 1e+12"),
 ])
 def test_sweep_cases_counted_before_they_are_built(tmp_path, capfd, body, message):
     start = time.perf_counter()
@@ -490,3 +495,42 @@ def test_one_command_writes_distinct_files(tmp_path, capfd, flags):
     refused(capfd, ["plan", "--robot", "lab2", "--path", "paper-ellipse",
                     *(f.format(d=tmp_path) for f in flags)], "expected a file of its own")
     assert not list(tmp_path.iterdir())
+
+
+def test_no_output_is_a_file_the_command_reads(tmp_path, capfd):
+    """plan --path in.csv --out in.csv wrote the trajectory over the user's waypoints, exit 0
+    (the second audit): refused, the waypoints kept."""
+    waypoints = tmp_path / "in.csv"
+    waypoints.write_text(PATH2)
+    robot = urdf(tmp_path)
+    for flags, what in ((["--out", str(waypoints)], "--out '{w}' is the file --path reads"),
+                        (["--json", str(waypoints)], "--json '{w}' is the file --path reads")):
+        refused(capfd, ["plan", "--robot", robot, "--path", str(waypoints), *flags],
+                what.format(w=waypoints))
+    assert waypoints.read_text() == PATH2
+    scen = tmp_path / "s.toml"
+    scen.write_text((MODELS / "paper-fig5.toml").read_text())
+    refused(capfd, ["simulate", str(scen), "--json", str(scen)],
+            f"--json '{scen}' is the file scenario reads")
+    assert scen.read_text() == (MODELS / "paper-fig5.toml").read_text()
+
+
+def test_urdf_velocity_zero_is_said_to_mean_no_limit(tmp_path):
+    """velocity="0" is read as no velocity limit (Pinocchio's and urdfdom's reading): it
+    planned 0.273 s against 0.378 s at 3 rad/s with nothing said (the second audit); now a
+    warning names the joint, and none when velocity_limits gives one."""
+    import warnings
+
+    from timescale import load_robot
+
+    text = URDF.format(izz="0.01", lower="-3", upper="3", type2="revolute", x2="1", mimic="")
+    file = tmp_path / "v0.urdf"
+    file.write_text(text.replace('effort="10" velocity="2"', 'effort="10" velocity="0"'))
+    with pytest.warns(UserWarning, match=r"joint 'j1' declare velocity=\"0\", read as no "
+                                         r"velocity limit"):
+        robot = load_robot(str(file))
+    assert np.isinf(robot.limits.velocity[0]) and robot.limits.velocity[1] == 2
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert load_robot(str(file), velocity_limits=[3.0, 2.0]).limits.velocity[0] == 3.0
+

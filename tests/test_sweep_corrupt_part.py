@@ -93,3 +93,32 @@ def test_corrupt_parts_are_set_aside_and_their_cases_run_again(tmp_path, client)
     keys = read_results(out).column("case_key").to_pylist()
     assert len(keys) == len(set(keys)) == 6
     assert (out / CORRUPT_DIR / f"{victim.name}").read_bytes() == b"PAR1 not parquet PAR1"
+
+
+def test_a_copied_part_is_set_aside_and_a_stray_file_is_named(tmp_path, client):
+    """A part copied beside the others (a user's backup) gave every one of its cases twice
+    to a Parquet reader of the folder, and a stray notes.txt made the folder unreadable,
+    both with exit 0 and nothing said (the second audit): on --resume the copy is moved
+    aside with a warning and the folder reads every case once; the stray file is named."""
+    import pyarrow.parquet as pq
+
+    file = tmp_path / "copied.toml"
+    file.write_text(SPEC)
+    spec = load_sweep_spec(file)
+    out = tmp_path / "out"
+    run_sweep(spec, out, client=client, progress=False)
+    parts = _parts(out)
+    copy = parts[1].with_name(parts[1].name.replace("part-", "part-9"))
+    copy.write_bytes(parts[1].read_bytes())
+    (parts[0].parent / "notes.txt").write_text("my notes\n")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        outcome = run_sweep(spec, out, client=client, progress=False, resume=True)
+    said = sorted(str(w.message) for w in caught if issubclass(w.category, RuntimeWarning))
+    assert len(said) == 2 and outcome.ran == 0, said
+    assert "holds notes.txt, not results parts" in said[0]
+    assert copy.name in said[1] and "holds only cases of other parts" in said[1]
+    assert (out / CORRUPT_DIR / copy.name).is_file() and not copy.exists()
+    (parts[0].parent / "notes.txt").unlink()
+    keys = pq.read_table(parts[0].parent).column("case_key").to_pylist()
+    assert sorted(keys) == sorted(spec.keys())             # every case once

@@ -112,6 +112,15 @@ def _check_distinct(args: argparse.Namespace) -> None:
             raise TimescaleError(f"{option} {target!r} is the file {seen[key]} writes too: "
                                  "expected a file of its own")
         seen[key] = option
+    # nor a file it reads (plan --path in.csv --out in.csv wrote over the waypoints)
+    for option in ("path", "robot", "scenario", "spec", "plan"):
+        given = getattr(args, option, None)
+        if isinstance(given, str) and os.path.isfile(given):
+            key = os.path.realpath(given)
+            if key in seen:
+                name = option if option in ("scenario", "spec", "plan") else f"--{option}"
+                raise TimescaleError(f"{seen[key]} {given!r} is the file {name} reads: "
+                                     "expected another file to write")
 
 
 def _check_json(args: argparse.Namespace) -> None:

@@ -127,7 +127,7 @@ def load_urdf(
     except TimescaleError as exc:  # too large, not UTF-8, binary
         raise RobotModelError(str(exc), hint=exc.hint or None) from None
     model = _parse(text, path)
-    mimics = _mimic_joints(text, path)
+    mimics, zero_velocity = _mimic_joints(text, path)
     model = _lock(model, dict(locked or {}), name)
     _check_parsed(model, mimics, path)
     if gravity is not None:
@@ -141,6 +141,14 @@ def load_urdf(
     if torque_limits is not None:
         limits = JointLimits(lower, upper, velocity,
                              per_joint(torque_limits, names, "torque limit", name, urdf_effort))
+    moving = [j for j in zero_velocity if j in names]
+    if moving and velocity_limits is None:
+        import warnings
+
+        warnings.warn(f"URDF file {str(path)!r}: joint{'s' if len(moving) > 1 else ''} "
+                      f"{', '.join(map(repr, moving))} declare velocity=\"0\", read as no "
+                      "velocity limit (as Pinocchio and urdfdom do): pass velocity_limits "
+                      "to give one", stacklevel=2)
     if velocity_limits is not None:
         limits = JointLimits(lower, upper,
                              per_joint(velocity_limits, names, "velocity limit", name, velocity),
@@ -178,19 +186,24 @@ def _parse(text: str, path: Path) -> pin.Model:
     return model
 
 
-def _mimic_joints(text: str, path: Path) -> dict[str, str]:
-    """Moving joints of a URDF that mimic another: name -> the joint they follow.  A
-    moving joint's ``<axis xyz>`` must not be zero (Pinocchio takes it, and its
-    direction is then 0/0)."""
+def _mimic_joints(text: str, path: Path) -> tuple[dict[str, str], list[str]]:
+    """Moving joints of a URDF that mimic another: name -> the joint they follow; and the
+    moving joints whose ``<limit>`` declares ``velocity="0"``.  A moving joint's ``<axis
+    xyz>`` must not be zero (Pinocchio takes it, and its direction is then 0/0)."""
     try:
         root = ElementTree.fromstring(text)
     except ElementTree.ParseError as exc:
         raise RobotModelError(f"URDF file {str(path)!r} is not well-formed XML: {exc}") from None
-    out = {}
+    out, zero_velocity = {}, []
     for joint in root.findall("joint"):
         if joint.get("type") in ("fixed", "floating", "planar", None):
             continue
-        mimic, axis = joint.find("mimic"), joint.find("axis")
+        mimic, axis, limit = joint.find("mimic"), joint.find("axis"), joint.find("limit")
+        try:
+            if limit is not None and float(limit.get("velocity", "nan")) == 0:
+                zero_velocity.append(joint.get("name", ""))
+        except ValueError:  # urdfdom has refused it already
+            pass
         if mimic is not None:
             out[joint.get("name", "")] = mimic.get("joint", "?")
         xyz = (axis.get("xyz", "1 0 0") if axis is not None else "1 0 0").split()
@@ -201,7 +214,7 @@ def _mimic_joints(text: str, path: Path) -> dict[str, str]:
         if zero:
             raise RobotModelError(f"URDF file {str(path)!r}: joint {joint.get('name')!r} has "
                                   f"axis xyz = {' '.join(xyz)!r}: expected a nonzero vector")
-    return out
+    return out, zero_velocity
 
 
 def _check_parsed(model: pin.Model, mimics: dict[str, str], path: Path) -> None:

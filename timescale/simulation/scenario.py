@@ -94,8 +94,11 @@ def _value_error(what: tuple, value: Any) -> str | None:
         return None if ok else expected
     if shape == "int":
         low = int(domain.removeprefix(">="))
-        return None if isinstance(value, int) and not isinstance(value, bool) \
-            and value >= low else expected
+        if not (isinstance(value, int) and not isinstance(value, bool) and value >= low):
+            return expected
+        return None if value <= SCENARIO_NUMBER_MAX else (
+            f"{expected}, at most {SCENARIO_NUMBER_MAX:g} (timescale.bounds."
+            "SCENARIO_NUMBER_MAX)")
     if shape == "number" or (shape == "joints" and not isinstance(value, list)):
         items = [value]
     else:

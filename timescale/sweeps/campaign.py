@@ -121,12 +121,27 @@ def finished_keys(out: str | Path) -> set[str]:
     if folder.is_dir():
         for part in sorted(folder.glob("part-*.parquet")):
             try:
-                keys.update(_read_part(part).column("case_key").to_pylist())
+                found = _read_part(part).column("case_key").to_pylist()
             except _CorruptPart as exc:
                 moved = _set_aside(Path(out), part)
                 warnings.warn(f"results part {str(part)!r} is corrupt or truncated ({exc}): "
                               f"moved to {str(moved)!r}; its cases run again",
                               RuntimeWarning, stacklevel=3)
+                continue
+            if found and keys.issuperset(found):   # a copy of parts read already
+                moved = _set_aside(Path(out), part)
+                warnings.warn(f"results part {str(part)!r} holds only cases of other parts: "
+                              f"moved to {str(moved)!r} (every case once in the results)",
+                              RuntimeWarning, stacklevel=3)
+                continue
+            keys.update(found)
+        others = sorted(p.name for p in folder.iterdir() if not (
+            (p.name.startswith("part-") and p.suffix == ".parquet")
+            or p.name.startswith((".", "_"))))      # hidden: Parquet readers skip them
+        if others:
+            warnings.warn(f"{str(folder)!r} holds {', '.join(others)}, not results parts: "
+                          "a Parquet reader of the folder (pyarrow, pandas) fails on them; "
+                          "move them out", RuntimeWarning, stacklevel=3)
     return keys
 
 

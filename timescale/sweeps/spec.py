@@ -297,8 +297,10 @@ def load_sweep_spec(file: str | Path) -> SweepSpec:
         if isinstance(count, bool) or not isinstance(count, int) or not 1 <= count <= MAX_CASES:
             raise _fail(name, "[sample] count", f"is {count!r}, expected an integer in "
                         f"1..{MAX_CASES} (timescale.bounds.SWEEP_MAX_CASES)")
-        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-            raise _fail(name, "[sample] seed", f"is {seed!r}, expected an integer >= 0")
+        if isinstance(seed, bool) or not isinstance(seed, int) \
+                or not 0 <= seed <= SCENARIO_NUMBER_MAX:
+            raise _fail(name, "[sample] seed", f"is {seed!r}, expected an integer from 0 to "
+                        f"{SCENARIO_NUMBER_MAX:g} (timescale.bounds.SCENARIO_NUMBER_MAX)")
         cross = sample.get("cross", [])
         if not (isinstance(cross, list) and all(isinstance(c, str) for c in cross)):
             raise _fail(name, "[sample] cross", f"is {cross!r}, expected a list of axis names")
