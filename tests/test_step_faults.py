@@ -331,6 +331,25 @@ def test_non_finite_measurements_and_overflow(lab2):
     assert out[4][0] == 0
 
 
+def test_a_sample_period_beyond_the_stable_one_is_refused(lab2):
+    """dt = 10 s or 1e308 s moved the reference to the path's end in one call (the second
+    audit); now a dt above TS_DT_MAX (the header's: the longest period at which the gains
+    keep the loop stable, from the linearised loop) is -1, the reference where it was; just
+    below it, a step."""
+    from timescale.simulation.stability import largest_stable_step
+
+    cfg, _, exe = lab2
+    header = (exe.parent / "c" / "timescale_online.h").read_text()
+    dt_max = float(header.split("#define TS_DT_MAX ")[1].split()[0])
+    assert dt_max == pytest.approx(largest_stable_step(dataclasses.replace(cfg, dt=1.0)))
+    q, qd = _measurements(cfg, 1)
+    out = _drive(exe, ["i", _m(q[0], qd[0], 10.0), _m(q[0], qd[0], 1e308),
+                       _m(q[0], qd[0], dt_max * 1.001), _m(q[0], qd[0], dt_max * 0.999)])
+    assert [r[0] for r in out[:3]] == [-1, -1, -1]
+    assert all(r[1] == out[0][1] and r[2] == out[0][2] for r in out[:3])
+    assert out[3][0] in (0, 2) and out[3][1] > out[0][1]
+
+
 def test_the_header_says_what_each_status_means_and_that_tau_is_unclipped(tmp_path):
     """Every status of STATUS is defined in the header with its value and a line saying
     what it means; out.tau is said to be NOT clipped; the speed bounds and the factor."""

@@ -52,8 +52,9 @@ def velocity_bounds(cfg: LoopConfig) -> tuple[np.ndarray, list[str]]:
 def guard_terms(cfg: LoopConfig) -> dict[str, str]:
     """The header's ``TS_VELOCITY_BOUNDS`` (``vel``), what each bound is (``vel_why``),
     ``TS_JUMP_FACTOR`` (``jump``), the torque command's unit (``tau_unit``), the joints'
-    speed unit (``speed_unit``) and the longest sample period at which the gains keep the
-    tracking error stable (``dt_stable``, up to 1 s); a loop unstable at ``cfg.dt`` is
+    speed unit (``speed_unit``), the longest sample period at which the gains keep the
+    tracking error stable (``dt_stable``, up to 1 s) and the longest ``ts_step`` takes
+    (``dt_max``: that, at least ``cfg.dt``); a loop unstable at ``cfg.dt`` is
     refused (:func:`~timescale.simulation.stability.check_stability`)."""
     check_stability(cfg)
     longest = largest_stable_step(dataclasses.replace(cfg, dt=1.0))
@@ -66,4 +67,5 @@ def guard_terms(cfg: LoopConfig) -> dict[str, str]:
                                      subsequent_indent=" * ")[3:],
             "jump": repr(float(MEASUREMENT_JUMP_FACTOR)), "tau_unit": " or ".join(units),
             "speed_unit": " or ".join(f"{u}/s" for u in dict.fromkeys(joints)),
-            "dt_stable": "(none)" if longest is None else f"{longest:.3g}"}
+            "dt_stable": "(none)" if longest is None else f"{longest:.3g}",
+            "dt_max": repr(float(max(longest or cfg.dt, cfg.dt)))}

@@ -134,7 +134,8 @@ typedef struct {{
                                hand over to a stop of your own there) */
 #define TS_CONFLICT 2       /* the bounds conflicted: no s'' kept every torque within its
                                limits, the conflict rule chose one (tau may exceed them) */
-#define TS_BAD_INPUT (-1)   /* a NaN or infinite q or q', or dt not a finite number > 0 */
+#define TS_BAD_INPUT (-1)   /* a NaN or infinite q or q', or dt not a number in
+                               (0, TS_DT_MAX] */
 #define TS_BAD_STATE (-2)   /* *state is none ts_init or ts_step leaves: s, s' or x_f not
                                finite, s outside [TS_S0, TS_SF], s' < 0 (ts_init again) */
 #define TS_JUMP (-3)        /* the measurement is beyond the joints' speeds: some
@@ -149,6 +150,12 @@ typedef struct {{
 #define TS_VELOCITY_BOUNDS {{ {vel} }}
 #ifndef TS_JUMP_FACTOR
 #define TS_JUMP_FACTOR {jump}
+#endif
+/* The longest sample period (s) taken: the longest at which the gains keep the tracking
+ * error stable (below), at least the plan's own dt; a longer one is refused (dt = 10 moved
+ * the reference to the path's end in one call).  Another: -DTS_DT_MAX=... */
+#ifndef TS_DT_MAX
+#define TS_DT_MAX {dt_max}
 #endif
 
 /* At the path's start: s = s0, s' = the plan's start speed (s'_n(s0) = {sd0!r}), x_f = 0;
@@ -314,7 +321,7 @@ static int ts_refuse(ts_output *out, int status, double dt) {{
 
 int ts_step(ts_state *state, const double *q, const double *qd, double dt, ts_output *out) {{
   double x[3], x1[3], sdd, smin, smax, gamma, status;
-  int i, bad = !(dt > 0.0) || !isfinite(dt);
+  int i, bad = !(dt > 0.0) || !isfinite(dt) || dt > TS_DT_MAX;
   for (i = 0; i < TS_N; ++i) bad = bad || !isfinite(q[i]) || !isfinite(qd[i]);
   out->s = state->s; out->sdot = state->sdot; out->sddot = 0.0;
   out->sddot_min = out->sddot_max = out->gamma = 0.0;
