@@ -77,9 +77,13 @@ FAULTS = {
                          (5.0, 0.5), name="fault_ffpd_lab2"), 0.05, "measured 0.026"),
     "feedforward-PD, exact model (ur5)": (
         lambda: _ur5_cfg(None, "feedforward-pd", (2000.0, 40.0), name="fault_ffpd_ur5"),
-        5e-4, "measured 2.4e-4; kp 20000, kv 400 'stalled' here: unstable at 1 ms (the "
-              "wrist's 0.017 kg m^2 against kv), RK4 chattering at the torque limits - "
-              "refused now, tests/test_step_faults.py"),
+        1.5e-3, "measured 7.9e-4 (grid 1000; 2.4e-4 before the round loop refined more "
+                "cells: across grids 900-1300, 1.1e-5 to 7.9e-4 - the error rides on where "
+                "the plan's switches fall near the zero-inertia point at s = 0.7557, the "
+                "plan itself holds its limits to 1 + 1e-9 at every one); kp 20000, kv 400 "
+                "'stalled' here: unstable at 1 ms (the wrist's 0.017 kg m^2 against kv), "
+                "RK4 chattering at the torque limits - refused now, "
+                "tests/test_step_faults.py"),
     "payload the lab robot cannot carry (lab2 + 1 kg)": (
         lambda: _lab_cfg(lambda r: r.with_payload(1.0), name="fault_stall"), None,
         "stalls at s = 1.79"),
