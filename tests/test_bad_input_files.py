@@ -241,7 +241,8 @@ CASES = [
     ("paper-fig5", "simulation", "duration", math.inf, "key 'duration' is inf"),
     ("paper-fig5", "planner", "grid", 10**7, "[planner] grid 10000000 is more than 100000 "
      "cells for phase-plane (timescale.bounds.MAX_GRID['phase-plane'])"),
-    ("paper-fig5", "planner", "grid", 2**63, "grid 9223372036854775808 is more than"),
+    ("paper-fig5", "planner", "grid", 2**63, "key 'grid' is 9223372036854775808, expected an "
+     "integer >= 4, at most 1e+12"),
     ("paper-fig5", "planner", "grid", 2, "key 'grid' is 2, expected an integer >= 4"),
     ("paper-experiment", "simulation", "substeps", 10**9, "substeps 1000000000 is more than "
      f"{bounds.SUBSTEPS_MAX} (timescale.bounds.SUBSTEPS_MAX)"),
