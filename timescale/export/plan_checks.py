@@ -139,7 +139,6 @@ def check_tool_speeds(extra: list[dict], s: np.ndarray, motion: tuple[np.ndarray
     ``offset``) rebuilt and held on the joint table's motion to 1 +
     :data:`DENSE_CHECK_TOLERANCE` (Pinocchio's frame velocity); a user's own kind of
     constraint, whose description need not rebuild it, is not checked here."""
-    import warnings
 
     from ..planning.constraint_kinds import Motion, ToolSpeed
     from ..tolerances import DENSE_CHECK_TOLERANCE
@@ -158,15 +157,7 @@ def check_tool_speeds(extra: list[dict], s: np.ndarray, motion: tuple[np.ndarray
         q = np.reshape(path(s)[0], qd.shape)
         ratio = float(tool.check(robot, Motion(s, q, qd, qdd, tau)).max())
         if ratio > 1 + DENSE_CHECK_TOLERANCE:
-            text = (f"the motion exceeds its metadata's tool speed limit {tool.v_max:g} m/s "
-                    f"at {tool.joint} by a factor {ratio:.6g}")
-            if not certified:
-                warnings.warn(f"{text} (a collocation plan, not certified between its "
-                              "nodes)", stacklevel=2)
-                continue
-            raise TimescaleError(f"{text}: expected a plan within its limits",
-                                 hint="the limits in the file were edited after planning: "
-                                      "plan it again")
+            _exceeds(f"tool speed limit {tool.v_max:g} m/s at {tool.joint}", ratio, certified)
 
 
 def check_limits(motion: tuple[np.ndarray, ...], robot: Any, limits: dict[str, Any],
@@ -176,7 +167,6 @@ def check_limits(motion: tuple[np.ndarray, ...], robot: Any, limits: dict[str, A
     ``plan()`` certifies): torque, and velocity and acceleration where they were limited.
     A collocation plan (not ``certified`` between its nodes, which ``plan()`` warned of)
     is exported with a warning instead."""
-    import warnings
 
     from ..tolerances import DENSE_CHECK_TOLERANCE
 
@@ -190,16 +180,8 @@ def check_limits(motion: tuple[np.ndarray, ...], robot: Any, limits: dict[str, A
         ratio = np.abs(value) / bound
         k, j = np.unravel_index(np.argmax(ratio), ratio.shape)
         if ratio[k, j] > 1 + DENSE_CHECK_TOLERANCE:
-            text = (f"the motion exceeds its metadata's {what} limit of "
-                    f"{robot.joint_names[j]} ({bound[j]:.6g}) by a factor {ratio[k, j]:.6g}")
-            if not certified:
-                warnings.warn(f"{text} (a collocation plan, not certified between its "
-                              "nodes)", stacklevel=2)
-                continue
-            raise TimescaleError(
-                f"{text}: expected a plan within its limits (to 1 + "
-                f"{DENSE_CHECK_TOLERANCE:g})",
-                hint="the limits in the file were edited after planning: plan it again")
+            _exceeds(f"{what} limit of {robot.joint_names[j]} ({bound[j]:.6g})", ratio[k, j],
+                     certified)
 
 
 def check_table(table: np.ndarray, robot: Any, path: Any, prof: Any
@@ -325,3 +307,22 @@ def limits_entry(value: Any, n: int) -> dict[str, Any]:
                                     f"a number or {FREE_SPEED!r}", "end_speed":
                                     f"a number or {FREE_SPEED!r}"}.get(key, "a number"))
     return value
+
+
+def _exceeds(limit: str, ratio: float, certified: bool) -> None:
+    """The motion exceeds ``limit`` by ``ratio``: refused, or for a collocation plan (not
+    ``certified`` between its nodes, which ``plan()`` warned of) a warning."""
+    import warnings
+
+    from ..tolerances import DENSE_CHECK_TOLERANCE
+
+    text = f"the motion exceeds its metadata's {limit} by a factor {ratio:.6g}"
+    if not certified:
+        warnings.warn(f"{text} (a collocation plan, not certified between its nodes)",
+                      stacklevel=3)
+        return
+    raise TimescaleError(f"{text}: expected a plan within its limits (to 1 + "
+                         f"{DENSE_CHECK_TOLERANCE:g})",
+                         hint="the limits in the file were edited after planning: plan it "
+                              "again")
+
