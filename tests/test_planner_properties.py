@@ -213,7 +213,9 @@ def independent_verdict(robot, path, limits: Limits, factor: float = 1.0) -> str
         ok = _sddot_range(rows, hi, eps, mid)[2]
         lo, top = np.where(ok, mid, lo), np.where(ok, top, mid)
     mvc = np.where(capped, cap, lo)            # the highest admissible speed per point
-    free = [bool(np.all(np.abs(rows[0][k]) <= eps)) for k in (0, -1)]  # f' = 0 there
+    # an end is free where f' = 0 (any speed is rest) or the limits ask "max" there
+    free = [bool(np.all(np.abs(rows[0][k]) <= eps)) or limits.free[i]
+            for i, k in enumerate((0, -1))]
     v0, v1 = limits.start_speed, limits.end_speed
     for what, v, k, end_free in (("start", v0, 0, free[0]), ("end", v1, -1, free[1])):
         if not end_free and v > mvc[k]:
