@@ -232,8 +232,15 @@ def _frozen() -> list[dict]:
 
 def _replayed(entry: dict):
     """A frozen entry as a pytest parameter: ``"open"`` ones (a planner failure found and
-    reported, not yet fixed) are strict xfails, so that the fix shows as an XPASS."""
-    marks = [pytest.mark.xfail(strict=True, reason=entry["open"])] if entry.get("open") else []
+    reported, not yet fixed) are strict xfails, so that the fix shows as an XPASS; those
+    without ``"ci": true`` (3-10 s each) only run with HYPOTHESIS_PROFILE=long or
+    TIMESCALE_OPEN_REGRESSIONS=1."""
+    marks = []
+    if entry.get("open"):
+        marks.append(pytest.mark.xfail(raises=AssertionError, strict=True,
+                                       reason=entry["open"]))
+        if not (entry.get("ci") or _LONG or os.environ.get("TIMESCALE_OPEN_REGRESSIONS")):
+            marks.append(pytest.mark.skip(reason="an open regression outside CI's budget"))
     return pytest.param(entry, marks=marks, id=entry["id"])
 
 
