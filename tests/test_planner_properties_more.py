@@ -249,3 +249,31 @@ def test_frozen_regressions(entry):
     """Cases the properties above found once, replayed exactly (``check``: which)."""
     case = {k: v for k, v in entry.items() if k in Case.__dataclass_fields__}
     {"more": check_more, "fine grid": check_fine_grid}[entry["check"]](Case(**case))
+
+
+def test_a_free_end_slower_than_at_rest_fails(monkeypatch):
+    """A planner whose free end is its plan at rest, 1 % slower, fails check_more (so the
+    property can fail); the real planner passes the same case."""
+    from timescale.planning.profile import PathProfile
+
+    case = Case("planar2", [[0.0, 0.0], [0.3, 0.2], [0.6, 0.15]], limits="velocity",
+                end_condition="natural", end_speed=FREE_SPEED, grid=0)
+    assert check_more(case) == "planned"
+    real = plan
+
+    def slower(*args, **kwargs):
+        free = kwargs["limits"].free
+        if not any(free):
+            return real(*args, **kwargs)
+        at_rest = {k: 0.0 for k, f in zip(("start_speed", "end_speed"), free) if f}
+        kwargs["limits"] = dataclasses.replace(kwargs["limits"], **at_rest)
+        result = real(*args, **kwargs)
+        p, c = result.profile, 1 / 1.01 ** 2          # s'^2 / 1.01^2: T x 1.01
+        slow = PathProfile(p.s, p.xa * c, p.xb * c, p.da * c, p.db * c, method=p.method,
+                           grid=p.grid)
+        slow.info = p.info
+        return dataclasses.replace(result, profile=slow)
+
+    monkeypatch.setitem(check_more.__globals__, "plan", slower)
+    with pytest.raises(AssertionError, match="a free end slower than at rest"):
+        check_more(case)
