@@ -11,9 +11,10 @@ end's speed: at rest, a fixed speed up to the one at which a joint reaches its v
 limit there, or free (``"max"``, :class:`~timescale.planning.constraints.Limits`).  At
 the default grid:
 
-* no exception but InfeasiblePathError, each refusal justified by the independent check
-  of tests/test_planner_properties.py (Pinocchio on ``f(s)``; a free end there is any
-  speed up to the limit curve), and PathError for a spline leaving the joint limits;
+* no exception but InfeasiblePathError and NotAdmissibleError ("cannot be made to hold
+  ... between grid points"), each refusal justified by the independent check of
+  tests/test_planner_properties.py (Pinocchio on ``f(s)``; a free end there is any speed
+  up to the limit curve), and PathError for a spline leaving the joint limits;
 * every planned case is feasible for that check with 2 % looser limits, and the exported
   motion holds every limit to 1 + 1e-6 by Pinocchio (``check="pinocchio"``: both sides of
   every node, the differentiated q(t));
@@ -26,9 +27,12 @@ warn that a finer grid is faster, its time is within 1e-4 of the grid-8000 plan'
 the gap is above 1e-4 it warns ("finer grid gives", ``backoff.finer_grid_gain``).
 
 Profiles as tests/test_planner_properties.py: ``HYPOTHESIS_PROFILE=ci`` (the default,
-derandomized: 6 examples and 2 at grid 8000) and ``long`` (200 and 60); or set the counts,
-random examples then: ``TIMESCALE_PROPERTY_EXAMPLES=N``, ``TIMESCALE_GRID8000_EXAMPLES=N``.
-A failure is frozen in tests/data/planner_regressions_more.json (replayed below).
+derandomized: 6 examples and 2 at grid 8000, plus one damped xarm7 path with a free end
+each; about 20 s) and ``long`` (200 and 60); or set the counts, random examples then:
+``TIMESCALE_PROPERTY_EXAMPLES=N``, ``TIMESCALE_GRID8000_EXAMPLES=N``.  A failure is frozen
+in tests/data/planner_regressions_more.json and replayed below; one still open (found,
+reported, not fixed) is a strict xfail, run in CI only where cheap
+(``TIMESCALE_OPEN_REGRESSIONS=1`` runs them all).
 """
 
 from __future__ import annotations
