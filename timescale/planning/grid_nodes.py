@@ -1,7 +1,8 @@
-"""The phase-plane planner's grid (:func:`_grid`) and the points inside the path it
-makes nodes of: the zero-inertia points (:func:`zero_inertia_points`) and the corners of
-the speed limit curve (:func:`corner_points`), where a cubic cell across them could not
-follow the profile however short it were.
+"""The phase-plane planner's grid (:func:`_grid`; a plan's first one, :func:`plan_grid`)
+and the points inside the path it makes nodes of: the zero-inertia points
+(:func:`zero_inertia_points`) and the corners of the speed limit curve
+(:func:`corner_points`), where a cubic cell across them could not follow the profile
+however short it were.
 """
 
 from __future__ import annotations
@@ -82,3 +83,13 @@ def _grid(path, cells: int, extra: np.ndarray | None = None) -> np.ndarray:
     first, last = s[1] - s[0], s[-1] - s[-2]
     grade = 0.5 ** np.arange(1, END_GRADING_LEVELS + 1)
     return np.unique(np.concatenate([s, s[0] + first * grade, s[-1] - last * grade]))
+
+
+def plan_grid(constraints: PathConstraints, cells: int,
+              points: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+    """A plan's first grid of ``cells`` cells: :func:`_grid` with the zero-inertia points
+    and the speed-limit corners as nodes (``points``: :func:`corner_points`' result, when
+    the caller has it already).  The planner's, the time estimate's and the re-planner's."""
+    singular, corners = corner_points(constraints, cells) if points is None else points
+    return _grid(constraints.dynamics.path, cells, np.union1d(singular, corners))
+

@@ -55,7 +55,7 @@ from ..tolerances import (
 from .admissibility import Certificate, SubGrid, certify
 from .assembly import assemble
 from .constraints import ConstraintRows, PathConstraints
-from .grid_nodes import _grid, corner_points, zero_inertia_points  # noqa: F401 (re-exported)
+from .grid_nodes import corner_points, plan_grid
 from .margins import Margins
 from .phase_sweeps import SweepMemo, _coef_stack, _reversed_stack
 from .profile import PathProfile
@@ -117,8 +117,9 @@ def plan_phase_plane(constraints: PathConstraints, grid: int = 1000,
         raise TimescaleError(f"grid {grid!r}: expected an integer >= 4")
     t_start = time.perf_counter()
     path = constraints.dynamics.path
-    singular, corners = corner_points(constraints, int(grid))
-    sub = SubGrid.build(_grid(path, int(grid), np.union1d(singular, corners)))
+    points = corner_points(constraints, int(grid))
+    singular = points[0]
+    sub = SubGrid.build(plan_grid(constraints, int(grid), points))
     rows_all = constraints.rows(sub.points)
     halves, rows_half = _halves(sub, rows_all)
     eps = constraints.zero_inertia_eps
@@ -301,8 +302,7 @@ def sweep_time(constraints: PathConstraints, grid: int = 1000) -> float:
     """
     if not (isinstance(grid, (int, np.integer)) and grid >= 4):
         raise TimescaleError(f"grid {grid!r}: expected an integer >= 4")
-    sub = SubGrid.build(_grid(constraints.dynamics.path, int(grid),
-                              np.union1d(*corner_points(constraints, int(grid)))), 2)
+    sub = SubGrid.build(plan_grid(constraints, int(grid)), 2)
     profile = _solve(sub, constraints.rows(sub.points), constraints.zero_inertia_eps,
                      constraints, constraints.rows)
     return float(profile.traversal_time)

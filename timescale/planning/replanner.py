@@ -18,7 +18,7 @@ from ..projection import ProjectedDynamics
 from ..tolerances import GRID_MIN_GAP
 from .admissibility import SubGrid
 from .constraints import PathConstraints
-from .grid_nodes import _grid, corner_points
+from .grid_nodes import plan_grid
 from .phase_plane import _solve
 from .profile import PathProfile
 
@@ -43,8 +43,7 @@ class Replanner:
         self.constraints = constraints
         self.robot, self.path = constraints.dynamics.robot, constraints.dynamics.path
         self.eps = constraints.zero_inertia_eps
-        # the nominal plan's first grid: its zero-inertia points and speed-limit corners
-        self.nodes = _grid(self.path, grid, np.union1d(*corner_points(constraints, grid)))
+        self.nodes = plan_grid(constraints, grid)   # the nominal plan's first grid
         self.limits = dataclasses.replace(
             constraints.limits, torque_scale=constraints.limits.torque_scale * headroom)
         self.min_cell = GRID_MIN_GAP * (self.path.sf - self.path.s0) / grid
