@@ -48,7 +48,7 @@ def config_from_file(file: str | Path, controller: str, gains: Any, loop: Any,
     from ..tolerances import END_REST_SPEED
 
     traj, robot, path = checked_plan(file)
-    arrival = float(np.abs(traj.joint_table[-1, 1 + robot.n:1 + 2 * robot.n]).max())
+    arrival = traj.arrival_speed()
     if arrival > END_REST_SPEED:
         warnings.warn(f"the plan arrives with the joints moving (up to {arrival:.3g} per s: "
                       "its end speed is not 0): at the end the exported step's reference "
@@ -200,7 +200,8 @@ def replan_from_file(file: str | Path, cfg: LoopConfig) -> tuple[Any, int]:
     from ..planning.trajectory import NominalTrajectory
     from ..projection import project
 
-    meta = NominalTrajectory.load(file).metadata
+    traj = NominalTrajectory.load(file)
+    meta = traj.metadata
     name = repr(str(file))
     for key in ("limits", "grid"):
         if key not in meta:
@@ -218,7 +219,7 @@ def replan_from_file(file: str | Path, cfg: LoopConfig) -> tuple[Any, int]:
                                  "or plan it without them")
         limits, grid = limits_entry(meta["limits"], cfg.n), grid_entry(meta)
         constraints = PathConstraints(project(cfg.model, cfg.path), Limits(**limits))
-        check_grid_nodes(constraints, grid, NominalTrajectory.load(file).profile)
+        check_grid_nodes(constraints, grid, traj.profile)
     except TimescaleError as exc:
         raise TimescaleError(f"{name}: {exc}", hint=exc.hint or PLAN_FILE_HINT) from None
     return constraints, grid

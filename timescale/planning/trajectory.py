@@ -161,6 +161,13 @@ class NominalTrajectory:
                                  for j in range(n)]) for i in range(4)]
         return TrajectorySample(t, s, sd, sdd, *vals)
 
+    def arrival_speed(self) -> float:
+        """The largest joint speed at the path's end (rad/s or m/s; 0 for a plan that
+        arrives at rest): from the robot, or from the joint table of a loaded plan."""
+        end = self.profile.sf if self.profile is not None else self.time_table[-1, 1]
+        return float(np.abs(self.at_s(np.array([end]), with_time=False,
+                                      with_torque=False).qd).max())
+
     # -- files ---------------------------------------------------------------------
     def joint_names(self) -> list[str]:
         """The joints' names: the robot's, else the loaded metadata's ``joints``, else

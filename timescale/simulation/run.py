@@ -203,7 +203,7 @@ def execute(plan: Plan, plant, *, algorithm: str = "alg2", kp=None, kv=None,
     from ..online.scaling import SecondaryLoop
 
     dyn = plan.constraints.dynamics
-    arrival = np.abs(plan.trajectory.sample(np.array([plan.traversal_time])).qd).max()
+    arrival = plan.trajectory.arrival_speed()
     if arrival > END_REST_SPEED:
         warnings.warn(f"the plan arrives with the joints moving (up to {arrival:.3g} per s: "
                       "its end speed is not 0): the reference stops at the path's end, and the "
