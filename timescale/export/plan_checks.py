@@ -261,14 +261,15 @@ def grid_entry(meta: dict[str, Any]) -> int:
 
 
 def check_grid_nodes(constraints: Any, grid: int, prof: Any) -> None:
-    """The re-planner's nodes for ``grid`` (the plan's base grid of that many cells and
-    its zero-inertia points) are nodes of the phase-plane plan's own grid (its MVC's, which
-    refines them), to round-off: a ``grid`` edited in the file is refused."""
-    from ..planning.replanner import Replanner
+    """The re-planner's nodes for ``grid`` (the plan's first grid of that many cells,
+    :func:`~timescale.planning.grid_nodes.plan_grid`) are nodes of the phase-plane plan's
+    own grid (its MVC's, which refines them), to round-off: a ``grid`` edited in the file
+    is refused."""
+    from ..planning.grid_nodes import plan_grid
 
     if prof.mvc_s is None:      # a collocation plan: no grid of the planner's to hold to
         return
-    nodes = Replanner(constraints, grid, 1.0).nodes
+    nodes = plan_grid(constraints, grid)
     span = constraints.dynamics.path.sf - constraints.dynamics.path.s0
     k = np.clip(np.searchsorted(prof.mvc_s, nodes), 1, prof.mvc_s.size - 1)
     gap = np.minimum(np.abs(prof.mvc_s[k] - nodes), np.abs(prof.mvc_s[k - 1] - nodes))
