@@ -1,8 +1,7 @@
 """The phase-plane planner's grid (:func:`_grid`; a plan's first one, :func:`plan_grid`)
-and the points inside the path it makes nodes of: the zero-inertia points
-(:func:`zero_inertia_points`) and the corners of the speed limit curve
-(:func:`corner_points`), where a cubic cell across them could not follow the profile
-however short it were.
+and the points inside the path it makes nodes of (:func:`corner_points`): the
+zero-inertia points and the corners of the speed limit curve, where a cubic cell across
+them could not follow the profile however short it were.
 """
 
 from __future__ import annotations
@@ -14,16 +13,11 @@ from .assembly import illinois
 from .constraints import PathConstraints
 
 
-def zero_inertia_points(constraints: PathConstraints, cells: int) -> np.ndarray:
-    """Values of ``s`` inside the path where some row's ``A_r(s)`` changes sign (the
-    paper's zero-inertia points: some ``a1_i(s) = 0``), located by bisection."""
-    return corner_points(constraints, cells)[0]
-
-
 def corner_points(constraints: PathConstraints, cells: int) -> tuple[np.ndarray, np.ndarray]:
-    """The zero-inertia points (:func:`zero_inertia_points`) and the corners of the speed
-    limit curve: where the speed bound that sets it passes from one joint to another
-    (two joints' curves ``(v_i / f'_i)^2`` cross), both located by Illinois steps on the
+    """The zero-inertia points (inside the path, where some row's ``A_r(s)`` changes sign:
+    the paper's ``a1_i(s) = 0``) and the corners of the speed limit curve: where the speed
+    bound that sets it passes from one joint to another (two joints' curves
+    ``(v_i / f'_i)^2`` cross), both located by Illinois steps on the
     ``cells + 1`` points of a uniform grid.  A slide along that curve has a kink at a
     corner, which a cubic cell across it rounds off by the same ratio however short the
     cell (its ``s''`` jumps there): as nodes, they end the cells of each side."""
